@@ -1,0 +1,139 @@
+//! Convex-hull faces of the node set: the faces the robot can rest on.
+//!
+//! A six-bar tensegrity in general position has an icosahedral hull: 20 triangles, 8 of them
+//! bounded by three strings ("closed" faces) and 12 that contain a bar edge.
+
+use crate::{NODE_COUNT, NodeMatrix, Vec3};
+
+/// Most faces a hull of 12 points in general position has (2V - 4).
+pub const MAX_FACES: usize = 20;
+
+/// A hull face: three node indices, ordered so that `(b - a) x (c - a)` points outward.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct Face(pub [usize; 3]);
+
+impl Face {
+    /// The same face with its nodes sorted ascending, for comparing faces.
+    pub fn sorted(self) -> [usize; 3] {
+        let mut n = self.0;
+        n.sort_unstable();
+        n
+    }
+
+    /// Unit outward normal for the given node positions.
+    pub fn normal(&self, nodes: &NodeMatrix) -> Vec3 {
+        let [a, b, c] = self.0;
+        let (pa, pb, pc) = (nodes.column(a), nodes.column(b), nodes.column(c));
+        (pb - pa).cross(&(pc - pa)).normalize()
+    }
+
+    /// Centroid of the face.
+    pub fn centroid(&self, nodes: &NodeMatrix) -> Vec3 {
+        let [a, b, c] = self.0;
+        (nodes.column(a) + nodes.column(b) + nodes.column(c)) / 3.0
+    }
+
+    /// Whether the face contains node `n`.
+    pub fn contains(&self, n: usize) -> bool {
+        self.0.contains(&n)
+    }
+}
+
+/// The hull faces of a node set, at most [`MAX_FACES`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hull {
+    faces: [Face; MAX_FACES],
+    len: usize,
+}
+
+impl Hull {
+    /// Computes the hull by testing every node triple (220 of them): a triple is a face when all
+    /// other nodes lie strictly behind its plane. Returns `None` for a degenerate set (four or
+    /// more coplanar hull points, or more faces than a general-position hull has).
+    pub fn of(nodes: &NodeMatrix) -> Option<Self> {
+        let mut faces = [Face([0, 0, 0]); MAX_FACES];
+        let mut len = 0;
+        let scale = nodes.abs().max().max(f64::MIN_POSITIVE);
+        let eps = 1e-9 * scale * scale * scale;
+        for a in 0..NODE_COUNT {
+            for b in (a + 1)..NODE_COUNT {
+                for c in (b + 1)..NODE_COUNT {
+                    let (pa, pb, pc) = (nodes.column(a), nodes.column(b), nodes.column(c));
+                    let n = (pb - pa).cross(&(pc - pa));
+                    let (mut pos, mut neg) = (0, 0);
+                    for k in 0..NODE_COUNT {
+                        if k == a || k == b || k == c {
+                            continue;
+                        }
+                        let s = n.dot(&(nodes.column(k) - pa));
+                        if s > eps {
+                            pos += 1;
+                        } else if s < -eps {
+                            neg += 1;
+                        }
+                    }
+                    let others = NODE_COUNT - 3;
+                    let face = if neg == others {
+                        Face([a, b, c])
+                    } else if pos == others {
+                        Face([a, c, b])
+                    } else {
+                        continue;
+                    };
+                    if len == MAX_FACES {
+                        return None;
+                    }
+                    faces[len] = face;
+                    len += 1;
+                }
+            }
+        }
+        // Euler: a closed triangulated hull of 12 vertices has exactly 20 faces
+        (len == MAX_FACES).then_some(Self { faces, len })
+    }
+
+    /// The faces, in a fixed (lexicographic by sorted nodes) order.
+    pub fn faces(&self) -> &[Face] {
+        &self.faces[..self.len]
+    }
+
+    /// Finds a face by its three nodes in any order.
+    pub fn find(&self, nodes: [usize; 3]) -> Option<Face> {
+        let mut want = nodes;
+        want.sort_unstable();
+        self.faces().iter().copied().find(|f| f.sorted() == want)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{BARS, CORRECTED_STRINGS, Robot};
+
+    #[test]
+    fn table2_hull_is_an_icosahedron_of_8_string_and_12_bar_faces() {
+        let r = Robot::paper();
+        let hull = Hull::of(r.nodes()).expect("general position");
+        assert_eq!(hull.faces().len(), 20);
+        let is_string = |a: usize, b: usize| {
+            CORRECTED_STRINGS.iter().any(|&(s, e)| (s, e) == (a, b) || (e, s) == (a, b))
+        };
+        let is_bar = |a: usize, b: usize| BARS.iter().any(|&(s, e)| (s, e) == (a, b) || (e, s) == (a, b));
+        let (mut closed, mut with_bar) = (0, 0);
+        for f in hull.faces() {
+            let [a, b, c] = f.0;
+            let edges = [(a, b), (b, c), (c, a)];
+            let s = edges.iter().filter(|&&(x, y)| is_string(x, y)).count();
+            let bb = edges.iter().filter(|&&(x, y)| is_bar(x, y)).count();
+            assert_eq!(s + bb, 3, "every hull edge is a string or a bar: {f:?}");
+            if bb == 0 { closed += 1 } else { with_bar += 1 }
+            // outward: the centroid of the robot (origin) is behind every face
+            assert!(f.normal(r.nodes()).dot(&f.centroid(r.nodes())) > 0.0);
+        }
+        assert_eq!((closed, with_bar), (8, 12));
+        // the paper's side-lying pose: bar L6 (n11-n12) lies on the face with n5
+        assert!(hull.find([4, 10, 11]).is_some());
+        assert!(hull.find([0, 1, 2]).is_none());
+    }
+}

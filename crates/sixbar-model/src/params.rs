@@ -1,0 +1,264 @@
+//! Robot parameters (Table 3 of the paper), all in SI units.
+
+use core::fmt;
+
+/// Physical parameters of the robot. `Default` is the paper's Table 3 (converted to SI) plus the
+/// values the paper leaves open (stroke, radii), which are documented per field.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(default, deny_unknown_fields))]
+pub struct RobotParams {
+    /// Bar length when fully retracted, `l_s` (Table 3: 180 mm).
+    pub bar_length_m: f64,
+    /// Bar length when fully extended (section 3: 260 mm).
+    pub bar_max_length_m: f64,
+    /// Distance between the two parallel bars of one plane, `d` (Table 3: 200 mm).
+    pub bar_spacing_m: f64,
+    /// Mass of one bar (Table 3: 150 g).
+    pub bar_mass_kg: f64,
+    /// String spring stiffness (Table 3: 5 N/mm).
+    pub string_stiffness_n_per_m: f64,
+    /// String damping coefficient (Table 3: 8e-2 N s/mm).
+    pub string_damping_n_s_per_m: f64,
+    /// String preload in the Table 2 pose (Table 3: 10 N).
+    pub string_preload_n: f64,
+    /// Static friction coefficient with the ground (Table 3: 0.9).
+    pub static_friction: f64,
+    /// Dynamic friction coefficient with the ground (Table 3: 0.7).
+    pub dynamic_friction: f64,
+    /// Gravitational acceleration (9.81 m/s^2).
+    pub gravity_m_per_s2: f64,
+    /// Radius of the spherical end caps and of the bar body (not in the paper; 10 mm).
+    pub bar_radius_m: f64,
+}
+
+impl Default for RobotParams {
+    fn default() -> Self {
+        Self {
+            bar_length_m: 0.180,
+            bar_max_length_m: 0.260,
+            bar_spacing_m: 0.200,
+            bar_mass_kg: 0.150,
+            string_stiffness_n_per_m: 5_000.0,
+            string_damping_n_s_per_m: 80.0,
+            string_preload_n: 10.0,
+            static_friction: 0.9,
+            dynamic_friction: 0.7,
+            gravity_m_per_s2: 9.81,
+            bar_radius_m: 0.010,
+        }
+    }
+}
+
+/// Why a parameter set was refused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ParamError {
+    /// A value is NaN or infinite.
+    NotFinite(&'static str),
+    /// A value that must be strictly positive is not.
+    NotPositive(&'static str, f64),
+    /// A value that must be zero or more is negative.
+    Negative(&'static str, f64),
+    /// The extended length is shorter than the retracted one.
+    StrokeOutsideBar {
+        /// Retracted length (m).
+        min_m: f64,
+        /// Extended length (m).
+        max_m: f64,
+    },
+    /// Dynamic friction exceeds static friction.
+    FrictionOrder {
+        /// Static coefficient.
+        static_mu: f64,
+        /// Dynamic coefficient.
+        dynamic_mu: f64,
+    },
+    /// The preload would make the rest length zero or negative.
+    PreloadTooLarge {
+        /// Preload (N).
+        preload_n: f64,
+        /// Largest preload that keeps a positive rest length (N).
+        max_n: f64,
+    },
+    /// The end caps are so thick that bars of one plane would overlap.
+    RadiusTooLarge(f64),
+}
+
+impl fmt::Display for ParamError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::NotFinite(name) => write!(f, "parameter `{name}` is not a finite number"),
+            Self::NotPositive(name, v) => write!(f, "parameter `{name}` must be > 0, got {v}"),
+            Self::Negative(name, v) => write!(f, "parameter `{name}` must be >= 0, got {v}"),
+            Self::StrokeOutsideBar { min_m, max_m } => write!(
+                f,
+                "bar_max_length_m ({max_m} m) must be at least bar_length_m ({min_m} m)"
+            ),
+            Self::FrictionOrder { static_mu, dynamic_mu } => write!(
+                f,
+                "dynamic_friction ({dynamic_mu}) must not exceed static_friction ({static_mu})"
+            ),
+            Self::PreloadTooLarge { preload_n, max_n } => write!(
+                f,
+                "string_preload_n ({preload_n} N) leaves no positive rest length (max {max_n} N)"
+            ),
+            Self::RadiusTooLarge(r) => {
+                write!(f, "bar_radius_m ({r} m) is too large: bars of one plane would touch")
+            }
+        }
+    }
+}
+
+impl core::error::Error for ParamError {}
+
+impl RobotParams {
+    /// Checks every field; a robot is only built from validated parameters.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let fields: [(&'static str, f64); 11] = [
+            ("bar_length_m", self.bar_length_m),
+            ("bar_max_length_m", self.bar_max_length_m),
+            ("bar_spacing_m", self.bar_spacing_m),
+            ("bar_mass_kg", self.bar_mass_kg),
+            ("string_stiffness_n_per_m", self.string_stiffness_n_per_m),
+            ("string_damping_n_s_per_m", self.string_damping_n_s_per_m),
+            ("string_preload_n", self.string_preload_n),
+            ("static_friction", self.static_friction),
+            ("dynamic_friction", self.dynamic_friction),
+            ("gravity_m_per_s2", self.gravity_m_per_s2),
+            ("bar_radius_m", self.bar_radius_m),
+        ];
+        for (name, v) in fields {
+            if !v.is_finite() {
+                return Err(ParamError::NotFinite(name));
+            }
+        }
+        for (name, v) in [
+            ("bar_length_m", self.bar_length_m),
+            ("bar_spacing_m", self.bar_spacing_m),
+            ("bar_mass_kg", self.bar_mass_kg),
+            ("string_stiffness_n_per_m", self.string_stiffness_n_per_m),
+            ("bar_radius_m", self.bar_radius_m),
+        ] {
+            if v <= 0.0 {
+                return Err(ParamError::NotPositive(name, v));
+            }
+        }
+        for (name, v) in [
+            ("string_damping_n_s_per_m", self.string_damping_n_s_per_m),
+            ("string_preload_n", self.string_preload_n),
+            ("static_friction", self.static_friction),
+            ("dynamic_friction", self.dynamic_friction),
+            ("gravity_m_per_s2", self.gravity_m_per_s2),
+        ] {
+            if v < 0.0 {
+                return Err(ParamError::Negative(name, v));
+            }
+        }
+        if self.bar_max_length_m < self.bar_length_m {
+            return Err(ParamError::StrokeOutsideBar {
+                min_m: self.bar_length_m,
+                max_m: self.bar_max_length_m,
+            });
+        }
+        if self.dynamic_friction > self.static_friction {
+            return Err(ParamError::FrictionOrder {
+                static_mu: self.static_friction,
+                dynamic_mu: self.dynamic_friction,
+            });
+        }
+        let max_preload = self.string_stiffness_n_per_m * self.initial_string_length_m();
+        if self.string_preload_n >= max_preload {
+            return Err(ParamError::PreloadTooLarge { preload_n: self.string_preload_n, max_n: max_preload });
+        }
+        if 2.0 * self.bar_radius_m >= self.bar_spacing_m {
+            return Err(ParamError::RadiusTooLarge(self.bar_radius_m));
+        }
+        Ok(())
+    }
+
+    /// Length of every string in the symmetric Table 2 pose:
+    /// `sqrt((d/2)^2 + ((d - l)/2)^2 + (l/2)^2)` (134.91 mm for Table 3).
+    pub fn initial_string_length_m(&self) -> f64 {
+        let h = 0.5 * self.bar_spacing_m;
+        let a = 0.5 * self.bar_length_m;
+        libm::sqrt(h * h + (h - a) * (h - a) + a * a)
+    }
+
+    /// Rest length of each string: initial length minus preload / stiffness.
+    pub fn string_rest_length_m(&self) -> f64 {
+        self.initial_string_length_m() - self.string_preload_n / self.string_stiffness_n_per_m
+    }
+
+    /// Actuator stroke (m): extended minus retracted length (80 mm for the paper).
+    pub fn stroke_m(&self) -> f64 {
+        self.bar_max_length_m - self.bar_length_m
+    }
+
+    /// Radius of a node from the centre in the Table 2 pose, the paper's "rolling radius"
+    /// `R = sqrt((d/2)^2 + (l_s/2)^2)` (eq. 25).
+    pub fn node_radius_m(&self) -> f64 {
+        let h = 0.5 * self.bar_spacing_m;
+        let a = 0.5 * self.bar_length_m;
+        libm::sqrt(h * h + a * a)
+    }
+
+    /// Residual of the symmetric self-equilibrium condition. With equal string force densities
+    /// the x-resultant of the four strings at a node is `q (2d - l)`, which a bar (acting along
+    /// its own axis) cannot balance unless `l = 2 d`. Returns `2d - l` in metres.
+    pub fn symmetric_equilibrium_residual_m(&self) -> f64 {
+        2.0 * self.bar_spacing_m - self.bar_length_m
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_table3_in_si() {
+        let p = RobotParams::default();
+        assert_eq!(p.bar_length_m, 0.18);
+        assert_eq!(p.bar_spacing_m, 0.2);
+        assert_eq!(p.bar_mass_kg, 0.15);
+        assert_eq!(p.string_stiffness_n_per_m, 5000.0);
+        assert_eq!(p.string_damping_n_s_per_m, 80.0);
+        assert_eq!(p.string_preload_n, 10.0);
+        assert!(p.validate().is_ok());
+        assert!((p.initial_string_length_m() - 0.134_907).abs() < 1e-6);
+        assert!((p.string_rest_length_m() - 0.132_907).abs() < 1e-6);
+        assert!((p.node_radius_m() - 0.134_536).abs() < 1e-6);
+    }
+
+    #[test]
+    fn bad_parameters_are_refused() {
+        let ok = RobotParams::default();
+        let mut p = ok;
+        p.bar_mass_kg = -0.1;
+        assert_eq!(p.validate(), Err(ParamError::NotPositive("bar_mass_kg", -0.1)));
+        let mut p = ok;
+        p.string_stiffness_n_per_m = f64::NAN;
+        assert_eq!(p.validate(), Err(ParamError::NotFinite("string_stiffness_n_per_m")));
+        let mut p = ok;
+        p.bar_max_length_m = 0.1;
+        assert!(matches!(p.validate(), Err(ParamError::StrokeOutsideBar { .. })));
+        let mut p = ok;
+        p.dynamic_friction = 1.0;
+        assert!(matches!(p.validate(), Err(ParamError::FrictionOrder { .. })));
+        let mut p = ok;
+        p.string_preload_n = 1e6;
+        assert!(matches!(p.validate(), Err(ParamError::PreloadTooLarge { .. })));
+        let mut p = ok;
+        p.gravity_m_per_s2 = f64::INFINITY;
+        assert!(matches!(p.validate(), Err(ParamError::NotFinite(_))));
+        let mut p = ok;
+        p.bar_radius_m = 0.15;
+        assert!(matches!(p.validate(), Err(ParamError::RadiusTooLarge(_))));
+    }
+
+    #[test]
+    fn table2_pose_is_not_a_self_equilibrium() {
+        // 2d - l = 0.22 m != 0: the Table 2 pose with Table 3 parameters is not an equilibrium.
+        let p = RobotParams::default();
+        assert!((p.symmetric_equilibrium_residual_m() - 0.22).abs() < 1e-12);
+    }
+}
