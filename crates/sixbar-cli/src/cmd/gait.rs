@@ -1,10 +1,236 @@
-//! Placeholder: this subcommand is being written (see the open issues).
+//! `sixbar gait`: the gait controller against ideal mock actuators, one row per control tick.
+//!
+//! Runs [`sixbar_control::run_on_mock`] (the same reference run as the Cortex-M firmware):
+//! `Start` at t = 0, one tick every `--dt` until the controller is `Ready` again, and records
+//! every tick of the gait (t = 0 .. end inclusive) as `t,L1,...,L6` (seconds, metres).
 
-/// Arguments (none yet).
+use anyhow::{Context, bail};
+use serde::ser::{Serialize, SerializeSeq, Serializer};
+use sixbar_control::{
+    Controller, ControllerConfig, Profile, RunReport, Schedule, ScheduleParams, TimetableGait,
+    run_on_mock,
+};
+use sixbar_hal::BAR_COUNT;
+use sixbar_hal::mock::MockBank;
+use std::io::{BufWriter, Write};
+use std::path::PathBuf;
+
+/// Arguments of `sixbar gait`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Control period (seconds, a whole number of microseconds).
+    #[arg(long, default_value_t = 0.001, value_name = "SECONDS")]
+    dt: f64,
+    /// Write `t,L1,L2,L3,L4,L5,L6` per tick to this CSV file (header line first).
+    #[arg(long, value_name = "PATH")]
+    csv: Option<PathBuf>,
+    /// Print the same table as JSON to stdout.
+    #[arg(long, conflicts_with = "digest")]
+    json: bool,
+    /// Print the FNV-1a digest of all commanded lengths and the number of ticks
+    /// (`fnv1a64=0x... ticks=N`), to compare with the Cortex-M build.
+    #[arg(long)]
+    digest: bool,
+    /// Gait table in the paper's `+ - 0` text form (rows `L1 + - 0 ...`); default: Table 4.
+    #[arg(long, value_name = "FILE")]
+    gait: Option<PathBuf>,
+    /// Interpolation within a window: `step` (eq. 24) or `step5`.
+    #[arg(long, default_value = "step", value_parser = parse_profile)]
+    profile: Profile,
+    /// Window length (seconds).
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    window: f64,
+    /// Rate limit of the commands (m/s).
+    #[arg(long, value_name = "M_PER_S")]
+    max_rate: Option<f32>,
+}
 
-/// Refuses to run until implemented.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not implemented yet")
+fn parse_profile(s: &str) -> Result<Profile, String> {
+    s.parse::<Profile>().map_err(|e| e.to_string())
+}
+
+/// Seconds to whole microseconds, refusing anything else.
+fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
+    if !(s.is_finite() && s > 0.0) {
+        bail!("--{what} must be a positive number of seconds, got {s}");
+    }
+    let us = (s * 1e6).round();
+    if us < 1.0 || us > 1e15 || ((us - s * 1e6).abs() > 1e-6 * us.max(1.0)) {
+        bail!("--{what} must be a whole number of microseconds between 1 us and 1e9 s, got {s} s");
+    }
+    Ok(us as u64)
+}
+
+/// `t` as exact decimal seconds from integer microseconds.
+fn seconds(us: u64) -> String {
+    format!("{}.{:06}", us / 1_000_000, us % 1_000_000)
+}
+
+struct Row {
+    t_us: u64,
+    lengths_m: [f32; BAR_COUNT],
+}
+
+impl Serialize for Row {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut seq = s.serialize_seq(Some(1 + BAR_COUNT))?;
+        seq.serialize_element(&(self.t_us as f64 / 1e6))?;
+        for l in &self.lengths_m {
+            seq.serialize_element(l)?;
+        }
+        seq.end()
+    }
+}
+
+#[derive(serde::Serialize)]
+struct JsonOut<'a> {
+    gait: &'a str,
+    profile: &'static str,
+    dt_s: f64,
+    window_s: f64,
+    columns: [&'static str; 1 + BAR_COUNT],
+    rows: &'a [Row],
+    ticks: u64,
+    digest: String,
+}
+
+const HEADER: &str = "t,L1,L2,L3,L4,L5,L6";
+const COLUMNS: [&str; 1 + BAR_COUNT] = ["t", "L1", "L2", "L3", "L4", "L5", "L6"];
+
+/// Runs `sixbar gait`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let dt_us = micros("dt", args.dt)?;
+    let window_us = micros("window", args.window)?;
+    let params = ScheduleParams { window_us, ..ScheduleParams::default() };
+    let (schedule, gait_name) = match &args.gait {
+        None => (Schedule::new(params, Schedule::paper_table4().windows())?, "Table 4".to_string()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let s = Schedule::parse(&text, params).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            (s, p.display().to_string())
+        }
+    };
+    let defaults = ControllerConfig::default();
+    let config = ControllerConfig {
+        control_period_us: dt_us,
+        sensor_timeout_us: defaults.sensor_timeout_us.max(dt_us.saturating_mul(3)),
+        max_rate_m_per_s: args.max_rate.unwrap_or(defaults.max_rate_m_per_s),
+        ..defaults
+    };
+    let mut ctrl = Controller::new(config, TimetableGait::new(schedule, args.profile))
+        .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
+    let mut bank = MockBank::new(config.min_length_m, config.max_length_m);
+
+    let mut csv = match &args.csv {
+        Some(p) => {
+            let f = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
+            let mut w = BufWriter::new(f);
+            writeln!(w, "{HEADER}")?;
+            Some(w)
+        }
+        None => None,
+    };
+    let mut rows: Vec<Row> = Vec::new();
+    let mut io_error: Option<std::io::Error> = None;
+    let mut peak_speed_m_per_s = 0.0f64;
+    let mut prev: Option<[f32; BAR_COUNT]> = None;
+    // homing + gait + stop with margin: the run ends when the controller is Ready again
+    let gait_ticks = schedule.duration_us() / dt_us + 1;
+    let max_ticks = gait_ticks.saturating_mul(2).saturating_add(100_000);
+    let report: RunReport = run_on_mock(&mut ctrl, &mut bank, dt_us, max_ticks, |t_us, cmd| {
+        let l = cmd.target_length_m;
+        if let Some(p) = prev {
+            for (a, b) in l.iter().zip(p) {
+                peak_speed_m_per_s = peak_speed_m_per_s.max(f64::from((a - b).abs()) / (dt_us as f64 * 1e-6));
+            }
+        }
+        prev = Some(l);
+        if let Some(w) = csv.as_mut()
+            && io_error.is_none()
+        {
+            let r = writeln!(w, "{},{},{},{},{},{},{}", seconds(t_us), l[0], l[1], l[2], l[3], l[4], l[5]);
+            if let Err(e) = r {
+                io_error = Some(e);
+            }
+        }
+        if args.json {
+            rows.push(Row { t_us, lengths_m: l });
+        }
+    })
+    .map_err(|e| anyhow::anyhow!("gait run failed: {e}"))?;
+    if let Some(e) = io_error {
+        return Err(e).context("writing the CSV");
+    }
+    if let Some(mut w) = csv {
+        w.flush().context("writing the CSV")?;
+    }
+
+    let digest = format!("{:#018x}", report.digest.digest());
+    let ticks = report.digest.count();
+    if args.json {
+        let out = JsonOut {
+            gait: &gait_name,
+            profile: args.profile.name(),
+            dt_s: dt_us as f64 / 1e6,
+            window_s: window_us as f64 / 1e6,
+            columns: COLUMNS,
+            rows: &rows,
+            ticks,
+            digest,
+        };
+        let stdout = std::io::stdout();
+        let mut w = BufWriter::new(stdout.lock());
+        serde_json::to_writer(&mut w, &out)?;
+        writeln!(w)?;
+        w.flush()?;
+    } else if args.digest {
+        println!("fnv1a64={digest} ticks={ticks}");
+    } else {
+        println!(
+            "{gait_name}: {} windows x {} s, profile {}, dt {} s",
+            schedule.len(),
+            window_us as f64 / 1e6,
+            args.profile,
+            dt_us as f64 / 1e6
+        );
+        println!("  gait ticks        {ticks} (t = 0 .. {} s)", seconds(schedule.duration_us()));
+        println!("  controller ticks  {} (homing and stop included), final state {}", report.ticks, report.state);
+        println!(
+            "  peak speed        {:.2} mm/s (rate limit {:.1} mm/s)",
+            peak_speed_m_per_s * 1e3,
+            config.max_rate_m_per_s * 1e3
+        );
+        println!(
+            "  limited ticks     {} by rate, {} by stroke",
+            report.rate_limited_ticks, report.stroke_limited_ticks
+        );
+        println!("  digest            fnv1a64={digest}");
+        if let Some(p) = &args.csv {
+            println!("  wrote             {}", p.display());
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn micros_accepts_whole_microseconds_only() {
+        assert_eq!(micros("dt", 0.001).unwrap(), 1_000);
+        assert_eq!(micros("dt", 5.0).unwrap(), 5_000_000);
+        assert_eq!(micros("dt", 0.000_001).unwrap(), 1);
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 0.000_000_5, 0.001_000_4] {
+            assert!(micros("dt", bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn seconds_are_exact() {
+        assert_eq!(seconds(0), "0.000000");
+        assert_eq!(seconds(1_000), "0.001000");
+        assert_eq!(seconds(60_000_000), "60.000000");
+        assert_eq!(seconds(12_345_678), "12.345678");
+    }
 }

@@ -1,0 +1,360 @@
+//! The firmware side: a HAL [`ActuatorBank`] over the command and state services.
+//!
+//! `read()` returns the plant's sensor frame and `command()` publishes a command frame, so
+//! `sixbar_control::drive(ctrl, bank, now)` runs over shared memory exactly as on the mock.
+//! Two ways to pace the readings ([`Pacing`]):
+//! * **lockstep**: `read()` waits for the frame that answers the last command sent (the plant
+//!   advances one period per command), at most the answer timeout, then fails with
+//!   [`ErrorKind::Timeout`];
+//! * **latest**: `read()` returns the newest frame at once (a plant on its own real-time
+//!   clock), and fails with [`ErrorKind::Timeout`] when no frame arrived within the timeout.
+//!
+//! A new plant session (the plant restarted) is detected from the frame header; the bank
+//! then accepts the new plant's frames and reports the restart once through
+//! [`IpcBank::take_plant_restart`].
+
+use crate::wait::new_waitset;
+use crate::{Endpoint, IpcConfig, IpcError, Rx, Service, Tx, WaitMode, Waiter};
+use iceoryx2::prelude::WaitSet;
+use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, ErrorKind, ErrorType};
+use sixbar_msgs::{
+    ActuatorCommandFrame, CommandLimits, CommandMode, ControllerFault, ControllerStateCode, FrameKind, OperatorCode,
+    OperatorFrame, Rejection, SensorFrame,
+};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// How `read()` obtains its frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pacing {
+    /// Wait for the answer to the last command (deterministic simulated time).
+    Lockstep,
+    /// Take the newest frame of a plant that runs on its own clock.
+    Latest,
+}
+
+/// Options of [`IpcBank`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BankOptions {
+    /// Lockstep: the longest wait for an answer. Latest: the oldest acceptable frame.
+    pub answer_timeout: Duration,
+    /// Block in a WaitSet or busy-poll while waiting.
+    pub wait: WaitMode,
+    /// See [`Pacing`].
+    pub pacing: Pacing,
+    /// Control period written into every command frame (microseconds).
+    pub period_us: u32,
+    /// Commands outside these are refused locally with [`ErrorKind::InvalidCommand`], as the
+    /// mock bank does (the plant would reject them too).
+    pub limits: CommandLimits,
+}
+
+impl Default for BankOptions {
+    fn default() -> Self {
+        Self {
+            answer_timeout: Duration::from_millis(10),
+            wait: WaitMode::Event,
+            pacing: Pacing::Lockstep,
+            period_us: 1000,
+            limits: CommandLimits::PAPER,
+        }
+    }
+}
+
+/// What went wrong in a bank call.
+#[derive(Debug, thiserror::Error)]
+pub enum BankError {
+    /// No (fresh) answer within the timeout.
+    #[error("no sensor frame within {0:?}")]
+    Timeout(Duration),
+    /// The command was refused before sending.
+    #[error("command refused: {0}")]
+    Invalid(Rejection),
+    /// The transport failed.
+    #[error(transparent)]
+    Link(#[from] IpcError),
+}
+
+impl sixbar_hal::Error for BankError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            Self::Timeout(_) => ErrorKind::Timeout,
+            Self::Invalid(_) => ErrorKind::InvalidCommand,
+            Self::Link(_) => ErrorKind::Communication,
+        }
+    }
+}
+
+/// Counters of an [`IpcBank`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BankStats {
+    /// Command frames published.
+    pub commands_sent: u64,
+    /// Successful reads.
+    pub readings: u64,
+    /// Reads that timed out.
+    pub timeouts: u64,
+    /// Sensor frames that answered an older command (late answers, plant heartbeats).
+    pub skipped_frames: u64,
+    /// Sensor frames with a wrong protocol version or kind.
+    pub invalid_frames: u64,
+    /// Plant restarts seen (a new session in the frame header).
+    pub plant_restarts: u64,
+    /// Commands refused locally.
+    pub refused_commands: u64,
+    /// Longest wait for an answer in a successful lockstep read (nanoseconds).
+    pub max_answer_wait_ns: u64,
+}
+
+/// The firmware's ports: commands out, sensor frames and operator commands in.
+pub struct FirmwarePorts {
+    endpoint: Endpoint,
+    commands: Tx<ActuatorCommandFrame>,
+    state: Rx<SensorFrame>,
+    operator: Rx<OperatorFrame>,
+    waitset: WaitSet<Service>,
+    session: u32,
+}
+
+impl FirmwarePorts {
+    /// Opens the firmware's node `sixbar-firmware` and its ports.
+    pub fn open(config: &IpcConfig) -> Result<Self, IpcError> {
+        let endpoint = Endpoint::open(config, "sixbar-firmware")?;
+        Ok(Self {
+            commands: endpoint.tx()?,
+            state: endpoint.rx()?,
+            operator: endpoint.rx()?,
+            waitset: new_waitset()?,
+            session: crate::new_session_id(),
+            endpoint,
+        })
+    }
+
+    /// The node.
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
+    }
+
+    /// This process's session id (in every command frame header).
+    pub fn session(&self) -> u32 {
+        self.session
+    }
+
+    /// Drains the operator channel: each frame's command, or why it was refused.
+    pub fn operator_commands(&self) -> Result<Vec<Result<OperatorCode, Rejection>>, IpcError> {
+        let mut out = Vec::new();
+        while let Some(f) = self.operator.try_recv()? {
+            out.push(
+                f.header
+                    .check(FrameKind::Operator)
+                    .and_then(|()| f.command().ok_or(Rejection::WrongKind { found: f.command })),
+            );
+        }
+        Ok(out)
+    }
+
+    /// The bank over these ports.
+    pub fn bank(&self, options: BankOptions) -> Result<IpcBank<'_>, IpcError> {
+        Ok(IpcBank {
+            waiter: Waiter::new(&self.state, &self.waitset, options.wait)?,
+            ports: self,
+            options,
+            next_sequence: 1,
+            awaiting: None,
+            plant_session: None,
+            answer: None,
+            latest: None,
+            restarted: false,
+            tick: 0,
+            time_us: 0,
+            controller: (ControllerStateCode::Unknown, ControllerFault::None),
+            last_command: None,
+            stats: BankStats::default(),
+        })
+    }
+}
+
+/// An [`ActuatorBank`] whose actuators are in the plant process.
+pub struct IpcBank<'a> {
+    ports: &'a FirmwarePorts,
+    waiter: Waiter<'a>,
+    options: BankOptions,
+    next_sequence: u64,
+    awaiting: Option<u64>,
+    plant_session: Option<u32>,
+    answer: Option<SensorFrame>,
+    latest: Option<(SensorFrame, Instant)>,
+    restarted: bool,
+    tick: u64,
+    time_us: u64,
+    controller: (ControllerStateCode, ControllerFault),
+    last_command: Option<BankCommand>,
+    stats: BankStats,
+}
+
+impl IpcBank<'_> {
+    /// Waits up to `timeout` for the plant's first sensor frame (polling `stop`), and continues
+    /// the command sequence the plant has seen, so that a restarted firmware takes over.
+    pub fn connect(&mut self, timeout: Duration, stop: &AtomicBool) -> Result<SensorFrame, IpcError> {
+        let deadline = Instant::now() + timeout;
+        loop {
+            self.drain()?;
+            if let Some((f, _)) = self.latest {
+                self.next_sequence = self.next_sequence.max(f.answers_sequence + 1);
+                return Ok(f);
+            }
+            if stop.load(Ordering::Relaxed) {
+                return Err(IpcError::Terminated);
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(IpcError::Timeout(timeout));
+            }
+            self.waiter.wait((deadline - now).min(Duration::from_millis(50)))?;
+            if self.waiter.mode() == WaitMode::BusyPoll {
+                std::thread::yield_now();
+            }
+        }
+    }
+
+    /// Stamps the next command frame with the controller's tick index and clock.
+    pub fn set_stamp(&mut self, tick: u64, time_us: u64) {
+        self.tick = tick;
+        self.time_us = time_us;
+    }
+
+    /// Reports the controller's state in the next command frames (for observers).
+    pub fn set_controller_state(&mut self, state: ControllerStateCode, fault: ControllerFault) {
+        self.controller = (state, fault);
+    }
+
+    /// Whether a plant restart was seen since the last call.
+    pub fn take_plant_restart(&mut self) -> bool {
+        std::mem::take(&mut self.restarted)
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> BankStats {
+        self.stats
+    }
+
+    /// The newest valid sensor frame and how long ago it arrived.
+    pub fn latest(&self) -> Option<(&SensorFrame, Duration)> {
+        self.latest.as_ref().map(|(f, at)| (f, at.elapsed()))
+    }
+
+    /// The next sequence number to be sent.
+    pub fn next_sequence(&self) -> u64 {
+        self.next_sequence
+    }
+
+    /// Sends a [`CommandMode::Hold`] frame repeating the last targets (if any command was
+    /// sent): a firmware that shuts down asks the plant to brake now.
+    pub fn send_hold(&mut self) -> Result<bool, IpcError> {
+        let Some(cmd) = self.last_command else { return Ok(false) };
+        let frame = self.frame(&cmd).with_mode(CommandMode::Hold);
+        self.ports.commands.send(&frame)?;
+        self.next_sequence += 1;
+        Ok(true)
+    }
+
+    fn frame(&self, cmd: &BankCommand) -> ActuatorCommandFrame {
+        ActuatorCommandFrame::track(
+            self.ports.session,
+            self.next_sequence,
+            self.tick,
+            self.time_us,
+            self.options.period_us,
+            cmd,
+        )
+        .with_state(self.controller.0, self.controller.1)
+    }
+
+    /// Takes every pending sensor frame: tracks the plant session, the newest frame, and the
+    /// answer to the command in flight.
+    fn drain(&mut self) -> Result<(), IpcError> {
+        while let Some(f) = self.ports.state.try_recv()? {
+            if f.header.check(FrameKind::Sensor).is_err() {
+                self.stats.invalid_frames += 1;
+                continue;
+            }
+            match self.plant_session {
+                Some(s) if s == f.header.session => {}
+                Some(_) => {
+                    // a new plant answers none of our earlier commands: take its frames as they come
+                    self.stats.plant_restarts += 1;
+                    self.restarted = true;
+                    self.awaiting = None;
+                    self.plant_session = Some(f.header.session);
+                }
+                None => self.plant_session = Some(f.header.session),
+            }
+            self.latest = Some((f, Instant::now()));
+            match self.awaiting {
+                Some(a) if f.answers_sequence < a => self.stats.skipped_frames += 1,
+                _ => self.answer = Some(f),
+            }
+        }
+        Ok(())
+    }
+
+    fn read_lockstep(&mut self) -> Result<BankReadings, BankError> {
+        let start = Instant::now();
+        let timeout = self.options.answer_timeout;
+        loop {
+            self.drain()?;
+            if let Some(f) = self.answer.take() {
+                let waited = start.elapsed().as_nanos() as u64;
+                self.stats.max_answer_wait_ns = self.stats.max_answer_wait_ns.max(waited);
+                return Ok(f.readings());
+            }
+            let elapsed = start.elapsed();
+            if elapsed >= timeout {
+                return Err(BankError::Timeout(timeout));
+            }
+            self.waiter.wait(timeout - elapsed)?;
+        }
+    }
+
+    fn read_latest(&mut self) -> Result<BankReadings, BankError> {
+        self.drain()?;
+        self.answer = None;
+        match &self.latest {
+            Some((f, at)) if at.elapsed() <= self.options.answer_timeout => Ok(f.readings()),
+            _ => Err(BankError::Timeout(self.options.answer_timeout)),
+        }
+    }
+}
+
+impl ErrorType for IpcBank<'_> {
+    type Error = BankError;
+}
+
+impl ActuatorBank for IpcBank<'_> {
+    fn read(&mut self) -> Result<BankReadings, BankError> {
+        let r = match self.options.pacing {
+            Pacing::Lockstep => self.read_lockstep(),
+            Pacing::Latest => self.read_latest(),
+        };
+        match &r {
+            Ok(_) => self.stats.readings += 1,
+            Err(BankError::Timeout(_)) => self.stats.timeouts += 1,
+            Err(_) => {}
+        }
+        r
+    }
+
+    fn command(&mut self, command: &BankCommand) -> Result<(), BankError> {
+        let frame = self.frame(command);
+        if let Err(r) = frame.check(&self.options.limits) {
+            self.stats.refused_commands += 1;
+            return Err(BankError::Invalid(r));
+        }
+        self.ports.commands.send(&frame)?;
+        self.awaiting = Some(self.next_sequence);
+        self.next_sequence += 1;
+        self.last_command = Some(*command);
+        self.stats.commands_sent += 1;
+        Ok(())
+    }
+}

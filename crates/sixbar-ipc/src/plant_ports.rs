@@ -1,0 +1,49 @@
+//! The plant side: commands in, sensor frames and telemetry out.
+
+use crate::wait::new_waitset;
+use crate::{Endpoint, IpcConfig, IpcError, Rx, Service, Tx, WaitMode, Waiter};
+use iceoryx2::prelude::WaitSet;
+use sixbar_msgs::{ActuatorCommandFrame, SensorFrame, TelemetryFrame};
+
+/// The plant process's ports.
+pub struct PlantPorts {
+    endpoint: Endpoint,
+    /// Actuator commands from the firmware (check them with [`CommandGate`](crate::gate::CommandGate)).
+    pub commands: Rx<ActuatorCommandFrame>,
+    /// Sensor frames to the firmware.
+    pub state: Tx<SensorFrame>,
+    /// Ground truth to observers.
+    pub telemetry: Tx<TelemetryFrame>,
+    waitset: WaitSet<Service>,
+    session: u32,
+}
+
+impl PlantPorts {
+    /// Opens the plant's node `sixbar-plant` and its ports.
+    pub fn open(config: &IpcConfig) -> Result<Self, IpcError> {
+        let endpoint = Endpoint::open(config, "sixbar-plant")?;
+        Ok(Self {
+            commands: endpoint.rx()?,
+            state: endpoint.tx()?,
+            telemetry: endpoint.tx()?,
+            waitset: new_waitset()?,
+            session: crate::new_session_id(),
+            endpoint,
+        })
+    }
+
+    /// The node.
+    pub fn endpoint(&self) -> &Endpoint {
+        &self.endpoint
+    }
+
+    /// This process's session id (in every frame header it sends).
+    pub fn session(&self) -> u32 {
+        self.session
+    }
+
+    /// A waiter for command frames.
+    pub fn command_waiter(&self, mode: WaitMode) -> Result<Waiter<'_>, IpcError> {
+        Waiter::new(&self.commands, &self.waitset, mode)
+    }
+}

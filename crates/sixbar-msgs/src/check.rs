@@ -1,0 +1,265 @@
+//! Checks a receiver applies before it acts on a command frame.
+
+use crate::{ActuatorCommandFrame, CommandMode, FrameKind, assert_layout};
+use core::fmt;
+use sixbar_hal::BankCommand;
+
+#[cfg(feature = "iceoryx2")]
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+/// Why a frame was refused. A refused frame is counted and never applied.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Rejection {
+    /// `header.version` is not [`PROTOCOL_VERSION`](crate::PROTOCOL_VERSION).
+    UnknownVersion {
+        /// The version found.
+        found: u16,
+    },
+    /// `header.kind` is not the kind expected on this channel.
+    WrongKind {
+        /// The kind byte found.
+        found: u8,
+    },
+    /// An unknown [`CommandMode`] byte.
+    UnknownMode {
+        /// The mode byte found.
+        found: u8,
+    },
+    /// A target length is NaN or infinite.
+    NonFinite {
+        /// Bar index `0..6`.
+        bar: u8,
+    },
+    /// A target length lies outside the actuator stroke.
+    OutOfStroke {
+        /// Bar index `0..6`.
+        bar: u8,
+        /// The refused length (metres).
+        length_m: f32,
+    },
+    /// The sequence number is not newer than the last accepted one (replayed or reordered).
+    StaleSequence {
+        /// The sequence number found.
+        sequence: u64,
+        /// The last sequence number accepted.
+        last: u64,
+    },
+}
+
+impl fmt::Display for Rejection {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::UnknownVersion { found } => {
+                write!(f, "unknown protocol version {found} (expected {})", crate::PROTOCOL_VERSION)
+            }
+            Self::WrongKind { found } => write!(f, "wrong frame kind {found}"),
+            Self::UnknownMode { found } => write!(f, "unknown command mode {found}"),
+            Self::NonFinite { bar } => write!(f, "non-finite target length for bar L{}", bar + 1),
+            Self::OutOfStroke { bar, length_m } => {
+                write!(f, "target length {length_m} m for bar L{} is outside the stroke", bar + 1)
+            }
+            Self::StaleSequence { sequence, last } => {
+                write!(f, "stale sequence number {sequence} (last accepted {last})")
+            }
+        }
+    }
+}
+
+impl core::error::Error for Rejection {}
+
+/// The actuator stroke a command must stay within (metres, inclusive).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CommandLimits {
+    /// Retracted end stop.
+    pub min_length_m: f32,
+    /// Extended end stop.
+    pub max_length_m: f32,
+}
+
+impl CommandLimits {
+    /// The paper's stroke, 0.18-0.26 m (Table 3).
+    pub const PAPER: Self = Self { min_length_m: 0.18, max_length_m: 0.26 };
+}
+
+impl ActuatorCommandFrame {
+    /// Checks everything but the sequence number: protocol version, kind, mode, and that every
+    /// target length is finite and within `limits` (also in [`CommandMode::Hold`], whose targets
+    /// are not applied: a frame with garbage in it is refused whole).
+    pub fn check(&self, limits: &CommandLimits) -> Result<(CommandMode, BankCommand), Rejection> {
+        self.header.check(FrameKind::ActuatorCommand)?;
+        let mode = self.mode().ok_or(Rejection::UnknownMode { found: self.mode })?;
+        for (bar, &l) in self.target_length_m.iter().enumerate() {
+            if !l.is_finite() {
+                return Err(Rejection::NonFinite { bar: bar as u8 });
+            }
+            if l < limits.min_length_m || l > limits.max_length_m {
+                return Err(Rejection::OutOfStroke { bar: bar as u8, length_m: l });
+            }
+        }
+        Ok((mode, self.bank_command()))
+    }
+}
+
+/// Accepts only strictly increasing sequence numbers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SequenceGuard {
+    last: u64,
+}
+
+impl SequenceGuard {
+    /// A guard that has accepted nothing yet (any sequence number >= 1 passes).
+    pub const fn new() -> Self {
+        Self { last: 0 }
+    }
+
+    /// The last accepted sequence number (0: none).
+    pub const fn last(&self) -> u64 {
+        self.last
+    }
+
+    /// Whether `sequence` would be accepted.
+    pub const fn check(&self, sequence: u64) -> Result<(), Rejection> {
+        if sequence <= self.last {
+            Err(Rejection::StaleSequence { sequence, last: self.last })
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Records `sequence` as accepted (call after every other check passed).
+    pub fn commit(&mut self, sequence: u64) {
+        self.last = self.last.max(sequence);
+    }
+}
+
+/// Rejected command frames by reason. 24 bytes, part of the telemetry frame.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(iceoryx2_bb_derive_macros::ZeroCopySend),
+    type_name("sixbar::RejectionCounters")
+)]
+#[repr(C)]
+pub struct RejectionCounters {
+    /// [`Rejection::UnknownVersion`].
+    pub unknown_version: u32,
+    /// [`Rejection::WrongKind`] and [`Rejection::UnknownMode`].
+    pub malformed: u32,
+    /// [`Rejection::NonFinite`].
+    pub non_finite: u32,
+    /// [`Rejection::OutOfStroke`].
+    pub out_of_stroke: u32,
+    /// [`Rejection::StaleSequence`].
+    pub stale_sequence: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+assert_layout!(RejectionCounters, size = 24, align = 4, {
+    unknown_version @ 0, malformed @ 4, non_finite @ 8, out_of_stroke @ 12, stale_sequence @ 16, reserved @ 20,
+});
+
+impl RejectionCounters {
+    /// No rejections.
+    pub const ZERO: Self =
+        Self { unknown_version: 0, malformed: 0, non_finite: 0, out_of_stroke: 0, stale_sequence: 0, reserved: 0 };
+
+    /// Counts one rejection (saturating).
+    pub fn record(&mut self, r: &Rejection) {
+        let c = match r {
+            Rejection::UnknownVersion { .. } => &mut self.unknown_version,
+            Rejection::WrongKind { .. } | Rejection::UnknownMode { .. } => &mut self.malformed,
+            Rejection::NonFinite { .. } => &mut self.non_finite,
+            Rejection::OutOfStroke { .. } => &mut self.out_of_stroke,
+            Rejection::StaleSequence { .. } => &mut self.stale_sequence,
+        };
+        *c = c.saturating_add(1);
+    }
+
+    /// All rejections.
+    pub const fn total(&self) -> u32 {
+        self.unknown_version
+            .saturating_add(self.malformed)
+            .saturating_add(self.non_finite)
+            .saturating_add(self.out_of_stroke)
+            .saturating_add(self.stale_sequence)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Header, PROTOCOL_VERSION};
+
+    fn frame(lengths: [f32; 6]) -> ActuatorCommandFrame {
+        ActuatorCommandFrame::track(1, 1, 0, 0, 1000, &BankCommand { target_length_m: lengths })
+    }
+
+    #[test]
+    fn good_frames_pass_bit_exact() {
+        let f = frame([0.18, 0.19, 0.2, 0.21, 0.22, 0.26]);
+        let (mode, cmd) = f.check(&CommandLimits::PAPER).unwrap();
+        assert_eq!(mode, CommandMode::Track);
+        assert_eq!(cmd.target_length_m, f.target_length_m);
+    }
+
+    #[test]
+    fn bad_frames_are_refused_with_the_reason() {
+        let lim = CommandLimits::PAPER;
+        let mut f = frame([0.2; 6]);
+        f.target_length_m[3] = f32::NAN;
+        assert_eq!(f.check(&lim), Err(Rejection::NonFinite { bar: 3 }));
+        f.target_length_m[3] = f32::NEG_INFINITY;
+        assert_eq!(f.check(&lim), Err(Rejection::NonFinite { bar: 3 }));
+        f.target_length_m[3] = 0.2;
+        f.target_length_m[5] = 0.261;
+        assert_eq!(f.check(&lim), Err(Rejection::OutOfStroke { bar: 5, length_m: 0.261 }));
+        f.target_length_m[5] = 0.179;
+        assert!(matches!(f.check(&lim), Err(Rejection::OutOfStroke { bar: 5, .. })));
+        f.target_length_m[5] = 0.2;
+        let hold_nan = ActuatorCommandFrame { target_length_m: [f32::NAN; 6], ..f }.with_mode(CommandMode::Hold);
+        assert_eq!(hold_nan.check(&lim), Err(Rejection::NonFinite { bar: 0 }));
+        let v2 = ActuatorCommandFrame { header: Header { version: PROTOCOL_VERSION + 1, ..f.header }, ..f };
+        assert_eq!(v2.check(&lim), Err(Rejection::UnknownVersion { found: PROTOCOL_VERSION + 1 }));
+        let m = ActuatorCommandFrame { mode: 9, ..f };
+        assert_eq!(m.check(&lim), Err(Rejection::UnknownMode { found: 9 }));
+        let k = ActuatorCommandFrame { header: Header { kind: FrameKind::Sensor as u8, ..f.header }, ..f };
+        assert_eq!(k.check(&lim), Err(Rejection::WrongKind { found: 2 }));
+    }
+
+    #[test]
+    fn sequence_guard_accepts_only_newer() {
+        let mut g = SequenceGuard::new();
+        assert_eq!(g.check(0), Err(Rejection::StaleSequence { sequence: 0, last: 0 }));
+        g.check(1).unwrap();
+        g.commit(1);
+        g.check(5).unwrap();
+        g.commit(5);
+        assert_eq!(g.check(5), Err(Rejection::StaleSequence { sequence: 5, last: 5 }));
+        assert_eq!(g.check(3), Err(Rejection::StaleSequence { sequence: 3, last: 5 }));
+        g.commit(2);
+        assert_eq!(g.last(), 5, "commit never goes backwards");
+    }
+
+    #[test]
+    fn counters_count_by_reason() {
+        let mut c = RejectionCounters::ZERO;
+        for r in [
+            Rejection::UnknownVersion { found: 9 },
+            Rejection::WrongKind { found: 3 },
+            Rejection::UnknownMode { found: 0 },
+            Rejection::NonFinite { bar: 0 },
+            Rejection::OutOfStroke { bar: 1, length_m: 1.0 },
+            Rejection::StaleSequence { sequence: 1, last: 1 },
+            Rejection::StaleSequence { sequence: 1, last: 2 },
+        ] {
+            c.record(&r);
+        }
+        assert_eq!((c.unknown_version, c.malformed, c.non_finite, c.out_of_stroke, c.stale_sequence), (1, 2, 1, 1, 2));
+        assert_eq!(c.total(), 7);
+        let mut sat = RejectionCounters { non_finite: u32::MAX, ..RejectionCounters::ZERO };
+        sat.record(&Rejection::NonFinite { bar: 0 });
+        assert_eq!(sat.non_finite, u32::MAX);
+        assert_eq!(sat.total(), u32::MAX);
+    }
+}

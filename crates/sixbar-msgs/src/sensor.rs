@@ -1,0 +1,163 @@
+//! The sensor frame: plant -> firmware, what the robot's sensors measured.
+
+use crate::{BAR_COUNT, Frame, FrameKind, Header, assert_layout};
+use sixbar_hal::{ActuatorReading, BankReadings, ImuReading, Status};
+
+#[cfg(feature = "iceoryx2")]
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+/// Plant state bits carried in [`SensorFrame::flags`] and [`TelemetryFrame`](crate::TelemetryFrame).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct PlantFlags(pub u32);
+
+impl PlantFlags {
+    /// The brakes hold every bar at its present length (commands stopped, or a Hold command).
+    pub const BRAKED: u32 = 1 << 0;
+    /// No valid command arrived within the plant's command timeout.
+    pub const COMMAND_TIMEOUT: u32 = 1 << 1;
+    /// The plant advances one control period per command (lockstep clock).
+    pub const LOCKSTEP: u32 = 1 << 2;
+    /// The most recent command frame was rejected (see the rejection counters).
+    pub const LAST_COMMAND_REJECTED: u32 = 1 << 3;
+
+    /// Whether all bits of `mask` are set.
+    pub const fn has(self, mask: u32) -> bool {
+        self.0 & mask == mask
+    }
+
+    /// Sets or clears the bits of `mask`.
+    pub const fn with(self, mask: u32, on: bool) -> Self {
+        if on { Self(self.0 | mask) } else { Self(self.0 & !mask) }
+    }
+}
+
+/// One sample of every sensor of the robot (plant -> firmware). 136 bytes.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "iceoryx2", derive(iceoryx2_bb_derive_macros::ZeroCopySend), type_name("sixbar::SensorFrame"))]
+#[repr(C)]
+pub struct SensorFrame {
+    /// Kind [`FrameKind::Sensor`]; `session` changes when the plant restarts.
+    pub header: Header,
+    /// `header.sequence` of the last command the plant applied before sampling (0: none yet).
+    pub answers_sequence: u64,
+    /// Plant (simulated) time of the sample (microseconds).
+    pub time_us: u64,
+    /// Measured length of each bar `L1..L6` (metres).
+    pub length_m: [f32; BAR_COUNT],
+    /// Measured axial force of each bar (newtons, positive pushes the ends apart).
+    pub force_n: [f32; BAR_COUNT],
+    /// Body orientation in the world, unit quaternion `[w, x, y, z]`.
+    pub orientation_wxyz: [f32; 4],
+    /// Body angular rate in the body frame (rad/s).
+    pub angular_rate_rad_s: [f32; 3],
+    /// Specific force in the body frame (m/s^2), as an accelerometer sees it.
+    pub specific_force_m_s2: [f32; 3],
+    /// [`Status`] bits of each bar.
+    pub status: [u8; BAR_COUNT],
+    /// Ground contact: bit `i` set when node `n_{i+1}` touches the ground.
+    pub ground_contact: u16,
+    /// [`PlantFlags`] bits.
+    pub flags: u32,
+    /// Command frames the plant rejected since it started (all reasons).
+    pub rejected_commands: u32,
+}
+
+assert_layout!(SensorFrame, size = 136, align = 8, {
+    header @ 0, answers_sequence @ 16, time_us @ 24, length_m @ 32, force_n @ 56,
+    orientation_wxyz @ 80, angular_rate_rad_s @ 96, specific_force_m_s2 @ 108, status @ 120,
+    ground_contact @ 126, flags @ 128, rejected_commands @ 132,
+});
+
+impl SensorFrame {
+    /// A frame carrying `readings`, answering command `answers_sequence`.
+    pub fn new(session: u32, sequence: u64, answers_sequence: u64, readings: &BankReadings) -> Self {
+        Self {
+            header: Header::new(FrameKind::Sensor, session, sequence),
+            answers_sequence,
+            time_us: readings.time_us,
+            length_m: readings.actuators.map(|a| a.length_m),
+            force_n: readings.actuators.map(|a| a.force_n),
+            orientation_wxyz: readings.imu.orientation_wxyz,
+            angular_rate_rad_s: readings.imu.angular_rate_rad_s,
+            specific_force_m_s2: readings.imu.specific_force_m_s2,
+            status: readings.actuators.map(|a| a.status.0),
+            ground_contact: readings.ground_contact,
+            flags: 0,
+            rejected_commands: 0,
+        }
+    }
+
+    /// The plant flags.
+    pub const fn flags(&self) -> PlantFlags {
+        PlantFlags(self.flags)
+    }
+
+    /// The HAL readings carried by the frame (bit-exact).
+    pub fn readings(&self) -> BankReadings {
+        let mut actuators = [ActuatorReading::default(); BAR_COUNT];
+        for (i, a) in actuators.iter_mut().enumerate() {
+            *a = ActuatorReading { length_m: self.length_m[i], force_n: self.force_n[i], status: Status(self.status[i]) };
+        }
+        BankReadings {
+            time_us: self.time_us,
+            actuators,
+            ground_contact: self.ground_contact,
+            imu: ImuReading {
+                orientation_wxyz: self.orientation_wxyz,
+                angular_rate_rad_s: self.angular_rate_rad_s,
+                specific_force_m_s2: self.specific_force_m_s2,
+            },
+        }
+    }
+}
+
+impl From<&SensorFrame> for BankReadings {
+    fn from(f: &SensorFrame) -> Self {
+        f.readings()
+    }
+}
+
+impl Frame for SensorFrame {
+    const KIND: FrameKind = FrameKind::Sensor;
+    const TYPE_NAME: &'static str = "sixbar::SensorFrame";
+    fn header(&self) -> &Header {
+        &self.header
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> BankReadings {
+        let mut r = BankReadings { time_us: 123_456, ground_contact: 0b1000_0010_0001, ..Default::default() };
+        for (i, a) in r.actuators.iter_mut().enumerate() {
+            a.length_m = 0.18 + 0.01 * i as f32;
+            a.force_n = -3.5 + i as f32;
+            a.status = Status(Status::HOMED | if i == 2 { Status::BRAKED } else { 0 });
+        }
+        r.imu.orientation_wxyz = [0.9, 0.1, -0.2, 0.3];
+        r.imu.angular_rate_rad_s = [0.01, -0.02, 0.5];
+        r.imu.specific_force_m_s2 = [0.0, 0.1, 9.81];
+        r
+    }
+
+    #[test]
+    fn readings_round_trip_is_exact() {
+        let r = sample();
+        let f = SensorFrame::new(77, 5, 4, &r);
+        assert_eq!(f.readings(), r);
+        assert_eq!(BankReadings::from(&f), r);
+        assert_eq!(f.header.check(FrameKind::Sensor), Ok(()));
+        assert_eq!(f.answers_sequence, 4);
+        assert!(f.readings().touches_ground(11) && !f.readings().touches_ground(1));
+    }
+
+    #[test]
+    fn plant_flags() {
+        let f = PlantFlags::default().with(PlantFlags::BRAKED | PlantFlags::COMMAND_TIMEOUT, true);
+        assert!(f.has(PlantFlags::BRAKED) && f.has(PlantFlags::COMMAND_TIMEOUT));
+        assert!(!f.has(PlantFlags::LOCKSTEP));
+        assert_eq!(f.with(PlantFlags::BRAKED, false), PlantFlags(PlantFlags::COMMAND_TIMEOUT));
+    }
+}

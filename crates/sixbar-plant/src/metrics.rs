@@ -1,0 +1,240 @@
+//! Locomotion metrics of the paper's section 3.2, measured from a run, and the paper's claimed
+//! figures for comparison.
+//!
+//! Feed a [`MetricsRecorder`] one [`Snapshot`] per control period (from the gait start on);
+//! [`MetricsRecorder::finish`] gives the [`LocomotionMetrics`].
+
+use serde::Serialize;
+use sixbar_hal::BAR_COUNT;
+use sixbar_model::{NODE_COUNT, RobotParams};
+
+use crate::Snapshot;
+
+/// The figures the paper claims for Table 4 (eq. 25-33), computed by treating the robot as a
+/// wheel of radius `R` that makes six revolutions in 60 s.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct PaperClaims {
+    /// Rolling radius `R` (eq. 25), m.
+    pub rolling_radius_m: f64,
+    /// Distance per cycle `D = 6 * 2 pi R` (eq. 27), m.
+    pub distance_m: f64,
+    /// Mean speed `D / 60 s` (eq. 27), m/s.
+    pub mean_speed_m_s: f64,
+    /// Body lengths per second with `BL = 2R` (eq. 29).
+    pub body_lengths_per_s: f64,
+    /// Bar lengths per second (eq. 30).
+    pub bar_lengths_per_s: f64,
+    /// Total actuator stroke `18 x 80 mm` (eq. 31), m.
+    pub total_stroke_m: f64,
+    /// Stroke per distance (eq. 32), m/m.
+    pub stroke_per_distance: f64,
+    /// Cycle duration, s.
+    pub duration_s: f64,
+}
+
+/// The values printed in the paper.
+pub const PAPER_CLAIMS: PaperClaims = PaperClaims {
+    rolling_radius_m: 0.134_53,
+    distance_m: 5.0718,
+    mean_speed_m_s: 0.0845,
+    body_lengths_per_s: 0.314,
+    bar_lengths_per_s: 0.4696,
+    total_stroke_m: 1.44,
+    stroke_per_distance: 0.284,
+    duration_s: 60.0,
+};
+
+/// Measured locomotion metrics of one run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LocomotionMetrics {
+    /// Duration covered by the samples (s).
+    pub duration_s: f64,
+    /// Net horizontal displacement of the centre of mass (m, world x and y).
+    pub net_displacement_m: [f64; 2],
+    /// Its length (m): the distance travelled.
+    pub distance_m: f64,
+    /// Its direction (degrees from world +x towards +y).
+    pub direction_deg: f64,
+    /// Length of the horizontal centre-of-mass path, sampled every 10 ms (m).
+    pub path_length_m: f64,
+    /// Distance over duration (m/s).
+    pub mean_speed_m_s: f64,
+    /// Body length `2R` (m), `R` from eq. 25.
+    pub body_length_m: f64,
+    /// Mean speed in body lengths per second.
+    pub body_lengths_per_s: f64,
+    /// Mean speed in (retracted) bar lengths per second.
+    pub bar_lengths_per_s: f64,
+    /// Sum over bars of the measured length changes `sum |dL|` (m).
+    pub total_stroke_m: f64,
+    /// Stroke per distance (m/m); infinite if the robot did not move.
+    pub stroke_per_distance: f64,
+    /// Changes of the resting face (the three lowest nodes), each held at least 100 ms.
+    pub tip_overs: u32,
+    /// Resting faces in the order visited (0-based, sorted).
+    pub faces_visited: Vec<[usize; 3]>,
+    /// Largest ground normal force at one node (N).
+    pub peak_contact_force_n: f64,
+    /// Largest string tension (N).
+    pub peak_string_tension_n: f64,
+    /// Largest actuator force magnitude (N).
+    pub peak_actuator_force_n: f64,
+    /// Reference line of the drift: the commanded heading if given, else the net direction (deg).
+    pub reference_heading_deg: f64,
+    /// Largest distance of the centre-of-mass path from the straight reference line (m).
+    pub lateral_drift_max_m: f64,
+    /// Distance of the final position from the reference line (m, signed, left positive).
+    pub lateral_drift_final_m: f64,
+    /// Displacement along the reference heading (m).
+    pub along_heading_m: f64,
+}
+
+/// Accumulates [`LocomotionMetrics`] from snapshots.
+#[derive(Clone, Debug)]
+pub struct MetricsRecorder {
+    body_length_m: f64,
+    bar_length_m: f64,
+    heading_rad: Option<f64>,
+    start: Option<(u64, [f64; 2])>,
+    last: Option<(u64, [f64; 2])>,
+    last_path_sample: Option<(u64, [f64; 2])>,
+    path_length_m: f64,
+    path: Vec<[f64; 2]>,
+    last_lengths: Option<[f64; BAR_COUNT]>,
+    stroke_m: f64,
+    face: Option<[usize; 3]>,
+    candidate: Option<([usize; 3], u64)>,
+    faces: Vec<[usize; 3]>,
+    tip_overs: u32,
+    peak_contact: f64,
+    peak_string: f64,
+    peak_actuator: f64,
+}
+
+const PATH_SAMPLE_US: u64 = 10_000;
+const FACE_HOLD_US: u64 = 100_000;
+
+fn lowest_three(nodes: &[[f64; 3]; NODE_COUNT]) -> [usize; 3] {
+    let mut idx: [usize; NODE_COUNT] = core::array::from_fn(|i| i);
+    idx.sort_by(|&a, &b| nodes[a][2].total_cmp(&nodes[b][2]).then(a.cmp(&b)));
+    let mut f = [idx[0], idx[1], idx[2]];
+    f.sort_unstable();
+    f
+}
+
+impl MetricsRecorder {
+    /// A recorder for a robot with these parameters (for `R` and the bar length).
+    pub fn new(params: &RobotParams) -> Self {
+        Self {
+            body_length_m: 2.0 * params.node_radius_m(),
+            bar_length_m: params.bar_length_m,
+            heading_rad: None,
+            start: None,
+            last: None,
+            last_path_sample: None,
+            path_length_m: 0.0,
+            path: Vec::new(),
+            last_lengths: None,
+            stroke_m: 0.0,
+            face: None,
+            candidate: None,
+            faces: Vec::new(),
+            tip_overs: 0,
+            peak_contact: 0.0,
+            peak_string: 0.0,
+            peak_actuator: 0.0,
+        }
+    }
+
+    /// Measures drift and progress against a commanded heading (rad from +x towards +y)
+    /// instead of the net direction.
+    pub fn with_heading(mut self, heading_rad: f64) -> Self {
+        self.heading_rad = Some(heading_rad);
+        self
+    }
+
+    /// Adds one sample (call once per control period).
+    pub fn record(&mut self, s: &Snapshot) {
+        let xy = [s.com_m[0], s.com_m[1]];
+        if self.start.is_none() {
+            self.start = Some((s.time_us, xy));
+            self.path.push(xy);
+            self.last_path_sample = Some((s.time_us, xy));
+        }
+        self.last = Some((s.time_us, xy));
+        if let Some((t, p)) = self.last_path_sample {
+            if s.time_us >= t + PATH_SAMPLE_US {
+                self.path_length_m += ((xy[0] - p[0]).powi(2) + (xy[1] - p[1]).powi(2)).sqrt();
+                self.last_path_sample = Some((s.time_us, xy));
+                self.path.push(xy);
+            }
+        }
+        if let Some(prev) = self.last_lengths {
+            self.stroke_m += prev.iter().zip(&s.bar_lengths_m).map(|(a, b)| (b - a).abs()).sum::<f64>();
+        }
+        self.last_lengths = Some(s.bar_lengths_m);
+        let f = lowest_three(&s.nodes_m);
+        match (self.face, self.candidate) {
+            (None, _) => {
+                self.face = Some(f);
+                self.faces.push(f);
+            }
+            (Some(cur), _) if cur == f => self.candidate = None,
+            (Some(_), Some((c, since))) if c == f => {
+                if s.time_us >= since + FACE_HOLD_US {
+                    self.face = Some(f);
+                    self.faces.push(f);
+                    self.tip_overs += 1;
+                    self.candidate = None;
+                }
+            }
+            (Some(_), _) => self.candidate = Some((f, s.time_us)),
+        }
+        self.peak_contact = s.contact_normal_n.iter().fold(self.peak_contact, |m, &v| m.max(v));
+        self.peak_string = s.string_tensions_n.iter().fold(self.peak_string, |m, &v| m.max(v));
+        self.peak_actuator = s.actuator_forces_n.iter().fold(self.peak_actuator, |m, &v| m.max(v.abs()));
+    }
+
+    /// The metrics of the samples so far.
+    pub fn finish(&self) -> LocomotionMetrics {
+        let (t0, p0) = self.start.unwrap_or((0, [0.0; 2]));
+        let (t1, p1) = self.last.unwrap_or((t0, p0));
+        let mut path = self.path.clone();
+        if path.last() != Some(&p1) {
+            path.push(p1);
+        }
+        let duration_s = (t1 - t0) as f64 * 1e-6;
+        let d = [p1[0] - p0[0], p1[1] - p0[1]];
+        let distance = (d[0] * d[0] + d[1] * d[1]).sqrt();
+        let speed = if duration_s > 0.0 { distance / duration_s } else { 0.0 };
+        let heading = self.heading_rad.unwrap_or_else(|| if distance > 0.0 { d[1].atan2(d[0]) } else { 0.0 });
+        let (c, s) = (heading.cos(), heading.sin());
+        let lateral = |p: &[f64; 2]| -(p[0] - p0[0]) * s + (p[1] - p0[1]) * c;
+        let last_path_length = {
+            let tail = self.last_path_sample.map(|(_, q)| ((p1[0] - q[0]).powi(2) + (p1[1] - q[1]).powi(2)).sqrt());
+            tail.unwrap_or(0.0)
+        };
+        LocomotionMetrics {
+            duration_s,
+            net_displacement_m: d,
+            distance_m: distance,
+            direction_deg: d[1].atan2(d[0]).to_degrees(),
+            path_length_m: self.path_length_m + last_path_length,
+            mean_speed_m_s: speed,
+            body_length_m: self.body_length_m,
+            body_lengths_per_s: speed / self.body_length_m,
+            bar_lengths_per_s: speed / self.bar_length_m,
+            total_stroke_m: self.stroke_m,
+            stroke_per_distance: if distance > 0.0 { self.stroke_m / distance } else { f64::INFINITY },
+            tip_overs: self.tip_overs,
+            faces_visited: self.faces.clone(),
+            peak_contact_force_n: self.peak_contact,
+            peak_string_tension_n: self.peak_string,
+            peak_actuator_force_n: self.peak_actuator,
+            reference_heading_deg: heading.to_degrees(),
+            lateral_drift_max_m: path.iter().map(|p| lateral(p).abs()).fold(0.0, f64::max),
+            lateral_drift_final_m: lateral(&p1),
+            along_heading_m: d[0] * c + d[1] * s,
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! The trajectory CSV of `sixbar simulate --out` (and `sixbar demo --out`).
+//!
+//! One header row, then one row per sample (every 10 ms by default, always including `t = 0`):
+//! `t` (s from the gait start), `com_x, com_y, com_z`, `n1_x, n1_y, n1_z, ..., n12_z` (m, world
+//! frame, z up), `len_L1..len_L6` (bar lengths, m), `force_L1..force_L6` (actuator forces, N,
+//! positive pushes apart), `fn_n1..fn_n12` (ground normal force per node, N), `ft_n1..ft_n12`
+//! (ground friction force magnitude per node, N). Numbers are written in Rust's shortest
+//! round-trip form, so the file carries the simulation's exact bits.
+
+use std::fmt::Write as _;
+use std::io::{self, Write};
+
+use crate::Snapshot;
+
+/// The header row (without newline).
+pub fn header() -> String {
+    let mut h = String::from("t,com_x,com_y,com_z");
+    for i in 1..=12 {
+        for ax in ["x", "y", "z"] {
+            let _ = write!(h, ",n{i}_{ax}");
+        }
+    }
+    for prefix in ["len_L", "force_L"] {
+        for k in 1..=6 {
+            let _ = write!(h, ",{prefix}{k}");
+        }
+    }
+    for prefix in ["fn_n", "ft_n"] {
+        for i in 1..=12 {
+            let _ = write!(h, ",{prefix}{i}");
+        }
+    }
+    h
+}
+
+/// One CSV row (without newline) for a snapshot.
+pub fn row(s: &Snapshot) -> String {
+    let mut r = String::with_capacity(2048);
+    let _ = write!(r, "{}", s.time_us as f64 * 1e-6);
+    for c in s.com_m {
+        let _ = write!(r, ",{c}");
+    }
+    for n in &s.nodes_m {
+        for c in n {
+            let _ = write!(r, ",{c}");
+        }
+    }
+    for v in s.bar_lengths_m.iter().chain(&s.actuator_forces_n).chain(&s.contact_normal_n) {
+        let _ = write!(r, ",{v}");
+    }
+    for f in &s.contact_friction_n {
+        let _ = write!(r, ",{}", (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt());
+    }
+    r
+}
+
+/// Writes sampled snapshots as CSV.
+pub struct TrajectoryWriter<W: Write> {
+    out: W,
+    every_us: u64,
+    next_us: Option<u64>,
+    rows: u64,
+}
+
+impl<W: Write> TrajectoryWriter<W> {
+    /// Writes the header; rows follow every `every_us` (at most 10 ms is what `simulate` uses).
+    pub fn new(mut out: W, every_us: u64) -> io::Result<Self> {
+        writeln!(out, "{}", header())?;
+        Ok(Self { out, every_us: every_us.max(1), next_us: None, rows: 0 })
+    }
+
+    /// Writes a row if the snapshot is due (the first one always is).
+    pub fn record(&mut self, s: &Snapshot) -> io::Result<()> {
+        let due = self.next_us.is_none_or(|n| s.time_us >= n);
+        if due {
+            writeln!(self.out, "{}", row(s))?;
+            self.rows += 1;
+            let base = self.next_us.unwrap_or(s.time_us);
+            self.next_us = Some(base.max(s.time_us - s.time_us % self.every_us) + self.every_us);
+        }
+        Ok(())
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> u64 {
+        self.rows
+    }
+
+    /// Flushes and returns the writer.
+    pub fn finish(mut self) -> io::Result<W> {
+        self.out.flush()?;
+        Ok(self.out)
+    }
+}

@@ -1,0 +1,299 @@
+//! Hooks that record a sixbar run: `sixbar simulate --record` and `sixbar demo --record`.
+//!
+//! [`RunCapture`] wraps a [`Recorder`] of [`Record`]s, numbers the frames like the wire protocol
+//! does, and decimates telemetry. Its methods take `&self` so that the two callbacks of
+//! [`sixbar_plant::run_lockstep`] (controller and observer) can both use one capture.
+//!
+//! ```ignore
+//! let capture = args.record.as_deref().map(|p| RunCapture::start(p, header)).transpose()?;
+//! let started = ctrl.handle(0, OperatorCommand::Start);
+//! if let Some(c) = &capture { c.operator(0, OperatorCommand::Start, started.is_ok()); }
+//! run_lockstep(&mut plant, periods,
+//!     |t, r| { let out = ctrl.tick(t, Ok(r)); if let Some(c) = &capture { c.tick(t, Ok(r), &out); } ... },
+//!     |p| { if let Some(c) = &capture { c.plant(p); } ... })?;
+//! if let Some(c) = capture { eprintln!("{}", c.finish()?); }
+//! ```
+
+use crate::run::Record;
+use crate::{Header, RecordError, RecordStats, Recorder, RecorderConfig};
+use serde::{Deserialize, Serialize};
+use sixbar_control::{
+    ControllerConfig, FaultReason, OperatorCommand, Profile, Repeat, Schedule, ScheduleParams, State, TickOutput,
+    TimetableGait,
+};
+use sixbar_hal::{BankReadings, ErrorKind};
+use sixbar_model::RobotParams;
+use sixbar_msgs::{
+    ActuatorCommandFrame, CommandMode, ControllerFault, ControllerStateCode, OperatorCode, OperatorFrame, SensorFrame,
+    TelemetryFrame,
+};
+use sixbar_plant::{Plant, PlantConfig, Snapshot};
+use std::cell::RefCell;
+use std::path::Path;
+
+/// Key of the controller setup in [`Header::extra`].
+pub const CONTROLLER_KEY: &str = "controller";
+/// Key of the plant configuration in [`Header::extra`].
+pub const PLANT_KEY: &str = "plant";
+
+/// Everything needed to rebuild the controller of a run for `sixbar replay`. Stored as JSON in
+/// `Header::extra["controller"]`; the gait table itself is [`Header::gait_table`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ControllerSetup {
+    /// Limits and timing.
+    pub config: ControllerConfig,
+    /// Window length and stroke of the gait table.
+    pub schedule: ScheduleParams,
+    /// STEP or STEP5.
+    pub profile: Profile,
+    /// Passes through the table.
+    pub repeat: Repeat,
+}
+
+impl ControllerSetup {
+    /// The setup of a controller built from `config` and `gait`.
+    pub fn of(config: &ControllerConfig, gait: &TimetableGait) -> Self {
+        Self { config: *config, schedule: *gait.schedule().params(), profile: gait.profile(), repeat: gait.repeat() }
+    }
+
+    /// Reads the setup of a log; `Err` says what is missing or invalid.
+    pub fn from_header(h: &Header) -> Result<(Self, TimetableGait), String> {
+        let value = h
+            .extra
+            .get(CONTROLLER_KEY)
+            .ok_or("the log header has no controller setup (written by a tool without replay support?)")?;
+        let setup: Self =
+            serde_json::from_value(value.clone()).map_err(|e| format!("the log's controller setup is invalid: {e}"))?;
+        let schedule = Schedule::parse(&h.gait_table, setup.schedule)
+            .map_err(|e| format!("the log's gait table does not parse: {e}"))?;
+        let gait = TimetableGait::repeating(schedule, setup.profile, setup.repeat)
+            .map_err(|e| format!("the log's gait is invalid: {e}"))?;
+        Ok((setup, gait))
+    }
+}
+
+/// The header of a run of `source` (`"simulate"`, `"demo"`) with these settings.
+pub fn run_header(
+    source: &str,
+    robot: &RobotParams,
+    plant: &PlantConfig,
+    controller: &ControllerConfig,
+    gait: &TimetableGait,
+) -> Header {
+    let mut h = Header {
+        tool: concat!("sixbar ", env!("CARGO_PKG_VERSION")).into(),
+        source: source.into(),
+        robot: *robot,
+        gait_table: gait.schedule().to_string(),
+        string_law: plant.string_law.to_string(),
+        dt_s: plant.dt_s,
+        control_period_us: plant.control_period_us,
+        rest_face: plant.rest_face,
+        ..Header::default()
+    };
+    if let Ok(v) = serde_json::to_value(ControllerSetup::of(controller, gait)) {
+        h.extra.insert(CONTROLLER_KEY.into(), v);
+    }
+    if let Ok(v) = serde_json::to_value(plant) {
+        h.extra.insert(PLANT_KEY.into(), v);
+    }
+    h
+}
+
+/// The wire codes of a controller state and of its fault reason.
+pub fn state_code(state: &State) -> (ControllerStateCode, ControllerFault) {
+    let code = match state {
+        State::Idle => ControllerStateCode::Idle,
+        State::Homing => ControllerStateCode::Homing,
+        State::Ready => ControllerStateCode::Ready,
+        State::Running { .. } => ControllerStateCode::Running,
+        State::Paused { .. } => ControllerStateCode::Paused,
+        State::Stopping => ControllerStateCode::Stopping,
+        State::Fault(_) => ControllerStateCode::Fault,
+    };
+    let fault = match state {
+        State::Fault(reason) => match reason {
+            FaultReason::EmergencyStop => ControllerFault::EmergencyStop,
+            FaultReason::Actuator { .. } => ControllerFault::Actuator,
+            FaultReason::CommandRejected { .. } => ControllerFault::CommandRejected,
+            FaultReason::TrackingError { .. } => ControllerFault::TrackingError,
+            FaultReason::SensorTimeout { .. } => ControllerFault::SensorTimeout,
+            FaultReason::NonFiniteReading(_) => ControllerFault::NonFiniteReading,
+            FaultReason::HomingTimeout | FaultReason::StopTimeout => ControllerFault::RampTimeout,
+            FaultReason::Gait(_) => ControllerFault::Gait,
+            FaultReason::ClockWentBackwards { .. } => ControllerFault::Other,
+        },
+        _ => ControllerFault::None,
+    };
+    (code, fault)
+}
+
+/// The wire code of an operator command.
+pub fn operator_code(cmd: OperatorCommand) -> OperatorCode {
+    match cmd {
+        OperatorCommand::Start => OperatorCode::Start,
+        OperatorCommand::Pause => OperatorCode::Pause,
+        OperatorCommand::Resume => OperatorCode::Resume,
+        OperatorCommand::Stop => OperatorCode::Stop,
+        OperatorCommand::EmergencyStop => OperatorCode::EmergencyStop,
+        OperatorCommand::Reset => OperatorCode::Reset,
+    }
+}
+
+/// The controller command of a wire operator code.
+pub fn operator_command(code: OperatorCode) -> OperatorCommand {
+    match code {
+        OperatorCode::Start => OperatorCommand::Start,
+        OperatorCode::Pause => OperatorCommand::Pause,
+        OperatorCode::Resume => OperatorCommand::Resume,
+        OperatorCode::Stop => OperatorCommand::Stop,
+        OperatorCode::EmergencyStop => OperatorCommand::EmergencyStop,
+        OperatorCode::Reset => OperatorCommand::Reset,
+    }
+}
+
+/// The telemetry frame of a plant snapshot: the ground truth as observers receive it.
+pub fn telemetry_from_snapshot(s: &Snapshot, session: u32, sequence: u64, answers_sequence: u64) -> TelemetryFrame {
+    let mut f = TelemetryFrame::new(session, sequence);
+    f.time_us = s.time_us;
+    f.answers_sequence = answers_sequence;
+    f.node_position_m = s.nodes_m;
+    f.node_velocity_m_s = s.velocities_m_s;
+    f.center_of_mass_m = s.com_m;
+    f.center_of_mass_velocity_m_s = s.com_velocity_m_s;
+    f.bar_length_m = s.bar_lengths_m;
+    f.actuator_force_n = s.actuator_forces_n;
+    f.string_tension_n = s.string_tensions_n;
+    f.contact_normal_n = s.contact_normal_n;
+    f.contact_friction_n = s.contact_friction_n;
+    f.kinetic_energy_j = s.kinetic_energy_j;
+    f.potential_energy_j = s.potential_energy_j;
+    f.ground_contact = s.ground_contact;
+    f
+}
+
+struct Inner {
+    recorder: Recorder<Record>,
+    tick: u64,
+    command_seq: u64,
+    sensor_seq: u64,
+    telemetry_seq: u64,
+    operator_seq: u64,
+    observed: u64,
+}
+
+/// A run being recorded (see the [module docs](self)).
+pub struct RunCapture {
+    inner: RefCell<Inner>,
+    session: u32,
+    period_us: u32,
+    telemetry_every: u64,
+}
+
+/// Telemetry is recorded every this many control periods by default (100 Hz at 1 kHz).
+pub const DEFAULT_TELEMETRY_EVERY: u64 = 10;
+
+impl RunCapture {
+    /// Starts recording to `path` (created or truncated) with the default recorder settings.
+    pub fn start(path: impl AsRef<Path>, header: &Header) -> Result<Self, RecordError> {
+        Self::with_config(path, header, RecorderConfig::default(), DEFAULT_TELEMETRY_EVERY)
+    }
+
+    /// Starts recording with explicit settings; telemetry every `telemetry_every` periods.
+    pub fn with_config(
+        path: impl AsRef<Path>,
+        header: &Header,
+        config: RecorderConfig,
+        telemetry_every: u64,
+    ) -> Result<Self, RecordError> {
+        let recorder = Recorder::with_config(path, header, config)?;
+        Ok(Self {
+            inner: RefCell::new(Inner {
+                recorder,
+                tick: 0,
+                command_seq: 0,
+                sensor_seq: 0,
+                telemetry_seq: 0,
+                operator_seq: 0,
+                observed: 0,
+            }),
+            session: 1,
+            period_us: u32::try_from(header.control_period_us).unwrap_or(u32::MAX),
+            telemetry_every: telemetry_every.max(1),
+        })
+    }
+
+    /// Records an operator command handed to the controller at `now_us` and whether it was
+    /// accepted.
+    pub fn operator(&self, now_us: u64, cmd: OperatorCommand, accepted: bool) {
+        let mut g = self.inner.borrow_mut();
+        g.operator_seq += 1;
+        let frame = OperatorFrame::new(self.session, g.operator_seq, operator_code(cmd));
+        g.recorder.record(Record::Operator { time_us: now_us, frame, accepted });
+    }
+
+    /// Records one control tick: the readings the controller got and what it decided. A
+    /// command that was not valid (`command_valid == false`, not sent) is recorded with mode
+    /// `Hold`.
+    pub fn tick(&self, now_us: u64, readings: Result<&BankReadings, ErrorKind>, out: &TickOutput) {
+        let mut g = self.inner.borrow_mut();
+        let answers = g.command_seq;
+        match readings {
+            Ok(r) => {
+                g.sensor_seq += 1;
+                let f = SensorFrame::new(self.session, g.sensor_seq, answers, r);
+                g.recorder.record(Record::Sensor(f));
+            }
+            Err(kind) => {
+                g.recorder.record(Record::SensorFault { time_us: now_us, kind });
+            }
+        }
+        g.command_seq += 1;
+        let (state, fault) = state_code(&out.state);
+        let mut c = ActuatorCommandFrame::track(self.session, g.command_seq, g.tick, now_us, self.period_us, &out.command)
+            .with_state(state, fault);
+        if !out.command_valid {
+            c = c.with_mode(CommandMode::Hold);
+        }
+        g.tick += 1;
+        g.recorder.record(Record::Command(c));
+    }
+
+    /// Records the plant's ground truth every `telemetry_every` calls (call it once per
+    /// control period, e.g. from the observer of `run_lockstep`).
+    pub fn plant(&self, plant: &Plant) {
+        let mut g = self.inner.borrow_mut();
+        let n = g.observed;
+        g.observed += 1;
+        if n % self.telemetry_every != 0 {
+            return;
+        }
+        g.telemetry_seq += 1;
+        let f = telemetry_from_snapshot(&plant.snapshot(), 2, g.telemetry_seq, g.command_seq);
+        g.recorder.record(Record::Telemetry(Box::new(f)));
+    }
+
+    /// Records a wire frame as received by an observer (the demo): commands, sensor frames
+    /// and operator frames are recorded as they are, telemetry every `telemetry_every` frames.
+    pub fn frame(&self, record: Record) {
+        let mut g = self.inner.borrow_mut();
+        if let Record::Telemetry(_) = record {
+            let n = g.observed;
+            g.observed += 1;
+            if n % self.telemetry_every != 0 {
+                return;
+            }
+        }
+        g.recorder.record(record);
+    }
+
+    /// Records lost so far (channel full).
+    pub fn lost(&self) -> u64 {
+        self.inner.borrow().recorder.lost()
+    }
+
+    /// Closes the log and returns what was recorded.
+    pub fn finish(self) -> Result<RecordStats, RecordError> {
+        self.inner.into_inner().recorder.finish()
+    }
+}

@@ -1,0 +1,133 @@
+//! Instruction counting with SysTick under QEMU's `-icount shift=0`.
+//!
+//! QEMU does not emulate the DWT cycle counter. With `-icount shift=S` every guest instruction
+//! advances the virtual clock by exactly 2^S ns, and SysTick on the processor clock
+//! (`CLKSOURCE = 1`) counts that virtual clock at the board's 25 MHz: 2^S / 40 counts per
+//! instruction. `S = 0` gives one count per 40 instructions, too coarse for a single control
+//! tick; `scripts/check-embedded.sh` uses `S = 6` (1.6 counts per instruction, so a span is
+//! resolved to better than one instruction). [`Meter::calibrate`] measures the ratio at boot
+//! with a loop of known length, so the figures are right for any `S` and board clock. On real
+//! silicon the counts would be core clock cycles instead, and the calibration says so (one
+//! count per ~1.5 instructions is not what an M4 at 25 MHz shows).
+
+use core::arch::asm;
+use cortex_m::peripheral::{SYST, syst::SystClkSource};
+
+/// SysTick is a 24-bit down-counter.
+const MASK: u32 = 0x00FF_FFFF;
+
+/// Loop iterations of the calibration run (two instructions each: `subs`, `bne`): 2 M
+/// instructions, 3.2 M counts at `S = 6`, well inside one 24-bit wrap.
+const CALIBRATION_ITERATIONS: u32 = 1_000_000;
+
+/// Counts from `earlier` to `later`, two [`Meter::now`] readings less than one wrap apart.
+#[inline(always)]
+pub fn span(earlier: u32, later: u32) -> u32 {
+    earlier.wrapping_sub(later) & MASK
+}
+
+/// A free-running SysTick used as a stopwatch (no interrupt).
+pub struct Meter {
+    syst: SYST,
+}
+
+/// Result of [`Meter::calibrate`].
+pub struct Calibration {
+    /// SysTick counts elapsed over the calibration loop.
+    pub counts: u32,
+    /// Instructions the calibration loop executed.
+    pub instructions: u32,
+}
+
+impl Calibration {
+    /// Whether the counter ran at all (it does not without `-icount` on some QEMU builds, and a
+    /// zero ratio would make every figure zero).
+    pub fn is_valid(&self) -> bool {
+        self.counts > 0
+    }
+
+    /// Converts SysTick counts to instructions, rounded to nearest.
+    pub fn instructions(&self, counts: u64) -> u64 {
+        if self.counts == 0 {
+            return 0;
+        }
+        let (i, c) = (u64::from(self.instructions), u64::from(self.counts));
+        (counts * i + c / 2) / c
+    }
+
+    /// Instructions per count x1000 (for printing without float formatting).
+    pub fn instructions_per_count_x1000(&self) -> u64 {
+        self.instructions(1000)
+    }
+}
+
+impl Meter {
+    /// Starts SysTick free-running on the processor clock with the full 24-bit reload.
+    pub fn new(mut syst: SYST) -> Self {
+        syst.disable_interrupt();
+        syst.set_clock_source(SystClkSource::Core);
+        syst.set_reload(MASK);
+        syst.clear_current();
+        syst.enable_counter();
+        Self { syst }
+    }
+
+    /// The current count (counts down).
+    #[inline(always)]
+    pub fn now(&self) -> u32 {
+        SYST::get_current()
+    }
+
+    /// Counts elapsed from `start` (an earlier [`Meter::now`]) to now; valid for spans shorter
+    /// than one 24-bit wrap (16.7 M counts, 0.67 s of guest time at 25 MHz).
+    #[inline(always)]
+    pub fn since(&self, start: u32) -> u32 {
+        span(start, self.now())
+    }
+
+    /// Times a loop of exactly `2 * CALIBRATION_ITERATIONS` instructions.
+    pub fn calibrate(&mut self) -> Calibration {
+        let start = self.now();
+        let mut n = CALIBRATION_ITERATIONS;
+        // SAFETY: a register-only countdown loop, no memory or stack access.
+        unsafe {
+            asm!("2:", "subs {n}, {n}, #1", "bne 2b", n = inout(reg) n, options(nomem, nostack));
+        }
+        let counts = self.since(start);
+        let _ = (n, &mut self.syst);
+        Calibration { counts, instructions: 2 * CALIBRATION_ITERATIONS }
+    }
+}
+
+/// Per-span statistics in SysTick counts.
+#[derive(Clone, Copy)]
+pub struct Stats {
+    /// Number of spans recorded.
+    pub n: u64,
+    /// Sum of all spans.
+    pub total: u64,
+    /// Shortest span.
+    pub min: u32,
+    /// Longest span.
+    pub max: u32,
+}
+
+impl Stats {
+    /// No spans yet.
+    pub const fn new() -> Self {
+        Self { n: 0, total: 0, min: u32::MAX, max: 0 }
+    }
+
+    /// Records one span.
+    pub fn add(&mut self, counts: u32) {
+        self.n += 1;
+        self.total += u64::from(counts);
+        self.min = self.min.min(counts);
+        self.max = self.max.max(counts);
+    }
+
+    /// Mean span in instructions, x10 (one decimal without float formatting).
+    pub fn mean_instructions_x10(&self, cal: &Calibration) -> u64 {
+        if self.n == 0 { 0 } else { cal.instructions(self.total * 10) / self.n }
+    }
+}
