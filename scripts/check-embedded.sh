@@ -1,36 +1,40 @@
 #!/usr/bin/env bash
 # The controller on a Cortex-M4F: cross-build, run in QEMU, compare with the host bit for bit.
+# See docs/embedded.md for what each figure means.
 #
 # Installs nothing. It needs Debian's Rust 1.96 with the std sources, its LLVM tools and linker,
 # and QEMU (`.ci/run` installs them):
 #   apt-get install -y --no-install-recommends rustc-web cargo-web rust-web-src rust-web-llvm \
 #       lld-22 qemu-system-arm ca-certificates
 #
-# Steps (each is one plain command, printed before it runs):
-#   1. cross-build firmware-sim/cortex-m for thumbv7em-none-eabihf with Debian's toolchain
-#      (selected per command: rustup's cargo/rustc stay the default for the host workspace),
-#      into firmware-sim/cortex-m/target;
-#   2. run it in QEMU (mps2-an386, Cortex-M4 + FPU, semihosting, instruction counting) under a
-#      timeout; the firmware runs the whole Table 4 cycle at 1 kHz against the no_std MockBank
-#      and exits 0 only if everything passed;
-#   3. compute the host digest with `sixbar gait --digest` (same controller, same settings);
-#   4. compare the two digests (they must be bit-identical), print flash/RAM use, stack depth
-#      and instructions per tick. Exits non-zero on any failure or mismatch.
+# Steps (each command is printed before it runs):
+#   1. cross-build firmware-sim/cortex-m for thumbv7em-none-eabihf with Debian's toolchain,
+#      selected per command (rustup's cargo/rustc stay the default for the host workspace), into
+#      firmware-sim/cortex-m/target; also two self-test images with an injected panic and an
+#      injected HardFault;
+#   2. run the firmware in QEMU (mps2-an386: Cortex-M4 + FPU, semihosting, instruction counting)
+#      under a timeout: the whole Table 4 cycle at 1 kHz against the no_std MockBank; it must
+#      exit 0 and print `result: ok`. The self-test images must exit 1 with `result: FAIL`;
+#   3. compute the host digest with `sixbar gait --digest` (same controller, same reference run);
+#   4. compare the digests (they must be bit-identical); print flash/RAM use, stack depth and
+#      instructions per controller tick;
+#   5. audit the image for panicking paths inlined from the sixbar crates (there must be none).
+# Exits non-zero on any failure or mismatch.
 #
-# Environment: QEMU_TIMEOUT_S (default 300), ICOUNT_SHIFT (default 6, see docs/embedded.md).
+# Environment: QEMU_TIMEOUT_S (default 300), ICOUNT_SHIFT (default 6, see docs/embedded.md),
+# PANIC_AUDIT=warn (report panic sites without failing).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 FW="$ROOT/firmware-sim/cortex-m"
 TARGET=thumbv7em-none-eabihf
-ELF="$FW/target/$TARGET/release/sixbar-firmware-cortex-m"
-LOG="$FW/target/qemu.log"
+OUT="$FW/target/$TARGET/release"
 QEMU_TIMEOUT_S="${QEMU_TIMEOUT_S:-300}"
 ICOUNT_SHIFT="${ICOUNT_SHIFT:-6}"
 
 DEB_RUSTC=/usr/bin/rustc
 DEB_CARGO=/usr/bin/cargo
-LLVM_BIN=/usr/lib/llvm-22/bin # from llvm-22, a dependency of rust-web-llvm
+LLVM_BIN=/usr/lib/llvm-22/bin # llvm-22 is a dependency of rust-web-llvm
 
 die() { printf 'check-embedded: FAIL: %s\n' "$*" >&2; exit 1; }
 run() { printf '+ %s\n' "$*" >&2; "$@"; }
@@ -42,100 +46,142 @@ CORE_SRC="$("$DEB_RUSTC" --print sysroot)/lib/rustlib/src/rust/library/core"
 [ -d "$CORE_SRC" ] || die "core sources missing at $CORE_SRC (apt-get install rust-web-src)"
 command -v rust-lld >/dev/null || die "rust-lld missing (apt-get install lld-22 rust-web-llvm)"
 command -v qemu-system-arm >/dev/null || die "qemu-system-arm missing (apt-get install qemu-system-arm)"
-[ -x "$LLVM_BIN/llvm-size" ] || die "$LLVM_BIN/llvm-size missing (apt-get install llvm-22)"
+for t in llvm-size llvm-objdump llvm-addr2line; do
+    [ -x "$LLVM_BIN/$t" ] || die "$LLVM_BIN/$t missing (apt-get install llvm-22)"
+done
 command -v cargo >/dev/null || die "host cargo (rustup) missing"
+
+# build_fw NAME [FEATURE]: cross-builds the firmware (with FEATURE) and copies it to target/NAME.elf.
+build_fw() {
+    local name=$1 features=${2:-}
+    (
+        cd "$FW"
+        # Debian's cargo with Debian's rustc; RUSTC_BOOTSTRAP=1 unlocks -Zbuild-std on this
+        # stable toolchain. Outside variables that would redirect or alter the build are cleared.
+        run env -u RUSTFLAGS -u CARGO_BUILD_RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u CARGO_BUILD_TARGET \
+            -u CARGO_TARGET_DIR RUSTC="$DEB_RUSTC" RUSTC_BOOTSTRAP=1 \
+            "$DEB_CARGO" build -Zbuild-std=core --target "$TARGET" --release --target-dir "$FW/target" \
+            ${features:+--features "$features"}
+    )
+    [ -f "$OUT/sixbar-firmware-cortex-m" ] || die "no firmware image in $OUT"
+    cp "$OUT/sixbar-firmware-cortex-m" "$FW/target/$name.elf"
+}
+
+# run_fw NAME: runs target/NAME.elf in QEMU, output to target/NAME.log; returns QEMU's status.
+run_fw() {
+    local name=$1 rc=0
+    local cmd=(timeout --kill-after=5 "$QEMU_TIMEOUT_S" qemu-system-arm
+        -machine mps2-an386 -cpu cortex-m4
+        -nographic -monitor none -serial none
+        -semihosting-config enable=on,target=native
+        -icount shift="$ICOUNT_SHIFT"
+        -kernel "$FW/target/$name.elf")
+    printf '+ %s > %s\n' "${cmd[*]}" "firmware-sim/cortex-m/target/$name.log" >&2
+    "${cmd[@]}" >"$FW/target/$name.log" 2>&1 || rc=$?
+    return "$rc"
+}
+
+# panic_sites ELF: prints the panic call sites inlined from the sixbar crates or the firmware,
+# each with its inline chain; sets N_SITES (all sites) and N_OURS.
+panic_sites() {
+    local elf=$1 sites
+    local fns='core::panicking::[^>+]*|core::slice::index::slice_index_fail|core::option::unwrap_failed|core::result::unwrap_failed|core::option::expect_failed|core::result::expect_failed|core::cell::panic_[a-z_]*'
+    # every branch (bl/b/b<cond>) whose target is one of core's panic entry points
+    sites="$("$LLVM_BIN/llvm-objdump" -d --no-show-raw-insn -C "$elf" |
+        awk -v re="<($fns)>" '$2 ~ /^b/ && match($0, re) { a = $1; sub(/:$/, "", a); print "0x" a }')"
+    N_SITES=$(printf '%s' "$sites" | grep -c . || true)
+    PANIC_REPORT=""
+    if [ "$N_SITES" -gt 0 ]; then
+        # shellcheck disable=SC2086 # one address per word
+        PANIC_REPORT="$("$LLVM_BIN/llvm-addr2line" -e "$elf" -f -i -C -a $sites | awk -v root="$ROOT/" '
+            function flush() { if (site != "" && ours) printf "%s%s", head, chain }
+            /^0x[0-9a-f]+$/ { flush(); site = $0; head = "  site " $0 "\n"; chain = ""; ours = 0; odd = 1; next }
+            odd { fn = $0; odd = 0; next }
+            {
+                loc = $0; sub(root, "", loc); odd = 1
+                chain = chain "      " fn "  @ " loc "\n"
+                if (loc ~ /^crates\/sixbar-|^firmware-sim\/cortex-m\/src\//) ours = 1
+            }
+            END { flush() }')"
+    fi
+    N_OURS=$(printf '%s' "$PANIC_REPORT" | grep -c '^  site' || true)
+}
 
 # --- 1. cross-build ---------------------------------------------------------------------------
 echo "== 1. cross-build ($("$DEB_RUSTC" --version))"
-# Debian's cargo with Debian's rustc; RUSTC_BOOTSTRAP=1 unlocks -Zbuild-std on this stable
-# toolchain. Outside variables that would redirect or alter the build are cleared.
-(
-    cd "$FW"
-    run env -u RUSTFLAGS -u CARGO_BUILD_TARGET -u CARGO_TARGET_DIR -u CARGO_BUILD_RUSTFLAGS \
-        RUSTC="$DEB_RUSTC" RUSTC_BOOTSTRAP=1 \
-        "$DEB_CARGO" build -Zbuild-std=core --target "$TARGET" --release --target-dir "$FW/target"
-)
-[ -f "$ELF" ] || die "no firmware image at $ELF"
+build_fw inject-panic inject-panic
+build_fw inject-hardfault inject-hardfault
+build_fw firmware # last, so that target/.../release/sixbar-firmware-cortex-m is the real image
+ELF="$FW/target/firmware.elf"
 
 # --- 2. run in QEMU ---------------------------------------------------------------------------
-echo "== 2. QEMU run (timeout ${QEMU_TIMEOUT_S} s)"
-set +e
-run timeout --kill-after=5 "$QEMU_TIMEOUT_S" qemu-system-arm \
-    -machine mps2-an386 -cpu cortex-m4 \
-    -nographic -monitor none -serial none \
-    -semihosting-config enable=on,target=native \
-    -icount shift="$ICOUNT_SHIFT" \
-    -kernel "$ELF" >"$LOG" 2>&1
-QEMU_RC=$?
-set -e
+echo "== 2. QEMU run (timeout ${QEMU_TIMEOUT_S} s, -icount shift=$ICOUNT_SHIFT)"
+QEMU_RC=0
+run_fw firmware || QEMU_RC=$?
+LOG="$FW/target/firmware.log"
 sed 's/^/  fw| /' "$LOG"
 case $QEMU_RC in
     0) ;;
-    124 | 137) die "QEMU timed out after ${QEMU_TIMEOUT_S} s (firmware hung or looped in a fault handler)" ;;
+    124 | 137) die "QEMU timed out after ${QEMU_TIMEOUT_S} s (firmware hung)" ;;
     *) die "firmware exited with status $QEMU_RC" ;;
 esac
-grep -qx 'result: ok' "$LOG" || die "firmware exited 0 but did not report 'result: ok'"
+grep -qx 'result: ok' "$LOG" || die "firmware exited 0 but did not print 'result: ok'"
 fw_field() { sed -n "s/^$1: //p" "$LOG" | head -n1; }
-FW_DIGEST="$(fw_field digest)"
-[ -n "$FW_DIGEST" ] || die "firmware printed no digest"
+
+echo "-- self-tests: an injected panic and an injected HardFault must fail the run"
+for t in inject-panic inject-hardfault; do
+    rc=0
+    run_fw "$t" || rc=$?
+    why="$(grep -m1 '^result: FAIL' "$FW/target/$t.log" || true)"
+    [ "$rc" -eq 1 ] && [ -n "$why" ] || die "$t: expected exit status 1 and 'result: FAIL', got $rc: $(tail -n3 "$FW/target/$t.log")"
+    echo "  $t: exit status $rc, $why"
+done
+panic_sites "$FW/target/inject-panic.elf"
+[ "$N_OURS" -ge 1 ] || die "the panic-site audit did not find the injected panic"
+echo "  inject-panic: the panic-site audit finds the injected site"
 
 # --- 3. host digest ---------------------------------------------------------------------------
 echo "== 3. host digest (same controller, same reference run: sixbar_control::run_on_mock)"
-HOST_OUT="$(cd "$ROOT" && run cargo run --quiet --locked -p sixbar-cli -- gait --digest)"
+HOST_OUT="$(cd "$ROOT" && run cargo run --quiet --locked -p sixbar-cli -- gait --digest)" ||
+    die "the host run 'cargo run -p sixbar-cli -- gait --digest' failed"
 printf '  host| %s\n' "$HOST_OUT"
 digest_of() { printf '%s\n' "$1" | grep -o -m1 -E 'fnv1a64=0x[0-9a-f]+ ticks=[0-9]+' || true; }
 HOST_DIGEST="$(digest_of "$HOST_OUT")"
-FW_DIGEST="$(digest_of "$FW_DIGEST")"
+FW_DIGEST="$(digest_of "$(fw_field digest)")"
 [ -n "$HOST_DIGEST" ] || die "host printed no 'fnv1a64=0x... ticks=N'"
-[ -n "$FW_DIGEST" ] || die "firmware digest line is not 'fnv1a64=0x... ticks=N'"
+[ -n "$FW_DIGEST" ] || die "firmware printed no 'digest: fnv1a64=0x... ticks=N'"
 
 # --- 4. compare and report --------------------------------------------------------------------
 echo "== 4. results"
 echo "digest    firmware $FW_DIGEST"
 echo "digest    host     $HOST_DIGEST"
-[ "$FW_DIGEST" = "$HOST_DIGEST" ] || die "digest mismatch: the target computes different commands"
+[ "$FW_DIGEST" = "$HOST_DIGEST" ] || die "digest mismatch: the target computes different commands than the host"
 
-echo "sections  ($LLVM_BIN/llvm-size -A $ELF)"
+echo "sections  ($LLVM_BIN/llvm-size -A -d firmware-sim/cortex-m/target/firmware.elf)"
 SIZES="$("$LLVM_BIN/llvm-size" -A -d "$ELF")"
 sec() { printf '%s\n' "$SIZES" | awk -v s="$1" '$1 == s { print $2; f = 1 } END { if (!f) print 0 }'; }
 VT=$(sec .vector_table) TEXT=$(sec .text) RODATA=$(sec .rodata) DATA=$(sec .data) BSS=$(sec .bss) UNINIT=$(sec .uninit)
 printf '  %-14s %8s bytes\n' .vector_table "$VT" .text "$TEXT" .rodata "$RODATA" .data "$DATA" .bss "$BSS" .uninit "$UNINIT"
-printf '  flash (vector_table+text+rodata+data) %d bytes\n' $((VT + TEXT + RODATA + DATA))
-printf '  static RAM (data+bss+uninit)          %d bytes\n' $((DATA + BSS + UNINIT))
+printf '  flash  (.vector_table + .text + .rodata + .data) %8d bytes\n' $((VT + TEXT + RODATA + DATA))
+printf '  static RAM (.data + .bss + .uninit)              %8d bytes\n' $((DATA + BSS + UNINIT))
 echo "stack     $(fw_field stack)"
 echo "per tick  $(fw_field instructions-per-tick)"
 echo "          mock HAL $(fw_field instructions-mock)"
 echo "          loop     $(fw_field instructions-loop)"
+echo "          profile  $(fw_field instructions-profile)"
+echo "state     $(fw_field state)"
 
 # --- 5. panic-site audit ----------------------------------------------------------------------
 # Every branch into core's panic entry points left in the linked image is a place where the
 # compiler could not prove an index, unwrap or division safe. Those inlined from the sixbar
-# crates (or this firmware) are reported with their inline chain from the debug info, and fail
-# the check unless PANIC_AUDIT=warn. The rest belong to core (float formatting of the output).
+# crates (or this firmware) are listed with their inline chain from the debug info and fail the
+# check unless PANIC_AUDIT=warn. The others belong to core (float formatting of the output).
 echo "== 5. panic sites in the image"
-PANIC_FNS='core::panicking::[^>+]*|core::slice::index::slice_index_fail|core::option::unwrap_failed|core::result::unwrap_failed|core::option::expect_failed|core::result::expect_failed|core::cell::panic_[a-z_]*'
-SITES="$("$LLVM_BIN/llvm-objdump" -d --no-show-raw-insn -C "$ELF" |
-    awk -v re="<($PANIC_FNS)>" '$2 ~ /^b/ && match($0, re) { a = $1; sub(/:$/, "", a); print "0x" a }')"
-N_SITES=$(printf '%s' "$SITES" | grep -c . || true)
-OURS=""
-if [ "$N_SITES" -gt 0 ]; then
-    # shellcheck disable=SC2086 # one address per word
-    OURS="$("$LLVM_BIN/llvm-addr2line" -e "$ELF" -f -i -C -a $SITES | awk -v root="$ROOT/" '
-        function flush() { if (site != "" && ours) printf "%s%s", head, chain; }
-        /^0x[0-9a-f]+$/ { flush(); site = $0; head = "  site " $0 "\n"; chain = ""; ours = 0; odd = 1; next }
-        odd { fn = $0; odd = 0; next }
-        {
-            loc = $0; sub(root, "", loc); odd = 1
-            chain = chain "      " fn "  @ " loc "\n"
-            if (loc ~ /^crates\/sixbar-|^firmware-sim\/cortex-m\/src\//) ours = 1
-        }
-        END { flush() }')"
-fi
-N_OURS=$(printf '%s' "$OURS" | grep -c '^  site' || true)
-echo "  $N_SITES branch sites into core's panic functions, $N_OURS inlined from the sixbar crates or the firmware"
+panic_sites "$ELF"
+echo "  $N_SITES branch sites into core's panic functions, $N_OURS of them inlined from the sixbar crates or the firmware"
 if [ "$N_OURS" -gt 0 ]; then
-    printf '%s\n' "$OURS"
-    [ "${PANIC_AUDIT:-strict}" = warn ] || die "panicking paths from the sixbar crates are linked into the firmware (PANIC_AUDIT=warn to report only)"
+    printf '%s\n' "$PANIC_REPORT"
+    [ "${PANIC_AUDIT:-strict}" = warn ] || die "panicking paths of the sixbar crates are linked into the firmware (PANIC_AUDIT=warn reports only)"
 fi
 
-echo "check-embedded: OK (target and host digests are bit-identical)"
+echo "check-embedded: OK (firmware and host digests are bit-identical)"

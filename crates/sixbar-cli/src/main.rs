@@ -27,6 +27,9 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Send an operator command to a running instance.
     Ctl(cmd::ctl::Args),
+    /// The firmware process (the same as the `sixbar-firmware` binary; `sixbar demo` runs it).
+    #[command(hide = true)]
+    Firmware(sixbar_firmware::Args),
     /// Latency benchmarks: controller cost, round trips, baselines, real-time loop.
     Bench(cmd::bench::Args),
     /// Replay a recorded run through the controller and check its commands bit for bit.
@@ -46,6 +49,7 @@ fn main() -> ExitCode {
         Command::Plant(a) => cmd::plant::run(a),
         Command::Demo(a) => cmd::demo::run(a),
         Command::Ctl(a) => cmd::ctl::run(a),
+        Command::Firmware(a) => return sixbar_firmware::main_with(a),
         Command::Bench(a) => cmd::bench::run(a),
         Command::Replay(a) => cmd::replay::run(a),
         Command::Export(a) => cmd::export::run(a),

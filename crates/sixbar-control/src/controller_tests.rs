@@ -732,20 +732,17 @@ fn rejected_commands_fault_unless_transient() {
 
 #[test]
 fn a_fault_is_latched_and_the_first_reason_kept() {
-    let (s, held, _) = fault_from(Err(ErrorKind::EndStop));
-    assert_eq!(
-        s,
-        State::Fault(FaultReason::Actuator {
-            bar: None,
-            kind: ErrorKind::EndStop
-        })
-    );
     let mut ctrl = Controller::new(ControllerConfig::default(), TimetableGait::paper()).unwrap();
+    ctrl.tick(0, Ok(&readings(0, [0.2; BAR_COUNT])));
     ctrl.handle(0, OperatorCommand::EmergencyStop).unwrap();
-    ctrl.tick(0, Ok(&readings(0, [f32::NAN; BAR_COUNT])));
-    ctrl.tick(1, Err(ErrorKind::OverForce));
+    // later faults (garbage readings, actuator errors, a backwards clock) do not overwrite it
+    let o = ctrl.tick(1, Ok(&readings(1, [f32::NAN; BAR_COUNT])));
+    assert_eq!(o.command.target_length_m, [0.2; BAR_COUNT]);
+    ctrl.tick(2, Err(ErrorKind::OverForce));
+    ctrl.tick(0, Ok(&readings(3, [0.2; BAR_COUNT])));
+    ctrl.command_failed(3, ErrorKind::EndStop);
     assert_eq!(ctrl.state(), State::Fault(FaultReason::EmergencyStop));
-    let _ = held;
+    assert_eq!(ctrl.last_command_m(), [0.2; BAR_COUNT]);
 }
 
 /// A gait that returns whatever it is told, to test the limits and gait faults.

@@ -245,9 +245,10 @@ impl Schedule {
             len: windows.len(),
         };
         let mut ext: u8 = 0;
-        for (k, (w, slot)) in windows.iter().zip(s.windows.iter_mut()).enumerate() {
+        let slots = s.windows.iter_mut().zip(s.extended.iter_mut());
+        for (k, (w, (slot, ext_at_start))) in windows.iter().zip(slots).enumerate() {
             *slot = *w;
-            s.extended[k] = ext;
+            *ext_at_start = ext;
             for (bar, a) in w.iter().enumerate() {
                 let bit = 1u8 << bar;
                 match a {
@@ -263,7 +264,10 @@ impl Schedule {
                 }
             }
         }
-        s.extended[s.len] = ext;
+        // `len <= MAX_WINDOWS` was checked above; `get_mut` keeps the panic path out of the image.
+        if let Some(end) = s.extended.get_mut(s.len) {
+            *end = ext;
+        }
         Ok(s)
     }
 
@@ -281,8 +285,7 @@ impl Schedule {
         }
     }
 
-    /// Parses a table in the paper's `+ - 0` text form, see [`parse`](crate::schedule) rules in
-    /// the module docs and `docs/control.md`:
+    /// Parses a table in the paper's `+ - 0` text form (also described in `docs/control.md`):
     ///
     /// * one row per bar, `L1`..`L6` (also `L_1`, `l1`, `L1:`), each exactly once, any order;
     /// * then one symbol per window, `+`, `-`/`–`/`−` or `0`, separated by any whitespace or not
@@ -290,9 +293,18 @@ impl Schedule {
     /// * `#` starts a comment; blank lines and header lines (starting with `Time`, or with a time
     ///   range such as `0–5`) are skipped.
     pub fn parse(text: &str, params: ScheduleParams) -> Result<Self, ParseError> {
-        let mut rows = [[Action::Hold; MAX_WINDOWS]; BAR_COUNT];
-        let mut row_len = [0usize; BAR_COUNT];
-        let mut row_line = [0usize; BAR_COUNT];
+        /// One bar's row: its line (0 = not seen yet), its symbols.
+        #[derive(Clone, Copy)]
+        struct Row {
+            line: usize,
+            len: usize,
+            actions: [Action; MAX_WINDOWS],
+        }
+        let mut rows = [Row {
+            line: 0,
+            len: 0,
+            actions: [Action::Hold; MAX_WINDOWS],
+        }; BAR_COUNT];
         let mut expected: Option<usize> = None;
 
         for (idx, raw) in text.lines().enumerate() {
@@ -304,31 +316,29 @@ impl Schedule {
             if is_header(first) {
                 continue;
             }
-            let bar = match label(first) {
-                Label::Bar(n) if (1..=BAR_COUNT as u32).contains(&n) => (n - 1) as usize,
+            let (bar, row) = match label(first) {
                 Label::Bar(n) => {
-                    return Err(ParseError::at(
-                        line_no,
-                        col,
-                        ParseErrorKind::UnknownBar { number: n },
-                    ));
+                    let bar = (n as usize).wrapping_sub(1);
+                    match rows.get_mut(bar) {
+                        Some(row) => (bar, row),
+                        None => {
+                            let kind = ParseErrorKind::UnknownBar { number: n };
+                            return Err(ParseError::at(line_no, col, kind));
+                        }
+                    }
                 }
                 Label::NotALabel => {
                     return Err(ParseError::at(line_no, col, ParseErrorKind::BadLabel));
                 }
             };
-            if row_line[bar] != 0 {
-                return Err(ParseError::at(
-                    line_no,
-                    col,
-                    ParseErrorKind::DuplicateBar {
-                        bar,
-                        first_line: row_line[bar],
-                    },
-                ));
+            if row.line != 0 {
+                let kind = ParseErrorKind::DuplicateBar {
+                    bar,
+                    first_line: row.line,
+                };
+                return Err(ParseError::at(line_no, col, kind));
             }
-            row_line[bar] = line_no;
-            let mut n = 0usize;
+            row.line = line_no;
             for (c_col, c) in symbols(line) {
                 let Some(a) = Action::from_symbol(c) else {
                     return Err(ParseError::at(
@@ -337,7 +347,7 @@ impl Schedule {
                         ParseErrorKind::UnknownSymbol(c),
                     ));
                 };
-                let Some(slot) = rows[bar].get_mut(n) else {
+                let Some(slot) = row.actions.get_mut(row.len) else {
                     return Err(ParseError::at(
                         line_no,
                         c_col,
@@ -345,41 +355,38 @@ impl Schedule {
                     ));
                 };
                 *slot = a;
-                n += 1;
+                row.len += 1;
             }
+            let found = row.len;
             match expected {
-                None => expected = Some(n),
-                Some(e) if e != n => {
-                    return Err(ParseError::at(
-                        line_no,
-                        0,
-                        ParseErrorKind::RowLength {
-                            bar,
-                            expected: e,
-                            found: n,
-                        },
-                    ));
+                None => expected = Some(found),
+                Some(e) if e != found => {
+                    let kind = ParseErrorKind::RowLength {
+                        bar,
+                        expected: e,
+                        found,
+                    };
+                    return Err(ParseError::at(line_no, 0, kind));
                 }
                 Some(_) => {}
             }
-            row_len[bar] = n;
         }
-        if let Some(bar) = row_line.iter().position(|&l| l == 0) {
+        if let Some(bar) = rows.iter().position(|r| r.line == 0) {
             return Err(ParseError::at(0, 0, ParseErrorKind::MissingBar { bar }));
         }
-        let len = row_len[0];
+        let len = expected.unwrap_or(0);
         let mut windows = [[Action::Hold; BAR_COUNT]; MAX_WINDOWS];
-        for (k, w) in windows.iter_mut().enumerate().take(len) {
-            for (bar, a) in w.iter_mut().enumerate() {
-                *a = rows[bar][k];
+        for (k, w) in windows.iter_mut().enumerate() {
+            for (a, row) in w.iter_mut().zip(&rows) {
+                *a = row.actions.get(k).copied().unwrap_or(Action::Hold);
             }
         }
         Self::new(params, windows.get(..len).unwrap_or(&[])).map_err(|e| {
             let (line, column) = match e {
                 ScheduleError::RetractNotExtended { bar, window }
-                | ScheduleError::ExtendAlreadyExtended { bar, window } => {
-                    locate(text, row_line[bar], window)
-                }
+                | ScheduleError::ExtendAlreadyExtended { bar, window } => rows
+                    .get(bar)
+                    .map_or((0, 0), |r| locate(text, r.line, window)),
                 _ => (0, 0),
             };
             ParseError::at(line, column, ParseErrorKind::Invalid(e))
@@ -431,9 +438,10 @@ impl Schedule {
             .count()
     }
 
-    /// Length of bar `bar` while it holds at the start of window `k` (metres).
+    /// Length of bar `bar` while it holds at the start of window `k` (metres); a bar index
+    /// outside `0..BAR_COUNT` reads as retracted (no shift overflow).
     pub fn resting_length_m(&self, k: usize, bar: usize) -> f32 {
-        if self.extended_before(k) & (1 << bar) != 0 {
+        if bar < BAR_COUNT && self.extended_before(k) & (1 << bar) != 0 {
             self.params.extended_length_m
         } else {
             self.params.retracted_length_m
@@ -684,6 +692,7 @@ mod tests {
         assert_eq!(s.extended_before(3), 0b01_0010);
         assert_eq!(s.resting_length_m(3, 1), 0.26);
         assert_eq!(s.resting_length_m(3, 0), 0.18);
+        assert_eq!(s.resting_length_m(3, 8), 0.18, "bad bar index: retracted, no panic");
     }
 
     #[test]

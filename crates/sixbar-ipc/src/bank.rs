@@ -10,8 +10,10 @@
 //!   clock), and fails with [`ErrorKind::Timeout`] when no frame arrived within the timeout.
 //!
 //! A new plant session (the plant restarted) is detected from the frame header; the bank
-//! then accepts the new plant's frames and reports the restart once through
-//! [`IpcBank::take_plant_restart`].
+//! then accepts the new plant's frames, shifts their time stamps so that the readings' clock
+//! continues after the old plant's (the controller sees time go forward, never back), and
+//! reports the restart once through [`IpcBank::take_plant_restart`]. Within one plant session
+//! the time stamps are the plant's, unchanged.
 
 use crate::wait::new_waitset;
 use crate::{Endpoint, IpcConfig, IpcError, Rx, Service, Tx, WaitMode, Waiter};
@@ -86,7 +88,7 @@ impl sixbar_hal::Error for BankError {
 }
 
 /// Counters of an [`IpcBank`].
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
 pub struct BankStats {
     /// Command frames published.
     pub commands_sent: u64,
@@ -169,6 +171,9 @@ impl FirmwarePorts {
             time_us: 0,
             controller: (ControllerStateCode::Unknown, ControllerFault::None),
             last_command: None,
+            last_read_age: None,
+            time_offset_us: 0,
+            last_stamp_us: None,
             stats: BankStats::default(),
         })
     }
@@ -189,6 +194,9 @@ pub struct IpcBank<'a> {
     time_us: u64,
     controller: (ControllerStateCode, ControllerFault),
     last_command: Option<BankCommand>,
+    last_read_age: Option<Duration>,
+    time_offset_us: u64,
+    last_stamp_us: Option<u64>,
     stats: BankStats,
 }
 
@@ -243,6 +251,12 @@ impl IpcBank<'_> {
         self.latest.as_ref().map(|(f, at)| (f, at.elapsed()))
     }
 
+    /// How long before the last successful read its frame had arrived (0 in lockstep, where
+    /// the read returns as the answer arrives).
+    pub fn last_read_age(&self) -> Option<Duration> {
+        self.last_read_age
+    }
+
     /// The next sequence number to be sent.
     pub fn next_sequence(&self) -> u64 {
         self.next_sequence
@@ -281,21 +295,36 @@ impl IpcBank<'_> {
             match self.plant_session {
                 Some(s) if s == f.header.session => {}
                 Some(_) => {
-                    // a new plant answers none of our earlier commands: take its frames as they come
+                    // a new plant answers none of our earlier commands: take its frames as they
+                    // come, and continue the time stamps after the old plant's (its clock
+                    // restarted at 0, the controller's must not go backwards)
                     self.stats.plant_restarts += 1;
                     self.restarted = true;
                     self.awaiting = None;
                     self.plant_session = Some(f.header.session);
+                    if let Some(last) = self.last_stamp_us {
+                        self.time_offset_us = (last + 1).saturating_sub(f.time_us);
+                    }
                 }
                 None => self.plant_session = Some(f.header.session),
             }
             self.latest = Some((f, Instant::now()));
             match self.awaiting {
-                Some(a) if f.answers_sequence < a => self.stats.skipped_frames += 1,
+                Some(a) if f.answers_sequence < a && self.options.pacing == Pacing::Lockstep => {
+                    self.stats.skipped_frames += 1
+                }
                 _ => self.answer = Some(f),
             }
         }
         Ok(())
+    }
+
+    /// The readings of `f`, time-stamped monotonically across plant restarts.
+    fn stamped(&mut self, f: &SensorFrame) -> BankReadings {
+        let mut r = f.readings();
+        r.time_us = r.time_us.saturating_add(self.time_offset_us);
+        self.last_stamp_us = Some(self.last_stamp_us.map_or(r.time_us, |l| l.max(r.time_us)));
+        r
     }
 
     fn read_lockstep(&mut self) -> Result<BankReadings, BankError> {
@@ -306,7 +335,8 @@ impl IpcBank<'_> {
             if let Some(f) = self.answer.take() {
                 let waited = start.elapsed().as_nanos() as u64;
                 self.stats.max_answer_wait_ns = self.stats.max_answer_wait_ns.max(waited);
-                return Ok(f.readings());
+                self.last_read_age = Some(Duration::ZERO);
+                return Ok(self.stamped(&f));
             }
             let elapsed = start.elapsed();
             if elapsed >= timeout {
@@ -319,8 +349,11 @@ impl IpcBank<'_> {
     fn read_latest(&mut self) -> Result<BankReadings, BankError> {
         self.drain()?;
         self.answer = None;
-        match &self.latest {
-            Some((f, at)) if at.elapsed() <= self.options.answer_timeout => Ok(f.readings()),
+        match self.latest {
+            Some((f, at)) if at.elapsed() <= self.options.answer_timeout => {
+                self.last_read_age = Some(at.elapsed());
+                Ok(self.stamped(&f))
+            }
             _ => Err(BankError::Timeout(self.options.answer_timeout)),
         }
     }
@@ -332,6 +365,7 @@ impl ErrorType for IpcBank<'_> {
 
 impl ActuatorBank for IpcBank<'_> {
     fn read(&mut self) -> Result<BankReadings, BankError> {
+        self.last_read_age = None;
         let r = match self.options.pacing {
             Pacing::Lockstep => self.read_lockstep(),
             Pacing::Latest => self.read_latest(),

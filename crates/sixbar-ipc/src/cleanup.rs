@@ -88,3 +88,27 @@ pub fn leftover_files(config: &IpcConfig) -> Result<Vec<PathBuf>, IpcError> {
     out.sort();
     Ok(out)
 }
+
+/// When no node is alive under `config`'s prefix (after removing dead ones), removes the one
+/// file iceoryx2 keeps on purpose between runs: the prefix's global management segment (a
+/// node counter, `/dev/shm/<prefix>..._node.<version>.global_mgmt`). Returns whether it was
+/// removed. Call it when a whole run (e.g. `sixbar demo`) is over, so that nothing of the
+/// prefix stays behind.
+pub fn remove_domain_if_idle(config: &IpcConfig) -> Result<bool, IpcError> {
+    let report = cleanup_dead_nodes(config)?;
+    if report.alive > 0 || report.failed > 0 {
+        return Ok(false);
+    }
+    let iox = config.iceoryx2_config()?;
+    // SAFETY (iceoryx2's contract): no process uses the domain any more; we just listed it
+    // and found no node, alive or dead. A process that starts right now recreates it.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Service>(&iox) }
+        .map_err(|e| IpcError::iox("removing the global management segment", format!("{e:?}")))
+}
+
+/// Sends SIGTERM to process `pid` (a clean shutdown request; `Child::kill` would be SIGKILL).
+pub fn terminate(pid: u32) -> std::io::Result<()> {
+    let pid = libc::pid_t::try_from(pid).map_err(|_| std::io::Error::other("pid out of range"))?;
+    // SAFETY: kill(2) has no memory-safety preconditions.
+    if unsafe { libc::kill(pid, libc::SIGTERM) } == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) }
+}

@@ -107,6 +107,7 @@ impl IpcConfig {
     /// The iceoryx2 configuration: the global one (a user's `iceoryx2.toml` is honoured) with
     /// our prefix.
     pub fn iceoryx2_config(&self) -> Result<Config, ConfigError> {
+        crate::endpoint::init_logging();
         let mut config = Config::global_config().clone();
         config.global.prefix =
             FileName::new(self.prefix.as_bytes()).map_err(|_| ConfigError::Prefix(self.prefix.clone()))?;

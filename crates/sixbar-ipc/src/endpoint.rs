@@ -61,7 +61,7 @@ type Services<T> = (publish_subscribe::PortFactory<Service, T, ()>, event::PortF
 /// observers.
 const MAX_NODES: usize = 16;
 
-fn init_logging() {
+pub(crate) fn init_logging() {
     static ONCE: Once = Once::new();
     // iceoryx2 warns on the console about every peer that vanished; a survivor of a crash
     // handles that itself. `IOX2_LOG_LEVEL=info` (or debug, trace) brings them back.

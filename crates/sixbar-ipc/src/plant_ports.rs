@@ -42,6 +42,14 @@ impl PlantPorts {
         self.session
     }
 
+    /// Delivers the last sensor and telemetry frame (history) to subscribers that connected
+    /// since the last send: a plant that waits for commands calls this while it waits, so that
+    /// a (re)started firmware gets the plant's state at once.
+    pub fn serve_late_joiners(&self) -> Result<(), IpcError> {
+        self.state.update_connections()?;
+        self.telemetry.update_connections()
+    }
+
     /// A waiter for command frames.
     pub fn command_waiter(&self, mode: WaitMode) -> Result<Waiter<'_>, IpcError> {
         Waiter::new(&self.commands, &self.waitset, mode)

@@ -75,9 +75,10 @@ impl Robot {
         &self.nodes
     }
 
-    /// Position of node `i` (0-based) in the Table 2 pose.
+    /// Position of node `i` (0-based) in the Table 2 pose; the origin for an index past the
+    /// last node (there are [`NODE_COUNT`]), so that no input can panic.
     pub fn node(&self, i: usize) -> Vec3 {
-        self.nodes.column(i).into_owned()
+        if i < NODE_COUNT { self.nodes.column(i).into_owned() } else { Vec3::zeros() }
     }
 
     /// Bars as node-index pairs (eq. 9).
@@ -110,16 +111,16 @@ impl Robot {
         self.nodes * self.string_connection().transpose()
     }
 
-    /// Bar lengths in the Table 2 pose (m).
+    /// Bar lengths in the Table 2 pose (m): the column norms of `R` (eq. 20), computed from
+    /// the node pairs directly so that no 12 x 6 matrix is built on a small stack.
     pub fn bar_lengths_m(&self) -> [f64; BAR_COUNT] {
-        let r = self.bar_vectors();
-        core::array::from_fn(|i| r.column(i).norm())
+        BARS.map(|(a, b)| (self.node(b) - self.node(a)).norm())
     }
 
-    /// String lengths in the Table 2 pose (m).
+    /// String lengths in the Table 2 pose (m): the column norms of `S` (eq. 22), from the node
+    /// pairs directly.
     pub fn string_lengths_m(&self) -> [f64; STRING_COUNT] {
-        let s = self.string_vectors();
-        core::array::from_fn(|k| s.column(k).norm())
+        CORRECTED_STRINGS.map(|(a, b)| (self.node(a) - self.node(b)).norm())
     }
 }
 
@@ -137,9 +138,14 @@ pub fn table2_nodes(d: f64, l: f64) -> NodeMatrix {
 
 fn incidence<const M: usize>(pairs: &[(usize, usize); M], start_sign: f64) -> SMatrix<f64, M, NODE_COUNT> {
     let mut c = SMatrix::<f64, M, NODE_COUNT>::zeros();
+    // The pairs are constants inside the matrix; `get_mut` keeps a panic path out of the image.
     for (k, &(s, e)) in pairs.iter().enumerate() {
-        c[(k, s)] = start_sign;
-        c[(k, e)] = -start_sign;
+        if let Some(v) = c.get_mut((k, s)) {
+            *v = start_sign;
+        }
+        if let Some(v) = c.get_mut((k, e)) {
+            *v = -start_sign;
+        }
     }
     c
 }
@@ -149,43 +155,39 @@ fn incidence<const M: usize>(pairs: &[(usize, usize); M], start_sign: f64) -> SM
 /// order, or `None` if the geometry does not give every node exactly four such neighbours
 /// with a consistent (symmetric) choice.
 pub fn derive_strings(nodes: &NodeMatrix) -> Option<[(usize, usize); STRING_COUNT]> {
-    let mut adj = [[false; NODE_COUNT]; NODE_COUNT];
-    for i in 0..NODE_COUNT {
+    // adjacency as one bit mask per node: bit j of adj[i] means "i chose j"
+    let mut adj = [0u16; NODE_COUNT];
+    for (i, mask) in adj.iter_mut().enumerate() {
         // the 8 candidates of the other planes, sorted by distance
-        let mut cand: [(f64, usize); 8] = [(0.0, 0); 8];
-        let mut n = 0;
-        for j in 0..NODE_COUNT {
-            if node_plane(j) != node_plane(i) {
-                cand[n] = ((nodes.column(i) - nodes.column(j)).norm(), j);
-                n += 1;
-            }
+        let mut cand = [(f64::INFINITY, 0usize); 8];
+        let others = (0..NODE_COUNT).filter(|&j| node_plane(j) != node_plane(i));
+        for (slot, j) in cand.iter_mut().zip(others) {
+            *slot = ((nodes.column(i) - nodes.column(j)).norm(), j);
         }
         cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        let (fourth, fifth) = (cand[3].0, cand[4].0);
         // the 4th and 5th nearest must be distinct, or the choice is ambiguous
-        if (cand[4].0 - cand[3].0) <= 1e-9 * cand[4].0 {
+        let separated = fifth - fourth > 1e-9 * fifth; // false for NaN too
+        if !separated {
             return None;
         }
-        for &(_, j) in &cand[..4] {
-            adj[i][j] = true;
-        }
+        *mask = cand[..4].iter().fold(0, |m, &(_, j)| m | (1 << j));
     }
     let mut out = [(0usize, 0usize); STRING_COUNT];
-    let mut k = 0;
-    for i in 0..NODE_COUNT {
-        for j in (i + 1)..NODE_COUNT {
-            if adj[i][j] != adj[j][i] {
-                return None;
+    let mut slots = out.iter_mut();
+    for (i, &mask) in adj.iter().enumerate() {
+        for (j, &other) in adj.iter().enumerate().skip(i + 1) {
+            let (ij, ji) = (mask & (1 << j) != 0, other & (1 << i) != 0);
+            if ij != ji {
+                return None; // not a symmetric choice
             }
-            if adj[i][j] {
-                if k == STRING_COUNT {
-                    return None;
-                }
-                out[k] = (i, j);
-                k += 1;
+            if ij {
+                *slots.next()? = (i, j);
             }
         }
     }
-    (k == STRING_COUNT).then_some(out)
+    // every slot filled exactly: 12 nodes x 4 strings / 2
+    slots.next().is_none().then_some(out)
 }
 
 #[cfg(test)]
@@ -208,8 +210,8 @@ mod tests {
             [-90.0, 0.0, 100.0], [90.0, 0.0, 100.0], [-90.0, 0.0, -100.0], [90.0, 0.0, -100.0],
         ];
         for (i, p) in table2_mm.iter().enumerate() {
-            for ax in 0..3 {
-                assert!((r.nodes()[(ax, i)] * 1000.0 - p[ax]).abs() < 1e-9, "node {i} axis {ax}");
+            for (ax, want_mm) in p.iter().enumerate() {
+                assert!((r.nodes()[(ax, i)] * 1000.0 - want_mm).abs() < 1e-9, "node {i} axis {ax}");
             }
         }
         assert_eq!(Robot::new(RobotParams::default()).unwrap(), r);
@@ -277,7 +279,8 @@ mod tests {
             assert!((s.column(k) - (r.node(a) - r.node(b))).norm() < 1e-15);
         }
         let expect = r.params().initial_string_length_m();
-        for len in r.string_lengths_m() {
+        for (k, len) in r.string_lengths_m().into_iter().enumerate() {
+            assert!((len - s.column(k).norm()).abs() < 1e-15);
             assert!((len - expect).abs() < 1e-12, "{len} vs {expect}");
         }
     }

@@ -18,6 +18,12 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(|s| s == "trace").unwrap_or(false) { trace(args[2].parse().unwrap(), args[3].parse().unwrap(), args[4].parse().unwrap()); return; }
     if args.get(1).map(|s| s == "settle").unwrap_or(false) { settle_only(args[2].parse().unwrap(), args[3].parse().unwrap()); return; }
+    if args.get(1).map(|s| s == "faces").unwrap_or(false) { faces(args[2].parse().unwrap(), args[3].parse().unwrap()); return; }
+    if args.get(1).map(|s| s == "mirror").unwrap_or(false) { mirror(args[2].parse().unwrap()); return; }
+    if args.get(1).map(|s| s == "conv").unwrap_or(false) { conv(args[2].parse().unwrap()); return; }
+    if args.get(1).map(|s| s == "md").unwrap_or(false) { mirror_detail(); return; }
+    if args.get(1).map(|s| s == "sym").unwrap_or(false) { sym(args[2].parse().unwrap()); return; }
+    if args.get(1).map(|s| s == "glide").unwrap_or(false) { dbg_glide(); return; }
     if args.get(1).map(|s| s == "perf").unwrap_or(false) { physics_only(args[2].parse().unwrap(), args[3].parse().unwrap()); return; }
     let dt: f64 = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(5e-4);
     let iters: u32 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(4);
@@ -75,12 +81,14 @@ pub fn trace(dt: f64, iters: u32, every: u64) {
     let cfg = PlantConfig { dt_s: dt, solver_iterations: iters, ..Default::default() };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     p.settle();
+    let shift: f64 = std::env::var("SHIFT").ok().map(|s| s.parse().unwrap()).unwrap_or(0.0);
+    p.translate_horizontally(shift, 0.0);
     for i in 0..60000u64 {
         p.apply_command(&BankCommand { target_length_m: table4(i as f64 * 1e-3) }).unwrap();
         p.advance(1000);
         if (i + 1) % every == 0 {
             let s = p.snapshot();
-            println!("{:.2} {:.5} {:.5} {:.5} {:03x}", (i + 1) as f64 * 1e-3, s.com_m[0], s.com_m[1], s.com_m[2], s.ground_contact);
+            println!("{:.2} {:.5} {:.5} {:.5} {:03x}", (i + 1) as f64 * 1e-3, s.com_m[0] - shift, s.com_m[1], s.com_m[2], s.ground_contact);
         }
     }
 }
@@ -92,4 +100,111 @@ pub fn settle_only(dt: f64, iters: u32) {
     let r = p.settle();
     let s = p.snapshot();
     println!("dt={dt} it={iters} relax {:.3} settle {:.3} com {:.6?} spacing {:.6?} n5 {:.6?}", r.relax_time_s, r.settle_time_s, s.com_m, r.bar_pair_spacing_m, s.nodes_m[4]);
+}
+
+#[allow(dead_code)]
+pub fn faces(dt: f64, iters: u32) {
+    let cfg = PlantConfig { dt_s: dt, solver_iterations: iters, ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    p.settle();
+    let mut m = MetricsRecorder::new(p.robot().params());
+    m.record(&p.snapshot());
+    for i in 0..60000u64 {
+        p.apply_command(&BankCommand { target_length_m: table4(i as f64 * 1e-3) }).unwrap();
+        p.advance(1000);
+        m.record(&p.snapshot());
+    }
+    let r = m.finish();
+    let f: Vec<String> = r.faces_visited.iter().map(|f| format!("{}.{}.{}", f[0]+1, f[1]+1, f[2]+1)).collect();
+    println!("dt={dt} it={iters} D={:.4} dir={:.1} tips={} path={:.3} peakF={:.0}/{:.0}/{:.0} faces {}", r.distance_m, r.direction_deg, r.tip_overs, r.path_length_m, r.peak_contact_force_n, r.peak_string_tension_n, r.peak_actuator_force_n, f.join(" "));
+}
+
+#[allow(dead_code)]
+pub fn mirror(dur: f64) {
+    let iters: u32 = std::env::var("ITERS").ok().map(|s| s.parse().unwrap()).unwrap_or(4);
+    let run = |swap: bool| {
+        let mut p = Plant::new(Robot::paper(), PlantConfig { solver_iterations: iters, ..Default::default() }).unwrap();
+        p.settle();
+        let mut out = Vec::new();
+        for i in 0..(dur * 1000.0) as u64 {
+            let mut c = table4(i as f64 * 1e-3);
+            if swap { c.swap(0, 1); }
+            p.apply_command(&BankCommand { target_length_m: c }).unwrap();
+            p.advance(1000);
+            if (i + 1) % 1000 == 0 { out.push(p.snapshot().com_m); }
+        }
+        out
+    };
+    let a = run(false);
+    let b = run(true);
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        println!("t={} a={:.6?} b={:.6?} err={:.2e}", i + 1, x, y, ((x[0] + y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt());
+    }
+}
+
+#[allow(dead_code)]
+pub fn conv(dur: f64) {
+    for dt in [1e-3, 5e-4, 2.5e-4] {
+        let mut cfg = PlantConfig { dt_s: dt, ..Default::default() };
+        if let Ok(v) = std::env::var("VS") { cfg.friction.stiction_velocity_m_s = v.parse().unwrap(); cfg.friction.transition_velocity_m_s = 10.0 * cfg.friction.stiction_velocity_m_s; }
+        if let Ok(v) = std::env::var("DS") { cfg.friction.stiction_deformation_m = v.parse().unwrap(); }
+        let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+        p.settle();
+        let c0 = p.snapshot().com_m;
+        for i in 0..(dur * 1000.0) as u64 {
+            p.apply_command(&BankCommand { target_length_m: table4(i as f64 * 1e-3) }).unwrap();
+            p.advance(1000);
+        }
+        let c = p.snapshot().com_m;
+        println!("dt={dt} dur={dur} disp=({:.6}, {:.6}) |d|={:.6} z={:.6}", c[0]-c0[0], c[1]-c0[1], ((c[0]-c0[0]).powi(2)+(c[1]-c0[1]).powi(2)).sqrt(), c[2]);
+    }
+}
+
+#[allow(dead_code)]
+pub fn mirror_detail() {
+    for swap in [false, true] {
+        let mut p = Plant::paper();
+        p.settle();
+        let s = p.snapshot();
+        println!("swap={swap} start com={:.7?} n11={:.7?} n12={:.7?}", s.com_m, s.nodes_m[10], s.nodes_m[11]);
+        for i in 0..1500u64 {
+            let mut c = table4(i as f64 * 1e-3);
+            if swap { c.swap(0, 1); }
+            p.apply_command(&BankCommand { target_length_m: c }).unwrap();
+            p.advance(1000);
+            if (i + 1) % 100 == 0 {
+                let s = p.snapshot();
+                let w = p.world();
+                let st = |n: usize| if w.node_contacts()[n].anchor.is_some() { "S" } else { "s" };
+                println!("  t={:.1} com_x={:+.6} n11x={:+.6} {} n12x={:+.6} {} n5 {} n7 {} ft11={:+.3} ft12={:+.3}", (i+1) as f64*1e-3, s.com_m[0], s.nodes_m[10][0], st(10), s.nodes_m[11][0], st(11), st(4), st(6), s.contact_friction_n[10][0], s.contact_friction_n[11][0]);
+            }
+        }
+    }
+}
+
+#[allow(dead_code)]
+pub fn sym(iters: u32) {
+    let cfg = PlantConfig { solver_iterations: iters, ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    let r = p.settle();
+    let s = p.snapshot();
+    println!("it={iters} settle_t={:.3} com_x={:+.2e} dz(n11-n12)={:+.2e} ft=({:+.4},{:+.4}) n1x+n3x={:+.2e}", r.settle_time_s, s.com_m[0], s.nodes_m[10][2]-s.nodes_m[11][2], s.contact_friction_n[10][0], s.contact_friction_n[11][0], s.nodes_m[0][0]+s.nodes_m[2][0]);
+}
+
+#[allow(dead_code)]
+pub fn dbg_glide() {
+    let mut p = Plant::paper();
+    p.settle();
+    for i in 0..5000u64 {
+        p.apply_command(&BankCommand { target_length_m: table4(i as f64 * 1e-3) }).unwrap();
+        p.advance(1000);
+        if i >= 4995 || i == 3000 || i == 3500 {
+            let w = p.world();
+            println!("t={:.3}", (i+1) as f64 * 1e-3);
+            for n in [4usize, 6, 10] {
+                let c = w.node_contacts()[n];
+                println!("  n{} v={:.5?} anchor={:?} N={:.3} F={:.4?}", n+1, w.velocities()[n], c.anchor, c.normal_n, c.friction_n);
+            }
+        }
+    }
 }

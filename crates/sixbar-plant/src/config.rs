@@ -153,7 +153,8 @@ pub struct PlantConfig {
     pub friction: FrictionParams,
     /// Slope of the ground (rad): gravity gets a downhill component along world +x.
     pub ground_slope_rad: f64,
-    /// Gauss-Seidel sweeps of the implicit velocity solve per substep.
+    /// Most active-set passes of the implicit velocity solve per substep (each refactorizes;
+    /// contacts that separate, cables that slacken, contacts that break away or stop).
     pub solver_iterations: u32,
     /// `settle()`: a phase ends when no node moves faster than this (m/s).
     pub settle_speed_m_s: f64,
@@ -164,7 +165,7 @@ pub struct PlantConfig {
 impl Default for PlantConfig {
     fn default() -> Self {
         Self {
-            dt_s: 5e-4,
+            dt_s: 1e-3,
             control_period_us: 1000,
             string_law: StringLaw::Bidirectional,
             rest_face: None,
@@ -173,7 +174,7 @@ impl Default for PlantConfig {
             bar_contact: Some(ContactParams::BAR),
             friction: FrictionParams::default(),
             ground_slope_rad: 0.0,
-            solver_iterations: 4,
+            solver_iterations: 8,
             settle_speed_m_s: 1e-5,
             settle_max_s: 10.0,
         }

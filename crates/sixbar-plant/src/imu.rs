@@ -22,11 +22,29 @@ pub(crate) struct Imu {
     pub specific_force_body: V3,
 }
 
-/// Best-fit rotation from `reference` (centred) to `nodes` centred on `com`.
+/// Best-fit rotation from `reference` (centred) to `nodes` centred on `com`: the orthogonal
+/// polar factor of `H = sum (x - c) r^T` (Kabsch), by the Newton iteration
+/// `X <- (X + X^-T) / 2` (quadratic convergence; SVD only as a fallback for a degenerate `H`).
 pub(crate) fn body_rotation(nodes: &[V3], reference: &[V3], com: &V3) -> Matrix3<f64> {
     let mut h = Matrix3::zeros();
     for (x, r) in nodes.iter().zip(reference) {
         h += (x - com) * r.transpose();
+    }
+    let scale = h.norm();
+    if scale > 0.0 && h.determinant() > 1e-9 * scale * scale * scale {
+        let mut x = h / scale;
+        for _ in 0..30 {
+            let Some(inv) = x.try_inverse() else { break };
+            let next = (x + inv.transpose()) * 0.5;
+            let delta = (next - x).norm();
+            x = next;
+            if delta < 1e-15 {
+                return x;
+            }
+        }
+        if (x.transpose() * x - Matrix3::identity()).norm() < 1e-12 {
+            return x;
+        }
     }
     let svd = h.svd(true, true);
     match (svd.u, svd.v_t) {

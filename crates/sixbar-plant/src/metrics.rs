@@ -45,7 +45,7 @@ pub const PAPER_CLAIMS: PaperClaims = PaperClaims {
 };
 
 /// Measured locomotion metrics of one run.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct LocomotionMetrics {
     /// Duration covered by the samples (s).
     pub duration_s: f64,

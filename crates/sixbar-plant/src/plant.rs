@@ -409,6 +409,35 @@ impl Plant {
         }
     }
 
+    /// Replaces the state: node positions (m) and velocities (m/s), `n1..n12`. The bar lengths
+    /// must lie in the stroke; they become the setpoints. Friction anchors are released.
+    pub fn set_state(
+        &mut self,
+        nodes_m: &[[f64; 3]; NODE_COUNT],
+        velocities_m_s: &[[f64; 3]; NODE_COUNT],
+    ) -> Result<(), PlantError> {
+        if nodes_m.iter().chain(velocities_m_s.iter()).flatten().any(|c| !c.is_finite()) {
+            return Err(PlantError::Topology("node positions and velocities must be finite"));
+        }
+        let p = self.robot.params();
+        let x: Vec<V3> = nodes_m.iter().map(|n| V3::from(*n)).collect();
+        let v: Vec<V3> = velocities_m_s.iter().map(|n| V3::from(*n)).collect();
+        for k in 0..BAR_COUNT {
+            let l = (x[2 * k + 1] - x[2 * k]).norm();
+            if l < p.bar_length_m - 1e-9 || l > p.bar_max_length_m + 1e-9 {
+                return Err(PlantError::Topology("a bar length is outside its stroke"));
+            }
+        }
+        self.world.set_state(&x, &v);
+        Ok(())
+    }
+
+    /// Translates the robot horizontally (m). The physics is invariant to it (the ground is
+    /// uniform); the result differs only by rounding, which shows how sensitive a run is.
+    pub fn translate_horizontally(&mut self, dx: f64, dy: f64) {
+        self.world.translate_horizontally(dx, dy);
+    }
+
     /// Engages (holds every bar at its current length, `BRAKED`) or releases the brakes.
     pub fn set_brakes(&mut self, on: bool) {
         self.world.set_brakes(on);

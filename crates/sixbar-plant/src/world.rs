@@ -15,9 +15,12 @@
 //!   exceeded the length becomes a free coordinate loaded by the limit force ("saturated").
 //! * Integrator (per substep `h`): symplectic Euler for the conservative forces (string
 //!   elasticity, gravity) with SHAKE/RATTLE projection of the bar lengths (exact, closed form per
-//!   bar since bars share no node); string damping, contact normal forces (stiffness linearised)
-//!   and friction are solved implicitly at velocity level by projected Gauss-Seidel with the
-//!   rod mobility, so the stiff, heavily damped elements do not limit the step.
+//!   bar since bars share no node); string damping, contact normal forces (IMPACT law with its
+//!   stiffness linearised), the stiction springs of sticking contacts and the Coulomb friction
+//!   of sliding ones are solved implicitly at velocity level in one dense direct solve with the
+//!   rod mobility (an active set handles separation, slack cables, break-away and stopping), so
+//!   the stiff, heavily damped elements do not limit the step and no iteration order biases the
+//!   result.
 
 use nalgebra::{Matrix2, Vector2, Vector3};
 use sixbar_hal::ErrorKind;
@@ -87,7 +90,7 @@ pub struct WorldConfig {
     pub static_mu: f64,
     /// Ground dynamic friction coefficient.
     pub dynamic_mu: f64,
-    /// Gauss-Seidel sweeps per substep.
+    /// Most active-set passes of the implicit solve per substep.
     pub solver_iterations: u32,
     /// Substep (s).
     pub dt_s: f64,
@@ -184,16 +187,10 @@ struct PointResp {
 }
 
 impl PointResp {
-    /// Velocity of the point along `dir`.
+    /// Velocity of the point.
     #[inline]
-    fn vel(&self, v: &[V3], dir: &V3) -> f64 {
-        if self.s == 0.0 {
-            dir.dot(&v[self.a])
-        } else if self.s == 1.0 {
-            dir.dot(&v[self.a + 1])
-        } else {
-            dir.dot(&(v[self.a] * (1.0 - self.s) + v[self.a + 1] * self.s))
-        }
+    fn vel_vec(&self, v: &[V3]) -> V3 {
+        v[self.a] * (1.0 - self.s) + v[self.a + 1] * self.s
     }
     /// Velocity response of the point itself to the unit impulse.
     #[inline]
@@ -215,10 +212,11 @@ struct StringRow {
     /// `+lam e` at the start and `-lam e` at the end.
     pi: PointResp,
     pj: PointResp,
-    inv_eff: f64,
     ch: f64,
     lo: f64,
     lam: f64,
+    /// Left the block at its bound (slack cable) in this substep.
+    out: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -229,10 +227,11 @@ struct NormalRow {
     pb: Option<PointResp>,
     /// Node for ground rows (`usize::MAX` for bar-bar).
     node: usize,
-    inv_eff: f64,
     hf0: f64,
     hb: f64,
     lam: f64,
+    /// Left the block at its bound (separating contact) in this substep.
+    out: bool,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -242,23 +241,75 @@ struct FrictionRow {
     t2: V3,
     pa: [PointResp; 2],
     pb: Option<[PointResp; 2]>,
-    /// `K^-1` (sliding: drive the slip velocity to zero) or `(I + b K)^-1` (sticking: the
-    /// stiction spring-damper, implicit), `K` the tangential mobility.
-    m_inv: Matrix2<f64>,
-    /// Sticking: `h k e` (spring impulse of the anchor offset `e`) and `b = h (h k + c)`.
+    /// Sticking (ground): `h k e` (spring impulse of the anchor offset `e`) and
+    /// `b = h (h k + c)`; the row is then part of the block solve.
     stick: Option<(Vector2<f64>, f64)>,
+    /// `b` of the stiction spring-damper, for a sliding row that comes to rest.
+    b_stick: f64,
+    /// Sliding (ground): unit direction of the friction impulse in the ground plane.
+    fdir: Vector2<f64>,
+    /// Sliding: unit direction of the friction impulse on A (3-D; zero: no friction).
+    fdir3: V3,
+    /// The anchor the row sticks to (ground).
+    anchor: Option<[f64; 2]>,
+    /// Stick/slip changed in this substep (at most once, no cycling).
+    switched: bool,
     mu: f64,
     lam: Vector2<f64>,
 }
 
-impl FrictionRow {
-    #[inline]
-    fn rel_vel(&self, v: &[V3]) -> Vector2<f64> {
-        let mut vt = Vector2::new(self.pa[0].vel(v, &self.t1), self.pa[1].vel(v, &self.t2));
-        if let Some(pb) = &self.pb {
-            vt -= Vector2::new(pb[0].vel(v, &self.t1), pb[1].vel(v, &self.t2));
+/// Which row a block row stands for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum BKind {
+    /// String damping row `srows[i]`.
+    Str(usize),
+    /// Ground normal row `nrows[i]`.
+    Nor(usize),
+    /// Component `c` of the sticking friction row `frows[i]`.
+    Fric(usize, usize),
+}
+
+/// A soft row of the direct block solve: impulse `lam = a - k (J v+)`, `J v` the sum of
+/// `J . v[node]` over its ends, the impulse applied as `W G^T lam` (`G = J` except the normal row
+/// of a sliding contact, which also applies its Coulomb friction: `n + mu f`).
+#[derive(Clone, Copy, Debug)]
+struct BRow {
+    kind: BKind,
+    /// (node, J, G) per end: two per bar the row touches.
+    ends: [(usize, V3, V3); 4],
+    nends: usize,
+    resp: [PointResp; 2],
+    nresp: usize,
+    a: f64,
+    inv_k: f64,
+}
+
+impl BRow {
+    fn new(kind: BKind, a: f64, inv_k: f64) -> Self {
+        let z = PointResp { a: 0, s: 0.0, ra: V3::zeros(), rb: V3::zeros(), bar: 0, act: 0.0 };
+        Self { kind, ends: [(0, V3::zeros(), V3::zeros()); 4], nends: 0, resp: [z, z], nresp: 0, a, inv_k }
+    }
+    /// Adds the point at parameter `s` of a bar with measured direction `j`, applied direction
+    /// `g` and the response to `g`.
+    fn point(&mut self, s: f64, j: V3, g: V3, resp: PointResp) {
+        for (node, w) in [(resp.a, 1.0 - s), (resp.a + 1, s)] {
+            if w != 0.0 {
+                self.ends[self.nends] = (node, j * w, g * w);
+                self.nends += 1;
+            }
         }
-        vt
+        self.resp[self.nresp] = resp;
+        self.nresp += 1;
+    }
+    #[inline]
+    fn jv(&self, v: &[V3]) -> f64 {
+        self.ends[..self.nends].iter().fold(0.0, |s, (n, j, _)| s + j.dot(&v[*n]))
+    }
+    #[inline]
+    fn apply(&self, v: &mut [V3], lam: f64) {
+        for r in &self.resp[..self.nresp] {
+            r.apply(v, lam);
+        }
     }
 }
 
@@ -285,6 +336,17 @@ pub struct World {
     nrows: Vec<NormalRow>,
     frows: Vec<FrictionRow>,
     forces: Vec<V3>,
+    /// Rows of the direct block solve and its dense matrix `K^-1 + J W G^T`, factorized in
+    /// place (LU with partial pivoting, pivots in `bperm`).
+    brows: Vec<BRow>,
+    bmat: Vec<f64>,
+    bperm: Vec<usize>,
+    bres: Vec<f64>,
+    bscratch: Vec<f64>,
+    /// The block matrix is symmetric (no sliding contact): Cholesky instead of LU.
+    bsym: bool,
+    /// Per bar: the block-row ends on it (row, node, J, G, J . axis, G . axis).
+    bar_ends: Vec<Vec<(usize, usize, V3, V3, f64, f64)>>,
     /// Centre-of-mass acceleration over the last substep (m/s^2).
     com_accel: V3,
 }
@@ -368,6 +430,13 @@ impl World {
             nrows: Vec::with_capacity(n + 16),
             frows: Vec::with_capacity(n + 16),
             forces: Vec::with_capacity(n),
+            brows: Vec::with_capacity(ns + 3 * n),
+            bmat: Vec::with_capacity((ns + 3 * n) * (ns + 3 * n)),
+            bperm: Vec::with_capacity(ns + 3 * n),
+            bscratch: Vec::with_capacity(ns + 3 * n),
+            bsym: true,
+            bres: Vec::with_capacity(ns + 3 * n),
+            bar_ends: vec![Vec::with_capacity(32); nb],
             com_accel: V3::zeros(),
         })
     }
@@ -435,6 +504,21 @@ impl World {
         }
         for c in &mut self.contact {
             *c = NodeContact::default();
+        }
+    }
+
+    /// Translates the whole system horizontally by (`dx`, `dy`) (m), friction anchors included.
+    /// The physics is invariant to it; only the rounding of the coordinates changes.
+    pub fn translate_horizontally(&mut self, dx: f64, dy: f64) {
+        let d = V3::new(dx, dy, 0.0);
+        for p in &mut self.x {
+            *p += d;
+        }
+        for c in &mut self.contact {
+            if let Some(a) = &mut c.anchor {
+                a[0] += dx;
+                a[1] += dy;
+            }
         }
     }
 
@@ -718,9 +802,8 @@ impl World {
             let (i, j) = s.nodes;
             let pi = self.node_resp(i, c.e);
             let pj = self.node_resp(j, c.e);
-            let inv_eff = c.e.dot(&pi.point_resp()) + c.e.dot(&pj.point_resp());
             let lo = if law == StringLaw::TensionOnly { -c.elastic * h } else { f64::NEG_INFINITY };
-            self.srows.push(StringRow { s: si, e: c.e, pi, pj, inv_eff, ch: s.damping_n_s_per_m * h, lo, lam: 0.0 });
+            self.srows.push(StringRow { s: si, e: c.e, pi, pj, ch: s.damping_n_s_per_m * h, lo, lam: 0.0, out: false });
         }
         if let Some(g) = self.cfg.ground {
             let (mu_s, mu_d) = (self.cfg.static_mu, self.cfg.dynamic_mu);
@@ -735,23 +818,47 @@ impl World {
                 let n = V3::z();
                 let pa = self.node_resp(i, n);
                 let ni = self.nrows.len();
-                self.nrows.push(NormalRow { n, pa, pb: None, node: i, inv_eff: pa.point_resp().z, hf0, hb, lam: 0.0 });
+                self.nrows.push(NormalRow { n, pa, pb: None, node: i, hf0, hb, lam: 0.0, out: false });
                 if mu_s > 0.0 || mu_d > 0.0 {
                     let vt = Vector2::new(self.v[i].x, self.v[i].y);
+                    let speed = vt.norm();
+                    // a contact slower than the stiction velocity sticks where it is
+                    let anchor = self.contact[i].anchor.or((speed < fr.stiction_velocity_m_s).then_some([self.x[i].x, self.x[i].y]));
                     // stiction spring: mu_s N at the largest stiction deformation
-                    let (stick, mu) = match self.contact[i].anchor {
+                    let kt = mu_s * (hf0 / h).max(1e-3) / fr.stiction_deformation_m;
+                    let pa = [self.node_resp(i, V3::x()), self.node_resp(i, V3::y())];
+                    let k = Matrix2::new(pa[0].point_resp().x, pa[1].point_resp().x, pa[0].point_resp().y, pa[1].point_resp().y);
+                    if k.determinant().abs() < 1e-300 {
+                        continue;
+                    }
+                    let m_eff = 2.0 / k.trace();
+                    let b_stick = h * (h * kt + 2.0 * (kt * m_eff).sqrt());
+                    let (stick, mu, fdir) = match anchor {
                         Some(a) => {
                             let off = Vector2::new(self.x[i].x - a[0], self.x[i].y - a[1]);
-                            let k = mu_s * (hf0 / h).max(1e-3) / fr.stiction_deformation_m;
-                            (Some((off, k)), mu_s)
+                            (Some((off * (h * kt), b_stick)), mu_s, Vector2::zeros())
                         }
                         None => (
                             None,
-                            step(vt.norm(), fr.stiction_velocity_m_s, mu_s, fr.transition_velocity_m_s, mu_d),
+                            step(speed, fr.stiction_velocity_m_s, mu_s, fr.transition_velocity_m_s, mu_d),
+                            -vt / speed,
                         ),
                     };
-                    let pa = [self.node_resp(i, V3::x()), self.node_resp(i, V3::y())];
-                    self.push_friction(ni, V3::x(), V3::y(), pa, None, stick, mu, h);
+                    self.frows.push(FrictionRow {
+                        normal: ni,
+                        t1: V3::x(),
+                        t2: V3::y(),
+                        pa,
+                        pb: None,
+                        stick,
+                        b_stick,
+                        fdir,
+                        fdir3: V3::new(fdir.x, fdir.y, 0.0),
+                        anchor,
+                        switched: false,
+                        mu,
+                        lam: Vector2::zeros(),
+                    });
                 }
             }
         }
@@ -784,9 +891,8 @@ impl World {
                     };
                     let (hf0, hb) = impact_terms(&bc, pen, h);
                     let (ra_, rb_) = (self.point_resp(ka, s, n), self.point_resp(kb, t, n));
-                    let inv_eff = n.dot(&ra_.point_resp()) + n.dot(&rb_.point_resp());
                     let ni = self.nrows.len();
-                    self.nrows.push(NormalRow { n, pa: ra_, pb: Some(rb_), node: GROUND, inv_eff, hf0, hb, lam: 0.0 });
+                    self.nrows.push(NormalRow { n, pa: ra_, pb: Some(rb_), node: GROUND, hf0, hb, lam: 0.0, out: false });
                     self.bar_contacts.push(BarContact { bars: (ka, kb), distance_m: dist, normal_n: 0.0, friction_n: 0.0 });
                     let mu = self.cfg.friction.bar_bar_mu;
                     if mu > 0.0 {
@@ -794,133 +900,296 @@ impl World {
                         let t2 = n.cross(&t1);
                         let pa = [self.point_resp(ka, s, t1), self.point_resp(ka, s, t2)];
                         let pb = [self.point_resp(kb, t, t1), self.point_resp(kb, t, t2)];
-                        self.push_friction(ni, t1, t2, pa, Some(pb), None, mu, h);
+                        self.push_bar_friction(ni, t1, t2, pa, pb, mu);
                     }
                 }
             }
         }
     }
 
-    /// Adds a friction row. `stick = Some((e, k))`: the contact sticks to an anchor at offset
-    /// `e` through a spring of stiffness `k` with critical damping (implicit); `None`: it slides
-    /// (Coulomb, the slip velocity is driven to zero within the friction bound).
-    #[allow(clippy::too_many_arguments)]
-    fn push_friction(
-        &mut self,
-        normal: usize,
-        t1: V3,
-        t2: V3,
-        pa: [PointResp; 2],
-        pb: Option<[PointResp; 2]>,
-        stick: Option<(Vector2<f64>, f64)>,
-        mu: f64,
-        h: f64,
-    ) {
-        // K = velocity response along (t1, t2) to unit impulses along (t1, t2): A's plus B's
-        let mut r1 = pa[0].point_resp();
-        let mut r2 = pa[1].point_resp();
-        if let Some(pb) = &pb {
-            r1 += pb[0].point_resp();
-            r2 += pb[1].point_resp();
-        }
-        let k = Matrix2::new(t1.dot(&r1), t1.dot(&r2), t2.dot(&r1), t2.dot(&r2));
-        let (m, stick) = match stick {
-            None => (k, None),
-            Some((e, kt)) => {
-                let m_eff = 2.0 / k.trace().max(f64::MIN_POSITIVE);
-                let c = 2.0 * (kt * m_eff).sqrt();
-                let b = h * (h * kt + c);
-                (Matrix2::identity() + k * b, Some((e * (h * kt), b)))
+    /// Adds the sliding (Coulomb) friction of a bar-bar contact: opposing the relative
+    /// tangential velocity of A with respect to B at the start of the substep (none if they do
+    /// not slide).
+    fn push_bar_friction(&mut self, normal: usize, t1: V3, t2: V3, pa: [PointResp; 2], pb: [PointResp; 2], mu: f64) {
+        let nrow = &self.nrows[normal];
+        let n = nrow.n;
+        let vrel = pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v);
+        let vt = vrel - n * vrel.dot(&n);
+        let fdir3 = if vt.norm() > 1e-9 { -vt / vt.norm() } else { V3::zeros() };
+        self.frows.push(FrictionRow {
+            normal,
+            t1,
+            t2,
+            pa,
+            pb: Some(pb),
+            stick: None,
+            b_stick: 0.0,
+            fdir: Vector2::new(fdir3.dot(&t1), fdir3.dot(&t2)),
+            fdir3,
+            anchor: None,
+            switched: false,
+            mu,
+            lam: Vector2::zeros(),
+        });
+    }
+
+    /// Collects the rows of the block: every string-damping row, every contact normal row (a
+    /// sliding contact's with its Coulomb friction), both components of every sticking ground
+    /// friction row.
+    fn collect_block(&mut self) {
+        self.brows.clear();
+        for (i, r) in self.srows.iter().enumerate() {
+            if r.out {
+                continue;
             }
-        };
-        if let Some(m_inv) = m.try_inverse() {
-            self.frows.push(FrictionRow { normal, t1, t2, pa, pb, m_inv, stick, mu, lam: Vector2::zeros() });
+            let neg = PointResp { ra: -r.pj.ra, rb: -r.pj.rb, act: -r.pj.act, ..r.pj };
+            self.brows.push(BRow::new(BKind::Str(i), 0.0, 1.0 / r.ch));
+            let row = self.brows.last_mut().expect("just pushed");
+            row.point(r.pi.s, r.e, r.e, r.pi);
+            row.point(r.pj.s, -r.e, -r.e, neg);
         }
-    }
-
-    #[inline]
-    fn solve_string(&mut self, r: usize) {
-        let row = &self.srows[r];
-        let ldot = row.pj.vel(&self.v, &row.e) - row.pi.vel(&self.v, &row.e);
-        let delta = (row.ch * ldot - row.lam) / (1.0 + row.ch * row.inv_eff);
-        let new = (row.lam + delta).max(row.lo);
-        let d = new - row.lam;
-        if d != 0.0 {
-            row.pi.apply(&mut self.v, d);
-            row.pj.apply(&mut self.v, -d);
-            self.srows[r].lam = new;
-        }
-    }
-
-    #[inline]
-    fn solve_normal(&mut self, r: usize) {
-        let row = &self.nrows[r];
-        let mut rel = row.pa.vel(&self.v, &row.n);
-        if let Some(pb) = &row.pb {
-            rel -= pb.vel(&self.v, &row.n);
-        }
-        let delta = (row.hf0 - row.hb * rel - row.lam) / (1.0 + row.hb * row.inv_eff);
-        let new = (row.lam + delta).max(0.0);
-        let d = new - row.lam;
-        if d != 0.0 {
-            row.pa.apply(&mut self.v, d);
-            if let Some(pb) = &row.pb {
-                pb.apply(&mut self.v, -d);
+        for (i, r) in self.nrows.iter().enumerate() {
+            if r.out {
+                continue;
             }
-            self.nrows[r].lam = new;
-        }
-    }
-
-    #[inline]
-    fn solve_friction(&mut self, r: usize) {
-        let row = &self.frows[r];
-        let vt = row.rel_vel(&self.v);
-        let mut new = match row.stick {
-            None => row.lam - row.m_inv * vt,
-            Some((hke, b)) => row.lam + row.m_inv * (-hke - vt * b - row.lam),
-        };
-        let bound = row.mu * self.nrows[row.normal].lam;
-        let m = new.norm();
-        if m > bound {
-            new *= if m > 0.0 { bound / m } else { 0.0 };
-        }
-        let d = new - row.lam;
-        if d != Vector2::zeros() {
-            row.pa[0].apply(&mut self.v, d.x);
-            row.pa[1].apply(&mut self.v, d.y);
-            if let Some(pb) = &row.pb {
-                pb[0].apply(&mut self.v, -d.x);
-                pb[1].apply(&mut self.v, -d.y);
+            // the sliding friction of this contact rides on its normal impulse
+            let mut g = r.n;
+            if let Some(f) = self.frows.iter().find(|f| f.normal == i && f.stick.is_none()) {
+                g += f.fdir3 * f.mu;
             }
-            self.frows[r].lam = new;
+            let ra = if g == r.n { r.pa } else { self.point_resp(r.pa.bar, r.pa.s, g) };
+            let mut row = BRow::new(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
+            row.point(r.pa.s, r.n, g, ra);
+            if let Some(pb) = &r.pb {
+                let rb = if g == r.n { *pb } else { self.point_resp(pb.bar, pb.s, g) };
+                let rb = PointResp { ra: -rb.ra, rb: -rb.rb, act: -rb.act, ..rb };
+                row.point(pb.s, -r.n, -g, rb);
+            }
+            self.brows.push(row);
+        }
+        for (i, f) in self.frows.iter().enumerate() {
+            let Some((hke, b)) = f.stick else { continue };
+            for c in 0..2 {
+                let (t, p) = if c == 0 { (f.t1, f.pa[0]) } else { (f.t2, f.pa[1]) };
+                let mut row = BRow::new(BKind::Fric(i, c), -hke[c], 1.0 / b);
+                row.point(p.s, t, t, p);
+                self.brows.push(row);
+            }
         }
     }
 
-    /// Symmetric projected Gauss-Seidel: forward and backward sweeps alternate, so that no row
-    /// order is privileged (mirror-symmetric motions stay symmetric).
+    /// Assembles and factorizes `S = K^-1 + A` of the block rows, `A = J W G^T`. `W` is block
+    /// diagonal per bar, so `A` is a sum over bars of the couplings of the row ends on each bar:
+    /// `J_p^T W_nn' G_q` with `W_nn = 2/m (2 I - 1.5 u u^T)` and `W_nn' = 2/m (-I + 1.5 u u^T)`
+    /// for the two nodes of a held bar (no `u u^T` terms for a back-driven one). Without
+    /// sliding contacts `S` is symmetric positive definite; LU with partial pivoting serves both.
+    fn factor_block(&mut self) {
+        let n = self.brows.len();
+        self.bmat.clear();
+        self.bmat.resize(n * n, 0.0);
+        for e in &mut self.bar_ends {
+            e.clear();
+        }
+        for (p, r) in self.brows.iter().enumerate() {
+            for &(node, j, g) in &r.ends[..r.nends] {
+                let k = node / 2;
+                let u = self.u[k];
+                self.bar_ends[k].push((p, node, j, g, j.dot(&u), g.dot(&u)));
+            }
+        }
+        for k in 0..self.bars.len() {
+            let im = self.im[k];
+            if im == 0.0 {
+                continue;
+            }
+            let lk = if self.locked[k] { 1.5 } else { 0.0 };
+            let ends = &self.bar_ends[k];
+            for &(p, ni, ji, _, jui, _) in ends {
+                for &(q, nj, _, gj, _, guj) in ends {
+                    let (alpha, beta) = if ni == nj { (2.0, -lk) } else { (-1.0, lk) };
+                    self.bmat[p * n + q] += im * (alpha * ji.dot(&gj) + beta * jui * guj);
+                }
+            }
+        }
+        for (p, r) in self.brows.iter().enumerate() {
+            self.bmat[p * n + p] += r.inv_k;
+        }
+        self.bsym = self.brows.iter().all(|r| r.ends[..r.nends].iter().all(|(_, j, g)| j == g));
+        if self.bsym {
+            cholesky_in_place(&mut self.bmat, n);
+        } else {
+            lu_in_place(&mut self.bmat, n, &mut self.bperm);
+        }
+    }
+
+    fn block_lam(&self, kind: BKind) -> f64 {
+        match kind {
+            BKind::Str(i) => self.srows[i].lam,
+            BKind::Nor(i) => self.nrows[i].lam,
+            BKind::Fric(i, c) => self.frows[i].lam[c],
+        }
+    }
+
+    fn set_block_lam(&mut self, kind: BKind, lam: f64) {
+        match kind {
+            BKind::Str(i) => self.srows[i].lam = lam,
+            BKind::Nor(i) => self.nrows[i].lam = lam,
+            BKind::Fric(i, c) => self.frows[i].lam[c] = lam,
+        }
+    }
+
+    /// Exact update of all block rows for the current velocities:
+    /// `(K^-1 + A) d = K^-1 (a - lam) - J v`, `lam += d`.
+    fn solve_block(&mut self) {
+        let n = self.brows.len();
+        if n == 0 {
+            return;
+        }
+        self.bres.clear();
+        for r in &self.brows {
+            let lam = match r.kind {
+                BKind::Str(i) => self.srows[i].lam,
+                BKind::Nor(i) => self.nrows[i].lam,
+                BKind::Fric(i, c) => self.frows[i].lam[c],
+            };
+            self.bres.push(r.inv_k * (r.a - lam) - r.jv(&self.v));
+        }
+        if self.bsym {
+            cholesky_solve(&self.bmat, n, &mut self.bres);
+        } else {
+            lu_solve(&self.bmat, n, &self.bperm, &mut self.bres, &mut self.bscratch);
+        }
+        for p in 0..n {
+            let (r, d) = (self.brows[p], self.bres[p]);
+            r.apply(&mut self.v, d);
+            let lam = self.block_lam(r.kind) + d;
+            self.set_block_lam(r.kind, lam);
+        }
+    }
+
+    /// Enforces the bounds of the block rows that the unconstrained solve violated: a
+    /// separating contact (negative normal impulse) and a slack cable (tension below zero)
+    /// leave the block with their bound impulse; a sticking contact whose friction exceeds
+    /// `mu_s N` breaks away and slides (its Coulomb impulse then rides on its normal row).
+    /// Returns whether the block changed (the caller re-collects and refactors it).
+    fn enforce_block_bounds(&mut self) -> bool {
+        let mut changed = false;
+        let mut p = 0;
+        while p < self.brows.len() {
+            let r = self.brows[p];
+            let remove = match r.kind {
+                BKind::Str(i) => {
+                    let row = self.srows[i];
+                    (row.lam < row.lo).then_some(row.lo - row.lam)
+                }
+                BKind::Nor(i) => (self.nrows[i].lam < 0.0).then_some(-self.nrows[i].lam),
+                BKind::Fric(i, _) => {
+                    let f = &self.frows[i];
+                    let bound = f.mu * self.nrows[f.normal].lam.max(0.0);
+                    (f.lam.norm() > bound).then_some(0.0)
+                }
+            };
+            match remove {
+                Some(fix) => {
+                    if let BKind::Fric(i, _) = r.kind {
+                        // break away: the pair leaves the block and the contact slides at
+                        // mu_s (its speed is below the stiction velocity), the friction
+                        // impulse keeping the direction the stiction spring pulled in
+                        let f = &mut self.frows[i];
+                        f.stick = None;
+                        f.anchor = None;
+                        f.switched = true;
+                        f.fdir = if f.lam.norm() > 0.0 { f.lam / f.lam.norm() } else { Vector2::zeros() };
+                        // take the stick impulse back: the Coulomb impulse replaces it
+                        let lam = f.lam;
+                        f.lam = Vector2::zeros();
+                        let coulomb = f.fdir * (f.mu * self.nrows[f.normal].lam.max(0.0));
+                        let (p0, p1) = (f.pa[0], f.pa[1]);
+                        p0.apply(&mut self.v, coulomb.x - lam.x);
+                        p1.apply(&mut self.v, coulomb.y - lam.y);
+                        self.brows.retain(|b| !matches!(b.kind, BKind::Fric(j, _) if j == i));
+                    } else {
+                        r.apply(&mut self.v, fix);
+                        let lam = self.block_lam(r.kind) + fix;
+                        self.set_block_lam(r.kind, lam);
+                        match r.kind {
+                            BKind::Str(i) => self.srows[i].out = true,
+                            BKind::Nor(i) => self.nrows[i].out = true,
+                            BKind::Fric(..) => {}
+                        }
+                        self.brows.remove(p);
+                    }
+                    changed = true;
+                }
+                None => p += 1,
+            }
+        }
+        changed
+    }
+
+    /// The implicit velocity solve, exact for the current active set: one direct solve of all
+    /// rows (string damping, contact normals with the Coulomb friction of sliding contacts,
+    /// sticking friction), then active-set passes (separation, slack, break-away, a slip that
+    /// friction would reverse) with a refactorization each, at most `solver_iterations`. No row
+    /// is privileged by its order, so mirror-symmetric motions stay symmetric.
     fn solve_rows(&mut self) {
-        let (ns, nn, nf) = (self.srows.len(), self.nrows.len(), self.frows.len());
-        for it in 0..self.cfg.solver_iterations {
-            if it % 2 == 0 {
-                for r in 0..ns {
-                    self.solve_string(r);
+        self.collect_block();
+        self.factor_block();
+        let nf = self.frows.len();
+        self.solve_block();
+        let mut guard = 0;
+        loop {
+            let mut changed = self.enforce_block_bounds();
+            // a sliding contact whose slip the friction reversed comes to rest: a ground contact
+            // sticks, a bar-bar contact loses its friction for this substep
+            for r in 0..nf {
+                let f = self.frows[r];
+                if f.stick.is_some() || f.switched || f.fdir3 == V3::zeros() {
+                    continue;
                 }
-                for r in 0..nn {
-                    self.solve_normal(r);
+                let nrow = self.nrows[f.normal];
+                let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                let vrel = match &f.pb {
+                    None => f.pa[0].vel_vec(&self.v),
+                    Some(pb) => f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v),
+                };
+                if lam_n > 0.0 && vrel.dot(&f.fdir3) > 0.0 {
+                    // take the Coulomb impulse back
+                    let fr = f.fdir3 * (f.mu * lam_n);
+                    let (ra, _) = (self.point_resp(f.pa[0].bar, f.pa[0].s, fr), ());
+                    ra.apply(&mut self.v, -1.0);
+                    if let Some(pb) = &f.pb {
+                        self.point_resp(pb[0].bar, pb[0].s, fr).apply(&mut self.v, 1.0);
+                    }
+                    let row = &mut self.frows[r];
+                    row.switched = true;
+                    if row.pb.is_none() {
+                        let node = nrow.node;
+                        row.stick = Some((Vector2::zeros(), row.b_stick));
+                        row.anchor = Some([self.x[node].x, self.x[node].y]);
+                        row.mu = self.cfg.static_mu;
+                    } else {
+                        row.mu = 0.0;
+                    }
+                    changed = true;
                 }
-                for r in 0..nf {
-                    self.solve_friction(r);
-                }
-            } else {
-                for r in (0..nf).rev() {
-                    self.solve_friction(r);
-                }
-                for r in (0..nn).rev() {
-                    self.solve_normal(r);
-                }
-                for r in (0..ns).rev() {
-                    self.solve_string(r);
-                }
+            }
+            if !changed || guard >= self.cfg.solver_iterations {
+                break;
+            }
+            self.collect_block();
+            self.factor_block();
+            self.solve_block();
+            guard += 1;
+        }
+        // Coulomb impulses of the sliding contacts
+        for i in 0..nf {
+            let f = self.frows[i];
+            if f.stick.is_none() {
+                let nrow = self.nrows[f.normal];
+                let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                let fr = f.fdir3 * (f.mu * lam_n);
+                self.frows[i].lam = Vector2::new(fr.dot(&f.t1), fr.dot(&f.t2));
             }
         }
         // actuator reactions of the accumulated impulses
@@ -1077,9 +1346,7 @@ impl World {
                     }
                 }
             }
-            if matches!(a.mode, ServoMode::Saturated { .. }) || f.abs() > ap.max_force_n && !a.braked {
-                a.saturated_in_period |= matches!(a.mode, ServoMode::Saturated { .. });
-            }
+            a.saturated_in_period |= matches!(a.mode, ServoMode::Saturated { .. });
             if matches!(a.mode, ServoMode::Saturated { .. }) {
                 a.saturated_s += h;
                 if a.saturated_s > ap.over_force_fault_s && a.fault.is_none() {
@@ -1094,25 +1361,109 @@ impl World {
     }
 
     fn update_friction_states(&mut self) {
-        let vs = self.cfg.friction.stiction_velocity_m_s;
-        for i in 0..self.x.len() {
-            let c = self.contact[i];
-            let Some(fi) = c.friction_row else {
-                // not touching, or no friction: nothing to stick to
-                self.contact[i].anchor = None;
-                continue;
-            };
-            let f = &self.frows[fi];
-            let clamped = f.lam.norm() >= f.mu * self.nrows[f.normal].lam * (1.0 - 1e-9);
-            let vt = Vector2::new(self.v[i].x, self.v[i].y).norm();
-            let c = &mut self.contact[i];
-            match c.anchor {
-                Some(_) if clamped => c.anchor = None,
-                Some(_) => {}
-                None if !clamped && vt < vs => c.anchor = Some([self.x[i].x, self.x[i].y]),
-                None => {}
+        for c in &mut self.contact {
+            c.anchor = None;
+        }
+        for f in &self.frows {
+            if f.pb.is_none() {
+                let node = self.nrows[f.normal].node;
+                self.contact[node].anchor = if f.stick.is_some() { f.anchor } else { None };
             }
         }
+    }
+}
+
+/// In-place Cholesky `S = L L^T` of the dense symmetric positive-definite `n x n` matrix `a`
+/// (row-major); the lower triangle receives `L`. A non-positive pivot (impossible for `S`, kept
+/// as a guard) is replaced by a tiny positive one.
+fn cholesky_in_place(a: &mut [f64], n: usize) {
+    for j in 0..n {
+        let (_, rest) = a.split_at_mut(j * n);
+        let (row_j, below) = rest.split_at_mut(n);
+        let d = row_j[j] - dot(&row_j[..j], &row_j[..j]);
+        let d = if d > 0.0 { d.sqrt() } else { 1e-150 };
+        row_j[j] = d;
+        let inv = 1.0 / d;
+        for row_i in below.chunks_exact_mut(n) {
+            row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv;
+        }
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y)
+}
+
+/// Solves `L L^T x = b` in place with the factor of [`cholesky_in_place`].
+fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
+    for (i, row) in l.chunks_exact(n).enumerate() {
+        b[i] = (b[i] - dot(&row[..i], &b[..i])) / row[i];
+    }
+    // L^T x = y, column-oriented so that L is read by rows
+    for (i, row) in l.chunks_exact(n).enumerate().rev() {
+        let xi = b[i] / row[i];
+        b[i] = xi;
+        for (bk, lik) in b[..i].iter_mut().zip(&row[..i]) {
+            *bk -= lik * xi;
+        }
+    }
+}
+
+/// In-place LU factorization with partial pivoting of the dense row-major `n x n` matrix `a`:
+/// `P a = L U`, unit-lower `L` below the diagonal, `U` on and above it, row `i` of `P a` being
+/// row `perm[i]` of `a`. A zero pivot (impossible for the block matrix, kept as a guard) is
+/// replaced by a tiny one.
+fn lu_in_place(a: &mut [f64], n: usize, perm: &mut Vec<usize>) {
+    perm.clear();
+    perm.extend(0..n);
+    for j in 0..n {
+        // pivot: largest magnitude in column j at or below the diagonal (first on ties)
+        let mut piv = j;
+        let mut best = a[j * n + j].abs();
+        for i in (j + 1)..n {
+            let v = a[i * n + j].abs();
+            if v > best {
+                best = v;
+                piv = i;
+            }
+        }
+        if piv != j {
+            for c in 0..n {
+                a.swap(j * n + c, piv * n + c);
+            }
+            perm.swap(j, piv);
+        }
+        if a[j * n + j] == 0.0 {
+            a[j * n + j] = 1e-300;
+        }
+        let inv = 1.0 / a[j * n + j];
+        let (top, below) = a.split_at_mut((j + 1) * n);
+        let row_j = &top[j * n..];
+        for row_i in below.chunks_exact_mut(n) {
+            let f = row_i[j] * inv;
+            row_i[j] = f;
+            if f != 0.0 {
+                for (x, y) in row_i[j + 1..].iter_mut().zip(&row_j[j + 1..]) {
+                    *x -= f * y;
+                }
+            }
+        }
+    }
+}
+
+/// Solves `a x = b` in place with the factors of [`lu_in_place`].
+fn lu_solve(lu: &[f64], n: usize, perm: &[usize], b: &mut [f64], scratch: &mut Vec<f64>) {
+    scratch.clear();
+    scratch.extend(perm.iter().map(|&p| b[p]));
+    b.copy_from_slice(scratch);
+    for (i, row) in lu.chunks_exact(n).enumerate() {
+        let s: f64 = row[..i].iter().zip(&b[..i]).fold(0.0, |s, (l, x)| s + l * x);
+        b[i] -= s;
+    }
+    for (i, row) in lu.chunks_exact(n).enumerate().rev() {
+        let s: f64 = row[i + 1..].iter().zip(&b[i + 1..]).fold(0.0, |s, (u, x)| s + u * x);
+        b[i] = (b[i] - s) / row[i];
     }
 }
 

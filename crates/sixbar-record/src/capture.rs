@@ -18,14 +18,14 @@ use crate::run::Record;
 use crate::{Header, RecordError, RecordStats, Recorder, RecorderConfig};
 use serde::{Deserialize, Serialize};
 use sixbar_control::{
-    ControllerConfig, FaultReason, OperatorCommand, Profile, Repeat, Schedule, ScheduleParams, State, TickOutput,
-    TimetableGait,
+    ControllerConfig, FaultReason, OperatorCommand, Profile, Repeat, Schedule, ScheduleParams,
+    State, TickOutput, TimetableGait,
 };
 use sixbar_hal::{BankReadings, ErrorKind};
 use sixbar_model::RobotParams;
 use sixbar_msgs::{
-    ActuatorCommandFrame, CommandMode, ControllerFault, ControllerStateCode, OperatorCode, OperatorFrame, SensorFrame,
-    TelemetryFrame,
+    ActuatorCommandFrame, CommandMode, ControllerFault, ControllerStateCode, OperatorCode,
+    OperatorFrame, SensorFrame, TelemetryFrame,
 };
 use sixbar_plant::{Plant, PlantConfig, Snapshot};
 use std::cell::RefCell;
@@ -53,17 +53,21 @@ pub struct ControllerSetup {
 impl ControllerSetup {
     /// The setup of a controller built from `config` and `gait`.
     pub fn of(config: &ControllerConfig, gait: &TimetableGait) -> Self {
-        Self { config: *config, schedule: *gait.schedule().params(), profile: gait.profile(), repeat: gait.repeat() }
+        Self {
+            config: *config,
+            schedule: *gait.schedule().params(),
+            profile: gait.profile(),
+            repeat: gait.repeat(),
+        }
     }
 
     /// Reads the setup of a log; `Err` says what is missing or invalid.
     pub fn from_header(h: &Header) -> Result<(Self, TimetableGait), String> {
-        let value = h
-            .extra
-            .get(CONTROLLER_KEY)
-            .ok_or("the log header has no controller setup (written by a tool without replay support?)")?;
-        let setup: Self =
-            serde_json::from_value(value.clone()).map_err(|e| format!("the log's controller setup is invalid: {e}"))?;
+        let value = h.extra.get(CONTROLLER_KEY).ok_or(
+            "the log header has no controller setup (written by a tool without replay support?)",
+        )?;
+        let setup: Self = serde_json::from_value(value.clone())
+            .map_err(|e| format!("the log's controller setup is invalid: {e}"))?;
         let schedule = Schedule::parse(&h.gait_table, setup.schedule)
             .map_err(|e| format!("the log's gait table does not parse: {e}"))?;
         let gait = TimetableGait::repeating(schedule, setup.profile, setup.repeat)
@@ -153,7 +157,12 @@ pub fn operator_command(code: OperatorCode) -> OperatorCommand {
 }
 
 /// The telemetry frame of a plant snapshot: the ground truth as observers receive it.
-pub fn telemetry_from_snapshot(s: &Snapshot, session: u32, sequence: u64, answers_sequence: u64) -> TelemetryFrame {
+pub fn telemetry_from_snapshot(
+    s: &Snapshot,
+    session: u32,
+    sequence: u64,
+    answers_sequence: u64,
+) -> TelemetryFrame {
     let mut f = TelemetryFrame::new(session, sequence);
     f.time_us = s.time_us;
     f.answers_sequence = answers_sequence;
@@ -193,10 +202,21 @@ pub struct RunCapture {
 /// Telemetry is recorded every this many control periods by default (100 Hz at 1 kHz).
 pub const DEFAULT_TELEMETRY_EVERY: u64 = 10;
 
+/// Session id of the frames the capture writes on the controller's behalf (commands, sensor
+/// frames as the controller received them, operator frames).
+pub const CONTROLLER_SESSION: u32 = 1;
+/// Session id of the telemetry frames the capture makes from plant snapshots.
+pub const PLANT_SESSION: u32 = 2;
+
 impl RunCapture {
     /// Starts recording to `path` (created or truncated) with the default recorder settings.
     pub fn start(path: impl AsRef<Path>, header: &Header) -> Result<Self, RecordError> {
-        Self::with_config(path, header, RecorderConfig::default(), DEFAULT_TELEMETRY_EVERY)
+        Self::with_config(
+            path,
+            header,
+            RecorderConfig::default(),
+            DEFAULT_TELEMETRY_EVERY,
+        )
     }
 
     /// Starts recording with explicit settings; telemetry every `telemetry_every` periods.
@@ -217,7 +237,7 @@ impl RunCapture {
                 operator_seq: 0,
                 observed: 0,
             }),
-            session: 1,
+            session: CONTROLLER_SESSION,
             period_us: u32::try_from(header.control_period_us).unwrap_or(u32::MAX),
             telemetry_every: telemetry_every.max(1),
         })
@@ -229,7 +249,11 @@ impl RunCapture {
         let mut g = self.inner.borrow_mut();
         g.operator_seq += 1;
         let frame = OperatorFrame::new(self.session, g.operator_seq, operator_code(cmd));
-        g.recorder.record(Record::Operator { time_us: now_us, frame, accepted });
+        g.recorder.record(Record::Operator {
+            time_us: now_us,
+            frame,
+            accepted,
+        });
     }
 
     /// Records one control tick: the readings the controller got and what it decided. A
@@ -245,18 +269,40 @@ impl RunCapture {
                 g.recorder.record(Record::Sensor(f));
             }
             Err(kind) => {
-                g.recorder.record(Record::SensorFault { time_us: now_us, kind });
+                g.recorder.record(Record::SensorFault {
+                    time_us: now_us,
+                    kind,
+                });
             }
         }
         g.command_seq += 1;
         let (state, fault) = state_code(&out.state);
-        let mut c = ActuatorCommandFrame::track(self.session, g.command_seq, g.tick, now_us, self.period_us, &out.command)
-            .with_state(state, fault);
+        let mut c = ActuatorCommandFrame::track(
+            self.session,
+            g.command_seq,
+            g.tick,
+            now_us,
+            self.period_us,
+            &out.command,
+        )
+        .with_state(state, fault);
         if !out.command_valid {
             c = c.with_mode(CommandMode::Hold);
         }
         g.tick += 1;
         g.recorder.record(Record::Command(c));
+    }
+
+    /// Records that the bank refused the tick's command and the controller was told with
+    /// `Controller::command_failed(now_us, kind)` (call it right after [`tick`](Self::tick)).
+    pub fn command_failed(&self, now_us: u64, kind: ErrorKind) {
+        self.inner
+            .borrow_mut()
+            .recorder
+            .record(Record::CommandFailed {
+                time_us: now_us,
+                kind,
+            });
     }
 
     /// Records the plant's ground truth every `telemetry_every` calls (call it once per
@@ -265,22 +311,28 @@ impl RunCapture {
         let mut g = self.inner.borrow_mut();
         let n = g.observed;
         g.observed += 1;
-        if n % self.telemetry_every != 0 {
+        if !n.is_multiple_of(self.telemetry_every) {
             return;
         }
         g.telemetry_seq += 1;
-        let f = telemetry_from_snapshot(&plant.snapshot(), 2, g.telemetry_seq, g.command_seq);
+        let f = telemetry_from_snapshot(
+            &plant.snapshot(),
+            PLANT_SESSION,
+            g.telemetry_seq,
+            g.command_seq,
+        );
         g.recorder.record(Record::Telemetry(Box::new(f)));
     }
 
     /// Records a wire frame as received by an observer (the demo): commands, sensor frames
-    /// and operator frames are recorded as they are, telemetry every `telemetry_every` frames.
+    /// and operator frames are recorded as they are, telemetry every `telemetry_every` frames
+    /// (counted together with [`plant`](Self::plant) calls: use one or the other).
     pub fn frame(&self, record: Record) {
         let mut g = self.inner.borrow_mut();
         if let Record::Telemetry(_) = record {
             let n = g.observed;
             g.observed += 1;
-            if n % self.telemetry_every != 0 {
+            if !n.is_multiple_of(self.telemetry_every) {
                 return;
             }
         }

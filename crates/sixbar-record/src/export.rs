@@ -37,12 +37,21 @@ struct CsvFile {
 }
 
 impl CsvFile {
-    fn create(dir: &Path, name: &str, columns: impl IntoIterator<Item = String>) -> io::Result<Self> {
+    fn create(
+        dir: &Path,
+        name: &str,
+        columns: impl IntoIterator<Item = String>,
+    ) -> io::Result<Self> {
         let path = dir.join(name);
         let mut out = BufWriter::new(File::create(&path)?);
         let header: Vec<String> = columns.into_iter().collect();
         writeln!(out, "{}", header.join(","))?;
-        Ok(Self { out, path, rows: 0, line: String::new() })
+        Ok(Self {
+            out,
+            path,
+            rows: 0,
+            line: String::new(),
+        })
     }
 
     fn cell(&mut self, v: impl std::fmt::Display) -> &mut Self {
@@ -71,7 +80,10 @@ impl CsvFile {
 
     fn finish(mut self) -> io::Result<Table> {
         self.out.flush()?;
-        Ok(Table { path: self.path, rows: self.rows })
+        Ok(Table {
+            path: self.path,
+            rows: self.rows,
+        })
     }
 }
 
@@ -80,7 +92,7 @@ fn operator_name(f: &OperatorFrame) -> &'static str {
 }
 
 /// Writes `header.json`, `commands.csv`, `sensors.csv`, `telemetry.csv`, `operators.csv` and
-/// `sensor_faults.csv` into `dir` (created if missing).
+/// `sensor_faults.csv` and `command_faults.csv` into `dir` (created if missing).
 pub fn export_csv(s: &RunSeries, dir: &Path) -> io::Result<Vec<Table>> {
     std::fs::create_dir_all(dir)?;
     let mut tables = Vec::new();
@@ -88,12 +100,25 @@ pub fn export_csv(s: &RunSeries, dir: &Path) -> io::Result<Vec<Table>> {
     let header_path = dir.join("header.json");
     let json = serde_json::to_string_pretty(&s.header).map_err(io::Error::other)?;
     std::fs::write(&header_path, json + "\n")?;
-    tables.push(Table { path: header_path, rows: 1 });
+    tables.push(Table {
+        path: header_path,
+        rows: 1,
+    });
 
-    let cols = ["t_s", "time_us", "tick", "sequence", "session", "mode", "state", "fault", "period_us"]
-        .map(String::from)
-        .into_iter()
-        .chain(bars("target_m"));
+    let cols = [
+        "t_s",
+        "time_us",
+        "tick",
+        "sequence",
+        "session",
+        "mode",
+        "state",
+        "fault",
+        "period_us",
+    ]
+    .map(String::from)
+    .into_iter()
+    .chain(bars("target_m"));
     let mut f = CsvFile::create(dir, "commands.csv", cols)?;
     for c in &s.commands {
         f.cell(s.controller_s(c.time_us))
@@ -122,10 +147,24 @@ pub fn export_csv(s: &RunSeries, dir: &Path) -> io::Result<Vec<Table>> {
         .chain(bars("status"))
         .chain(nodes(&["contact"]))
         .chain(
-            ["qw", "qx", "qy", "qz", "rate_x_rad_s", "rate_y_rad_s", "rate_z_rad_s"]
-                .into_iter()
-                .chain(["accel_x_m_s2", "accel_y_m_s2", "accel_z_m_s2", "flags", "rejected_commands"])
-                .map(String::from),
+            [
+                "qw",
+                "qx",
+                "qy",
+                "qz",
+                "rate_x_rad_s",
+                "rate_y_rad_s",
+                "rate_z_rad_s",
+            ]
+            .into_iter()
+            .chain([
+                "accel_x_m_s2",
+                "accel_y_m_s2",
+                "accel_z_m_s2",
+                "flags",
+                "rejected_commands",
+            ])
+            .map(String::from),
         );
     let mut f = CsvFile::create(dir, "sensors.csv", cols)?;
     for r in &s.sensors {
@@ -147,18 +186,28 @@ pub fn export_csv(s: &RunSeries, dir: &Path) -> io::Result<Vec<Table>> {
     }
     tables.push(f.finish()?);
 
-    let cols = ["t_s", "time_us", "answers_sequence", "com_x_m", "com_y_m", "com_z_m", "com_vx_m_s", "com_vy_m_s", "com_vz_m_s"]
-        .map(String::from)
-        .into_iter()
-        .chain(nodes(&["x_m", "y_m", "z_m"]))
-        .chain(nodes(&["vx_m_s", "vy_m_s", "vz_m_s"]))
-        .chain(bars("length_m"))
-        .chain(bars("force_n"))
-        .chain((1..=STRING_COUNT).map(|k| format!("S{k}_tension_n")))
-        .chain(nodes(&["normal_n"]))
-        .chain(nodes(&["friction_x_n", "friction_y_n", "friction_z_n"]))
-        .chain(nodes(&["contact"]))
-        .chain(["kinetic_energy_j", "potential_energy_j", "flags"].map(String::from));
+    let cols = [
+        "t_s",
+        "time_us",
+        "answers_sequence",
+        "com_x_m",
+        "com_y_m",
+        "com_z_m",
+        "com_vx_m_s",
+        "com_vy_m_s",
+        "com_vz_m_s",
+    ]
+    .map(String::from)
+    .into_iter()
+    .chain(nodes(&["x_m", "y_m", "z_m"]))
+    .chain(nodes(&["vx_m_s", "vy_m_s", "vz_m_s"]))
+    .chain(bars("length_m"))
+    .chain(bars("force_n"))
+    .chain((1..=STRING_COUNT).map(|k| format!("S{k}_tension_n")))
+    .chain(nodes(&["normal_n"]))
+    .chain(nodes(&["friction_x_n", "friction_y_n", "friction_z_n"]))
+    .chain(nodes(&["contact"]))
+    .chain(["kinetic_energy_j", "potential_energy_j", "flags"].map(String::from));
     let mut f = CsvFile::create(dir, "telemetry.csv", cols)?;
     for t in &s.telemetry {
         f.cell(s.plant_s(t.time_us))
@@ -181,18 +230,30 @@ pub fn export_csv(s: &RunSeries, dir: &Path) -> io::Result<Vec<Table>> {
     }
     tables.push(f.finish()?);
 
-    let mut f = CsvFile::create(dir, "operators.csv", ["t_s", "time_us", "command", "accepted"].map(String::from))?;
+    let mut f = CsvFile::create(
+        dir,
+        "operators.csv",
+        ["t_s", "time_us", "command", "accepted"].map(String::from),
+    )?;
     for (time_us, frame, accepted) in &s.operators {
-        f.cell(s.controller_s(*time_us)).cell(time_us).cell(operator_name(frame)).cell(accepted);
+        f.cell(s.controller_s(*time_us))
+            .cell(time_us)
+            .cell(operator_name(frame))
+            .cell(accepted);
         f.end_row()?;
     }
     tables.push(f.finish()?);
 
-    let mut f = CsvFile::create(dir, "sensor_faults.csv", ["t_s", "time_us", "kind"].map(String::from))?;
-    for (time_us, kind) in &s.sensor_faults {
-        f.cell(s.controller_s(*time_us)).cell(time_us).cell(kind);
-        f.end_row()?;
+    for (name, faults) in [
+        ("sensor_faults.csv", &s.sensor_faults),
+        ("command_faults.csv", &s.command_faults),
+    ] {
+        let mut f = CsvFile::create(dir, name, ["t_s", "time_us", "kind"].map(String::from))?;
+        for (time_us, kind) in faults {
+            f.cell(s.controller_s(*time_us)).cell(time_us).cell(kind);
+            f.end_row()?;
+        }
+        tables.push(f.finish()?);
     }
-    tables.push(f.finish()?);
     Ok(tables)
 }

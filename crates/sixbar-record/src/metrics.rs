@@ -57,10 +57,16 @@ pub struct Metrics {
 }
 
 fn stroke<I: Iterator<Item = [f32; BAR_COUNT]>>(mut it: I) -> f64 {
-    let Some(mut prev) = it.next() else { return 0.0 };
+    let Some(mut prev) = it.next() else {
+        return 0.0;
+    };
     let mut sum = 0.0;
     for now in it {
-        sum += now.iter().zip(prev.iter()).map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs()).sum::<f64>();
+        sum += now
+            .iter()
+            .zip(prev.iter())
+            .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
+            .sum::<f64>();
         prev = now;
     }
     sum
@@ -82,8 +88,16 @@ impl Metrics {
         let d = locomotion.distance_m;
         let circumference = 2.0 * std::f64::consts::PI * rolling_radius_m(&s.header.robot);
         Some(Self {
-            spd_commanded: if d > 0.0 { stroke_commanded_m / d } else { f64::INFINITY },
-            rotations_per_s: if locomotion.duration_s > 0.0 { d / circumference / locomotion.duration_s } else { 0.0 },
+            spd_commanded: if d > 0.0 {
+                stroke_commanded_m / d
+            } else {
+                f64::INFINITY
+            },
+            rotations_per_s: if locomotion.duration_s > 0.0 {
+                d / circumference / locomotion.duration_s
+            } else {
+                0.0
+            },
             stroke_commanded_m,
             locomotion,
         })
@@ -96,35 +110,105 @@ impl Metrics {
         let m = &self.locomotion;
         let c: &PaperClaims = &PAPER_CLAIMS;
         let mut s = String::new();
-        let ratio = |a: f64, b: f64| if b != 0.0 && a.is_finite() { format!("{:.2}", a / b) } else { "-".into() };
+        let ratio = |a: f64, b: f64| {
+            if b != 0.0 && a.is_finite() {
+                format!("{:.2}", a / b)
+            } else {
+                "-".into()
+            }
+        };
         let rows: [(&str, f64, f64, usize); 9] = [
             ("Duration (s)", m.duration_s, c.duration_s, 2),
             ("Net COM displacement D (m)", m.distance_m, c.distance_m, 4),
             ("Mean speed (m/s)", m.mean_speed_m_s, c.mean_speed_m_s, 4),
-            ("Speed (BL/s, BL = 2R)", m.body_lengths_per_s, c.body_lengths_per_s, 4),
-            ("Speed (bar lengths/s)", m.bar_lengths_per_s, c.bar_lengths_per_s, 4),
-            ("Rotation rate (rev/s of a wheel of radius R)", self.rotations_per_s, 0.1, 4),
-            ("Total stroke, commanded (m)", self.stroke_commanded_m, c.total_stroke_m, 4),
-            ("Total stroke, measured bar lengths (m)", m.total_stroke_m, c.total_stroke_m, 4),
-            ("Stroke per distance SPD (commanded stroke)", self.spd_commanded, c.stroke_per_distance, 4),
+            (
+                "Speed (BL/s, BL = 2R)",
+                m.body_lengths_per_s,
+                c.body_lengths_per_s,
+                4,
+            ),
+            (
+                "Speed (bar lengths/s)",
+                m.bar_lengths_per_s,
+                c.bar_lengths_per_s,
+                4,
+            ),
+            (
+                "Rotation rate (rev/s of a wheel of radius R)",
+                self.rotations_per_s,
+                0.1,
+                4,
+            ),
+            (
+                "Total stroke, commanded (m)",
+                self.stroke_commanded_m,
+                c.total_stroke_m,
+                4,
+            ),
+            (
+                "Total stroke, measured bar lengths (m)",
+                m.total_stroke_m,
+                c.total_stroke_m,
+                4,
+            ),
+            (
+                "Stroke per distance SPD (commanded stroke)",
+                self.spd_commanded,
+                c.stroke_per_distance,
+                4,
+            ),
         ];
-        let _ = writeln!(s, "| Metric (section 3.2) | Measured | Paper | Measured / paper |");
+        let _ = writeln!(
+            s,
+            "| Metric (section 3.2) | Measured | Paper | Measured / paper |"
+        );
         let _ = writeln!(s, "| --- | ---: | ---: | ---: |");
         for (name, measured, claimed, digits) in rows {
-            let _ = writeln!(s, "| {name} | {measured:.digits$} | {claimed:.digits$} | {} |", ratio(measured, claimed));
+            let _ = writeln!(
+                s,
+                "| {name} | {measured:.digits$} | {claimed:.digits$} | {} |",
+                ratio(measured, claimed)
+            );
         }
         let _ = writeln!(s, "\n| Measured only | Value |\n| --- | ---: |");
         let extra: [(&str, String); 10] = [
-            ("Displacement dx, dy (m)", format!("{:.4}, {:.4}", m.net_displacement_m[0], m.net_displacement_m[1])),
-            ("Direction of travel (deg from +x)", format!("{:.1}", m.direction_deg)),
+            (
+                "Displacement dx, dy (m)",
+                format!(
+                    "{:.4}, {:.4}",
+                    m.net_displacement_m[0], m.net_displacement_m[1]
+                ),
+            ),
+            (
+                "Direction of travel (deg from +x)",
+                format!("{:.1}", m.direction_deg),
+            ),
             ("COM path length (m)", format!("{:.4}", m.path_length_m)),
             ("Body length 2R (m)", format!("{:.4}", m.body_length_m)),
             ("Tip-overs (resting-face changes)", m.tip_overs.to_string()),
-            ("Lateral drift, largest / final (m)", format!("{:.4} / {:+.4}", m.lateral_drift_max_m, m.lateral_drift_final_m)),
-            ("Drift reference heading (deg)", format!("{:.1}", m.reference_heading_deg)),
-            ("Peak contact force on a node (N)", format!("{:.2}", m.peak_contact_force_n)),
-            ("Peak string tension (N)", format!("{:.2}", m.peak_string_tension_n)),
-            ("Peak actuator force (N)", format!("{:.2}", m.peak_actuator_force_n)),
+            (
+                "Lateral drift, largest / final (m)",
+                format!(
+                    "{:.4} / {:+.4}",
+                    m.lateral_drift_max_m, m.lateral_drift_final_m
+                ),
+            ),
+            (
+                "Drift reference heading (deg)",
+                format!("{:.1}", m.reference_heading_deg),
+            ),
+            (
+                "Peak contact force on a node (N)",
+                format!("{:.2}", m.peak_contact_force_n),
+            ),
+            (
+                "Peak string tension (N)",
+                format!("{:.2}", m.peak_string_tension_n),
+            ),
+            (
+                "Peak actuator force (N)",
+                format!("{:.2}", m.peak_actuator_force_n),
+            ),
         ];
         for (name, v) in extra {
             let _ = writeln!(s, "| {name} | {v} |");

@@ -50,7 +50,16 @@ pub enum Divergence {
 impl fmt::Display for Divergence {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Command { tick, time_us, index, bars, recorded_m, replayed_m, recorded_state, replayed_state } => {
+            Self::Command {
+                tick,
+                time_us,
+                index,
+                bars,
+                recorded_m,
+                replayed_m,
+                recorded_state,
+                replayed_state,
+            } => {
                 write!(f, "tick {tick} (command #{index}, t = {time_us} us): ")?;
                 let names: Vec<String> = bars.iter().map(|b| format!("L{}", b + 1)).collect();
                 write!(f, "{} differ", names.join(", "))?;
@@ -65,13 +74,28 @@ impl fmt::Display for Divergence {
                         replayed_m[b].to_bits()
                     )?;
                 }
-                write!(f, "; state recorded {recorded_state}, replayed {replayed_state}")
+                write!(
+                    f,
+                    "; state recorded {recorded_state}, replayed {replayed_state}"
+                )
             }
-            Self::Operator { time_us, command, recorded_accepted } => write!(
+            Self::Operator {
+                time_us,
+                command,
+                recorded_accepted,
+            } => write!(
                 f,
                 "operator command `{command}` at t = {time_us} us was {} in the run but {} in the replay",
-                if *recorded_accepted { "accepted" } else { "refused" },
-                if *recorded_accepted { "refused" } else { "accepted" }
+                if *recorded_accepted {
+                    "accepted"
+                } else {
+                    "refused"
+                },
+                if *recorded_accepted {
+                    "refused"
+                } else {
+                    "accepted"
+                }
             ),
         }
     }
@@ -120,8 +144,13 @@ pub fn replay(log: &RunLog) -> Result<ReplayReport, String> {
 
 /// Replays with an explicit controller setup (e.g. to test a changed controller against an
 /// old log).
-pub fn replay_with(log: &RunLog, setup: ControllerSetup, gait: TimetableGait) -> Result<ReplayReport, String> {
-    let mut ctrl = Controller::new(setup.config, gait).map_err(|e| format!("the log's controller configuration is invalid: {e}"))?;
+pub fn replay_with(
+    log: &RunLog,
+    setup: ControllerSetup,
+    gait: TimetableGait,
+) -> Result<ReplayReport, String> {
+    let mut ctrl = Controller::new(setup.config, gait)
+        .map_err(|e| format!("the log's controller configuration is invalid: {e}"))?;
     let mut report = ReplayReport {
         commands: 0,
         identical: 0,
@@ -146,13 +175,23 @@ pub fn replay_with(log: &RunLog, setup: ControllerSetup, gait: TimetableGait) ->
             }
             Record::SensorFault { kind, .. } => fresh = Some(Input::Failed(*kind)),
             Record::Telemetry(_) => {}
-            Record::Operator { time_us, frame, accepted } => {
-                let Some(code) = frame.command() else { continue };
+            Record::CommandFailed { time_us, kind } => ctrl.command_failed(*time_us, *kind),
+            Record::Operator {
+                time_us,
+                frame,
+                accepted,
+            } => {
+                let Some(code) = frame.command() else {
+                    continue;
+                };
                 report.operators += 1;
                 let ok = ctrl.handle(*time_us, operator_command(code)).is_ok();
                 if ok != *accepted && report.first_divergence.is_none() {
-                    report.first_divergence =
-                        Some(Divergence::Operator { time_us: *time_us, command: code.name(), recorded_accepted: *accepted });
+                    report.first_divergence = Some(Divergence::Operator {
+                        time_us: *time_us,
+                        command: code.name(),
+                        recorded_accepted: *accepted,
+                    });
                 }
             }
             Record::Command(c) => {
@@ -184,11 +223,15 @@ pub fn replay_with(log: &RunLog, setup: ControllerSetup, gait: TimetableGait) ->
                     Input::Readings(r) => ctrl.tick(c.time_us, Ok(r)),
                     Input::Failed(k) => ctrl.tick(c.time_us, Err(*k)),
                 };
-                let rec_cmd = BankCommand { target_length_m: c.target_length_m };
+                let rec_cmd = BankCommand {
+                    target_length_m: c.target_length_m,
+                };
                 recorded.push(&rec_cmd);
                 replayed.push(&out.command);
                 let bars: Vec<usize> = (0..BAR_COUNT)
-                    .filter(|&b| c.target_length_m[b].to_bits() != out.command.target_length_m[b].to_bits())
+                    .filter(|&b| {
+                        c.target_length_m[b].to_bits() != out.command.target_length_m[b].to_bits()
+                    })
                     .collect();
                 if bars.is_empty() {
                     report.identical += 1;

@@ -5,7 +5,8 @@
 //! 1. any [`Record::Operator`] commands handled before the tick,
 //! 2. the readings the controller was given: [`Record::Sensor`], or [`Record::SensorFault`] when
 //!    the bank read failed,
-//! 3. the controller's output: [`Record::Command`].
+//! 3. the controller's output: [`Record::Command`],
+//! 4. if the bank refused that command and the controller was told: [`Record::CommandFailed`].
 //!
 //! [`Record::Telemetry`] (the plant's ground truth, for figures) may come anywhere, usually
 //! decimated (every 10 ms by default).
@@ -42,6 +43,14 @@ pub enum Record {
         /// Whether the controller accepted it (`handle` returned `Ok`).
         accepted: bool,
     },
+    /// The bank refused the tick's command and the controller was told
+    /// (`Controller::command_failed`), as `sixbar_control::drive` does. Follows the command.
+    CommandFailed {
+        /// Controller time of the tick (microseconds).
+        time_us: u64,
+        /// What failed.
+        kind: ErrorKind,
+    },
 }
 
 impl Record {
@@ -53,6 +62,7 @@ impl Record {
             Self::Command(_) => "command",
             Self::Telemetry(_) => "telemetry",
             Self::Operator { .. } => "operator",
+            Self::CommandFailed { .. } => "command-failed",
         }
     }
 }
@@ -68,26 +78,43 @@ mod tests {
 
     #[test]
     fn records_are_small_enough_for_a_deep_channel() {
-        assert!(core::mem::size_of::<Record>() <= 144, "{}", core::mem::size_of::<Record>());
+        assert!(
+            core::mem::size_of::<Record>() <= 144,
+            "{}",
+            core::mem::size_of::<Record>()
+        );
     }
 
     #[test]
     fn every_variant_round_trips_through_postcard_bit_exactly() {
-        let mut r = sixbar_hal::BankReadings { time_us: 7, ground_contact: 0x0C01, ..Default::default() };
+        let mut r = sixbar_hal::BankReadings {
+            time_us: 7,
+            ground_contact: 0x0C01,
+            ..Default::default()
+        };
         r.actuators[3].length_m = 0.2134567;
         r.actuators[5].force_n = -f32::MIN_POSITIVE;
         let mut t = TelemetryFrame::new(1, 2);
         t.node_position_m[11] = [1.0 / 3.0, -0.0, 1e-300];
-        let cmd = sixbar_hal::BankCommand { target_length_m: [0.18, 0.26, 0.2, 0.19, 0.1800001, 0.2] };
+        let cmd = sixbar_hal::BankCommand {
+            target_length_m: [0.18, 0.26, 0.2, 0.19, 0.1800001, 0.2],
+        };
         let records = [
             Record::Sensor(SensorFrame::new(1, 1, 0, &r)),
-            Record::SensorFault { time_us: 9, kind: ErrorKind::Timeout },
+            Record::SensorFault {
+                time_us: 9,
+                kind: ErrorKind::Timeout,
+            },
             Record::Command(ActuatorCommandFrame::track(1, 1, 0, 0, 1000, &cmd)),
             Record::Telemetry(Box::new(t)),
             Record::Operator {
                 time_us: 0,
                 frame: OperatorFrame::new(0, 1, sixbar_msgs::OperatorCode::Start),
                 accepted: true,
+            },
+            Record::CommandFailed {
+                time_us: 3,
+                kind: ErrorKind::InvalidCommand,
             },
         ];
         for rec in records {

@@ -1,10 +1,12 @@
 //! A run log sorted into per-frame-kind tables with a common time origin, for export, figures
 //! and metrics.
 
-use crate::run::{Record, RunLog};
 use crate::Header;
+use crate::run::{Record, RunLog};
 use sixbar_hal::ErrorKind;
-use sixbar_msgs::{ActuatorCommandFrame, ControllerStateCode, OperatorFrame, SensorFrame, TelemetryFrame};
+use sixbar_msgs::{
+    ActuatorCommandFrame, ControllerStateCode, OperatorFrame, SensorFrame, TelemetryFrame,
+};
 
 /// The frames of a run, by kind, in log order.
 #[derive(Clone, Debug, Default)]
@@ -21,6 +23,8 @@ pub struct RunSeries {
     pub operators: Vec<(u64, OperatorFrame, bool)>,
     /// Failed bank reads: (controller time in microseconds, kind).
     pub sensor_faults: Vec<(u64, ErrorKind)>,
+    /// Refused commands the controller was told about: (controller time, kind).
+    pub command_faults: Vec<(u64, ErrorKind)>,
     /// Start of the gait on the controller clock (microseconds): the first command sent while
     /// the controller was running, or the first command at all.
     pub gait_start_controller_us: u64,
@@ -37,14 +41,22 @@ impl RunSeries {
 
     /// Sorts `records`.
     pub fn from_records(header: Header, records: &[Record]) -> Self {
-        let mut s = Self { header, ..Self::default() };
+        let mut s = Self {
+            header,
+            ..Self::default()
+        };
         for r in records {
             match r {
                 Record::Sensor(f) => s.sensors.push(*f),
                 Record::SensorFault { time_us, kind } => s.sensor_faults.push((*time_us, *kind)),
                 Record::Command(f) => s.commands.push(*f),
                 Record::Telemetry(f) => s.telemetry.push(**f),
-                Record::Operator { time_us, frame, accepted } => s.operators.push((*time_us, *frame, *accepted)),
+                Record::Operator {
+                    time_us,
+                    frame,
+                    accepted,
+                } => s.operators.push((*time_us, *frame, *accepted)),
+                Record::CommandFailed { time_us, kind } => s.command_faults.push((*time_us, *kind)),
             }
         }
         let start = s
@@ -63,7 +75,13 @@ impl RunSeries {
             .rev()
             .find(|f| before(f.answers_sequence))
             .map(|f| f.time_us)
-            .or_else(|| s.telemetry.iter().rev().find(|f| before(f.answers_sequence)).map(|f| f.time_us))
+            .or_else(|| {
+                s.telemetry
+                    .iter()
+                    .rev()
+                    .find(|f| before(f.answers_sequence))
+                    .map(|f| f.time_us)
+            })
             .or_else(|| s.sensors.first().map(|f| f.time_us))
             .or_else(|| s.telemetry.first().map(|f| f.time_us))
             .unwrap_or(0);
@@ -82,19 +100,31 @@ impl RunSeries {
 
     /// Telemetry frames from the start of the gait on.
     pub fn gait_telemetry(&self) -> &[TelemetryFrame] {
-        let i = self.telemetry.iter().position(|f| f.time_us >= self.gait_start_plant_us).unwrap_or(self.telemetry.len());
+        let i = self
+            .telemetry
+            .iter()
+            .position(|f| f.time_us >= self.gait_start_plant_us)
+            .unwrap_or(self.telemetry.len());
         &self.telemetry[i..]
     }
 
     /// Sensor frames from the start of the gait on.
     pub fn gait_sensors(&self) -> &[SensorFrame] {
-        let i = self.sensors.iter().position(|f| f.time_us >= self.gait_start_plant_us).unwrap_or(self.sensors.len());
+        let i = self
+            .sensors
+            .iter()
+            .position(|f| f.time_us >= self.gait_start_plant_us)
+            .unwrap_or(self.sensors.len());
         &self.sensors[i..]
     }
 
     /// Commands from the start of the gait on.
     pub fn gait_commands(&self) -> &[ActuatorCommandFrame] {
-        let i = self.commands.iter().position(|f| f.time_us >= self.gait_start_controller_us).unwrap_or(self.commands.len());
+        let i = self
+            .commands
+            .iter()
+            .position(|f| f.time_us >= self.gait_start_controller_us)
+            .unwrap_or(self.commands.len());
         &self.commands[i..]
     }
 }

@@ -6,7 +6,10 @@ use crate::Header;
 use crate::run::Record;
 use sixbar_hal::{BankCommand, BankReadings, Status};
 use sixbar_model::{NODE_COUNT, Robot, STRING_COUNT};
-use sixbar_msgs::{ActuatorCommandFrame, ControllerFault, ControllerStateCode, OperatorCode, OperatorFrame, SensorFrame, TelemetryFrame};
+use sixbar_msgs::{
+    ActuatorCommandFrame, ControllerFault, ControllerStateCode, OperatorCode, OperatorFrame,
+    SensorFrame, TelemetryFrame,
+};
 
 /// Table 4 of the paper, rows `L1..L6`, twelve 5 s windows.
 pub const TABLE4: [&str; 6] = [
@@ -53,7 +56,11 @@ pub fn rolling_run(duration_s: f64, period_us: u64, telemetry_every: u64) -> (He
         tool: concat!("sixbar-record ", env!("CARGO_PKG_VERSION"), " (synthetic)").into(),
         source: "synthetic".into(),
         robot: p,
-        gait_table: TABLE4.iter().enumerate().map(|(i, r)| format!("L{} {r}\n", i + 1)).collect(),
+        gait_table: TABLE4
+            .iter()
+            .enumerate()
+            .map(|(i, r)| format!("L{} {r}\n", i + 1))
+            .collect(),
         string_law: "bidirectional".into(),
         dt_s: period_us as f64 * 1e-6,
         control_period_us: period_us,
@@ -79,15 +86,25 @@ pub fn rolling_run(duration_s: f64, period_us: u64, telemetry_every: u64) -> (He
         for (i, out) in pos.iter_mut().enumerate() {
             let (x, y, z) = (nodes0[(0, i)], nodes0[(1, i)], nodes0[(2, i)]);
             // rotation about +y by theta rolls the body towards +x
-            *out = [c * x + s * z + radius * theta, y + 0.002 * t, -s * x + c * z];
+            *out = [
+                c * x + s * z + radius * theta,
+                y + 0.002 * t,
+                -s * x + c * z,
+            ];
         }
         let zmin = pos.iter().map(|n| n[2]).fold(f64::INFINITY, f64::min);
         for n in &mut pos {
             n[2] -= zmin - p.bar_radius_m;
         }
-        let contact: u16 = (0..NODE_COUNT).filter(|&i| pos[i][2] < p.bar_radius_m + 0.01).fold(0, |m, i| m | 1 << i);
+        let contact: u16 = (0..NODE_COUNT)
+            .filter(|&i| pos[i][2] < p.bar_radius_m + 0.01)
+            .fold(0, |m, i| m | 1 << i);
         let lengths = table4_lengths(t, p.bar_length_m, p.bar_max_length_m);
-        let mut readings = BankReadings { time_us, ground_contact: contact, ..BankReadings::default() };
+        let mut readings = BankReadings {
+            time_us,
+            ground_contact: contact,
+            ..BankReadings::default()
+        };
         for (b, a) in readings.actuators.iter_mut().enumerate() {
             a.length_m = lengths[b] as f32;
             a.force_n = (20.0 + 5.0 * (theta + b as f64).sin()) as f32;
@@ -95,7 +112,9 @@ pub fn rolling_run(duration_s: f64, period_us: u64, telemetry_every: u64) -> (He
         }
         let seq = tick + 1;
         records.push(Record::Sensor(SensorFrame::new(2, seq, tick, &readings)));
-        let command = BankCommand { target_length_m: lengths.map(|l| l as f32) };
+        let command = BankCommand {
+            target_length_m: lengths.map(|l| l as f32),
+        };
         records.push(Record::Command(
             ActuatorCommandFrame::track(1, seq, tick, time_us, period_us as u32, &command)
                 .with_state(ControllerStateCode::Running, ControllerFault::None),
@@ -109,15 +128,19 @@ pub fn rolling_run(duration_s: f64, period_us: u64, telemetry_every: u64) -> (He
             if let Some(prev) = prev_pos {
                 let dt = (period_us * telemetry_every.max(1)) as f64 * 1e-6;
                 for i in 0..NODE_COUNT {
-                    f.node_velocity_m_s[i] = core::array::from_fn(|k| (pos[i][k] - prev[i][k]) / dt);
+                    f.node_velocity_m_s[i] =
+                        core::array::from_fn(|k| (pos[i][k] - prev[i][k]) / dt);
                 }
             }
             prev_pos = Some(pos);
             for k in 0..3 {
                 f.center_of_mass_m[k] = pos.iter().map(|n| n[k]).sum::<f64>() / NODE_COUNT as f64;
-                f.center_of_mass_velocity_m_s[k] = f.node_velocity_m_s.iter().map(|v| v[k]).sum::<f64>() / NODE_COUNT as f64;
+                f.center_of_mass_velocity_m_s[k] =
+                    f.node_velocity_m_s.iter().map(|v| v[k]).sum::<f64>() / NODE_COUNT as f64;
             }
-            f.string_tension_n = core::array::from_fn(|k| 10.0 + 3.0 * (theta * 2.0 + k as f64 / STRING_COUNT as f64).sin());
+            f.string_tension_n = core::array::from_fn(|k| {
+                10.0 + 3.0 * (theta * 2.0 + k as f64 / STRING_COUNT as f64).sin()
+            });
             let touching = contact.count_ones().max(1) as f64;
             for i in 0..NODE_COUNT {
                 if contact & (1 << i) != 0 {

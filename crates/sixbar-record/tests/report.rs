@@ -1,9 +1,9 @@
 //! Export, metrics, figures and animation of a (synthetic) recorded run, through a real log file.
 #![cfg(feature = "report")]
 
+use sixbar_plant::metrics::PAPER_CLAIMS;
 use sixbar_record::export::export_csv;
 use sixbar_record::metrics::{Metrics, rolling_radius_m};
-use sixbar_plant::metrics::PAPER_CLAIMS;
 use sixbar_record::report::{AnimationOptions, FIGURES, render_figures, render_gif, write_metrics};
 
 use sixbar_record::run::{Record, RunLog};
@@ -40,16 +40,39 @@ fn metrics_of_a_rigid_roll_match_the_kinematics() {
     let r = rolling_radius_m(&s.header.robot);
     let dx = 2.0 * std::f64::consts::PI * 0.1 * r * l.duration_s;
     assert!((l.duration_s - 60.0).abs() < 1e-9, "{}", l.duration_s);
-    assert!((l.net_displacement_m[0] - dx).abs() < 0.02 * dx, "{} vs {dx}", l.net_displacement_m[0]);
+    assert!(
+        (l.net_displacement_m[0] - dx).abs() < 0.02 * dx,
+        "{} vs {dx}",
+        l.net_displacement_m[0]
+    );
     assert!((l.net_displacement_m[1] - 0.002 * 60.0).abs() < 1e-6);
     assert!(l.path_length_m >= l.distance_m);
-    assert!((m.rotations_per_s - 0.1).abs() < 0.003, "{}", m.rotations_per_s);
+    assert!(
+        (m.rotations_per_s - 0.1).abs() < 0.003,
+        "{}",
+        m.rotations_per_s
+    );
     // Table 4: 18 "+/-" events of 80 mm each, commanded and (ideal servo) measured.
-    assert!((m.stroke_commanded_m - PAPER_CLAIMS.total_stroke_m).abs() < 1e-4, "{}", m.stroke_commanded_m);
-    assert!((l.total_stroke_m - PAPER_CLAIMS.total_stroke_m).abs() < 1e-3, "{}", l.total_stroke_m);
-    assert!(l.tip_overs >= 4, "six rotations roll over many faces: {}", l.tip_overs);
+    assert!(
+        (m.stroke_commanded_m - PAPER_CLAIMS.total_stroke_m).abs() < 1e-4,
+        "{}",
+        m.stroke_commanded_m
+    );
+    assert!(
+        (l.total_stroke_m - PAPER_CLAIMS.total_stroke_m).abs() < 1e-3,
+        "{}",
+        l.total_stroke_m
+    );
+    assert!(
+        l.tip_overs >= 4,
+        "six rotations roll over many faces: {}",
+        l.tip_overs
+    );
     let md = m.markdown();
-    assert!(md.contains("| Net COM displacement D (m) |") && md.contains("5.0718"), "{md}");
+    assert!(
+        md.contains("| Net COM displacement D (m) |") && md.contains("5.0718"),
+        "{md}"
+    );
 }
 
 #[test]
@@ -73,12 +96,23 @@ fn csv_tables_have_one_row_per_frame_and_exact_floats() {
     for (line, c) in lines.zip(&s.commands) {
         let cells: Vec<&str> = line.split(',').collect();
         assert_eq!(cells.len(), header.len());
-        assert_eq!(cells[col].parse::<f32>().unwrap().to_bits(), c.target_length_m[0].to_bits());
+        assert_eq!(
+            cells[col].parse::<f32>().unwrap().to_bits(),
+            c.target_length_m[0].to_bits()
+        );
     }
     let tel = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
     let head = tel.lines().next().unwrap();
-    assert!(head.starts_with("t_s,time_us,answers_sequence,com_x_m,com_y_m,com_z_m,"), "{head}");
-    assert!(head.contains(",n1_x_m,n1_y_m,n1_z_m,") && head.contains("S24_tension_n") && head.contains("n12_normal_n"), "{head}");
+    assert!(
+        head.starts_with("t_s,time_us,answers_sequence,com_x_m,com_y_m,com_z_m,"),
+        "{head}"
+    );
+    assert!(
+        head.contains(",n1_x_m,n1_y_m,n1_z_m,")
+            && head.contains("S24_tension_n")
+            && head.contains("n12_normal_n"),
+        "{head}"
+    );
 }
 
 #[test]
@@ -98,14 +132,36 @@ fn figures_animation_and_metrics_are_written() {
     for f in &files {
         let bytes = std::fs::read(f).unwrap();
         assert_eq!(&bytes[1..4], b"PNG", "{}", f.display());
-        assert!(bytes.len() > 10_000, "{} is suspiciously small", f.display());
+        assert!(
+            bytes.len() > 10_000,
+            "{} is suspiciously small",
+            f.display()
+        );
     }
     let gif = dir.join("animation.gif");
-    let o = AnimationOptions { speedup: 4.0, ..AnimationOptions::default() };
+    let o = AnimationOptions {
+        speedup: 4.0,
+        ..AnimationOptions::default()
+    };
     let n = render_gif(&s, &gif, &o, &mut |_, _| {}).unwrap();
     assert_eq!(n, 51, "20 s at 4x speed, 10 fps, plus the first frame");
     let bytes = std::fs::read(&gif).unwrap();
     assert_eq!(&bytes[..6], b"GIF89a");
+    // It decodes, with every delta frame inside the picture.
+    let mut decoder = gif::DecodeOptions::new()
+        .read_info(std::io::Cursor::new(&bytes))
+        .unwrap();
+    assert_eq!((decoder.width(), decoder.height()), (640, 400));
+    let mut decoded = 0;
+    while let Some(f) = decoder.read_next_frame().unwrap() {
+        assert!(
+            u32::from(f.left) + u32::from(f.width) <= 640
+                && u32::from(f.top) + u32::from(f.height) <= 400
+        );
+        assert_eq!(f.delay, 10, "10 fps");
+        decoded += 1;
+    }
+    assert_eq!(decoded, n);
     let snaps = dir.join("fig10_snapshots.png");
     let times: Vec<f64> = (0..4).map(|k| 5.0 * k as f64).collect();
     sixbar_record::report::render_snapshots(&s, &snaps, &times, 2, (800, 500), &o).unwrap();
@@ -121,8 +177,17 @@ fn a_log_without_frames_is_refused_clearly() {
     let s = RunSeries::default();
     let tmp = tempfile::tempdir().unwrap();
     let e = render_figures(&s, tmp.path(), &mut |_, _| {}).unwrap_err();
-    assert!(e.to_string().contains("neither sensor nor telemetry"), "{e}");
-    let e = render_gif(&s, &tmp.path().join("a.gif"), &AnimationOptions::default(), &mut |_, _| {}).unwrap_err();
+    assert!(
+        e.to_string().contains("neither sensor nor telemetry"),
+        "{e}"
+    );
+    let e = render_gif(
+        &s,
+        &tmp.path().join("a.gif"),
+        &AnimationOptions::default(),
+        &mut |_, _| {},
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("no telemetry"), "{e}");
     assert!(Metrics::measure(&s).is_none());
 }

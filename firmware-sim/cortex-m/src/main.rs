@@ -5,16 +5,19 @@
 //! 1 kHz against the `no_std` [`MockBank`], with the same reference loop as `sixbar gait
 //! --digest` on the host ([`run_on_mock`]), and prints over semihosting:
 //!
-//! * `digest: fnv1a64=0x... ticks=N`: the FNV-1a digest of every commanded length of the gait ticks (the exact
-//!   `f32` bit patterns, [`sixbar_control::digest`]), and sample commands;
-//! * `instructions-per-tick:` from SysTick under QEMU's `-icount` (see [`meter`]), for the
-//!   controller's `tick` alone and for a whole `drive` (mock read + tick + command);
-//! * `stack:` the stack high-water mark from stack painting (see [`stack`]);
+//! * `digest: fnv1a64=0x... ticks=N`: the FNV-1a digest of every commanded length of the gait
+//!   ticks (the exact `f32` bit patterns, [`sixbar_control::digest`]), as `sixbar gait
+//!   --digest` prints it, and sample commands;
+//! * `instructions-*:` instruction counts from SysTick under QEMU's `-icount` (see [`meter`]):
+//!   the controller's `tick` alone, a whole `drive` (mock read + tick + command), the loop, and
+//!   the cost of one STEP;
+//! * `stack:` stack high-water marks from stack painting (see [`stack`]);
 //! * `result: ok`, then it exits QEMU with status 0. Any failure (a refused configuration, a
 //!   fault, a digest that differs between the two passes, a panic, a HardFault) prints
 //!   `result: FAIL ...` and exits with status 1.
 //!
-//! No allocator, no `std`; `unsafe` only in the two tiny hardware modules.
+//! No allocator, no `std`; `unsafe` only in `meter` and `stack` (register and SP access) and in
+//! the exception handler signatures cortex-m-rt requires.
 #![no_std]
 #![no_main]
 
@@ -48,10 +51,14 @@ fn fail(why: fmt::Arguments<'_>) -> ! {
 
 /// Ends the QEMU session (semihosting `SYS_EXIT`: status 0 for `ApplicationExit`, 1 otherwise).
 fn exit(ok: bool) -> ! {
-    debug::exit(if ok { debug::EXIT_SUCCESS } else { debug::EXIT_FAILURE });
-    // Only reached when no debugger/semihosting host is attached.
+    debug::exit(if ok {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    // Only reached without a semihosting host (real hardware): park the core.
     loop {
-        cortex_m::asm::bkpt();
+        cortex_m::asm::wfi();
     }
 }
 
@@ -59,7 +66,9 @@ fn exit(ok: bool) -> ! {
 fn controller() -> Controller<TimetableGait> {
     match Controller::new(ControllerConfig::default(), TimetableGait::paper()) {
         Ok(c) => c,
-        Err(e) => fail(format_args!("controller refused the paper configuration: {e}")),
+        Err(e) => fail(format_args!(
+            "controller refused the paper configuration: {e}"
+        )),
     }
 }
 
@@ -68,8 +77,11 @@ fn bank(config: &ControllerConfig) -> MockBank {
     MockBank::new(config.min_length_m, config.max_length_m)
 }
 
-/// Pass 1: the shared reference loop, recording sample commands and the instructions from one
-/// gait tick's callback to the next (a whole iteration of the loop: `drive`, digest, callback).
+/// Pass 1: the shared reference loop, recording sample commands and the instructions from the
+/// end of one gait tick's callback to the start of the next (one iteration of the loop without
+/// the callback: `drive`, digest, bookkeeping).
+/// Not inlined, so that the controller and the bank live in the stack region measured for it.
+#[inline(never)]
 fn reference_run(
     meter: &Meter,
     samples: &mut [Option<BankCommand>; SAMPLE_TIMES_US.len()],
@@ -81,7 +93,7 @@ fn reference_run(
     let result = run_on_mock(&mut ctrl, &mut bank, PERIOD_US, MAX_TICKS, |t_us, cmd| {
         let now = meter.now();
         if let Some(before) = last {
-            iteration.add(meter::span(before, now));
+            iteration.add(meter::span(before, now), t_us);
         }
         if let Some(i) = SAMPLE_TIMES_US.iter().position(|&s| s == t_us)
             && let Some(slot) = samples.get_mut(i)
@@ -109,6 +121,7 @@ struct Timing {
 /// Pass 2: the same loop as [`run_on_mock`] with [`sixbar_control::drive`] taken apart into
 /// its three calls (`read`, `tick`, `command`) so each can be timed. Its digest must equal the
 /// reference run's, which shows the instrumented loop is the same computation.
+#[inline(never)]
 fn timed_run(meter: &Meter) -> Timing {
     let mut ctrl = controller();
     let mut bank = bank(ctrl.config());
@@ -139,10 +152,10 @@ fn timed_run(meter: &Meter) -> Timing {
             out.state = ctrl.state();
         }
         let t3 = meter.now();
-        tm.read.add(meter::span(t0, t1));
-        tm.tick.add(meter::span(t1, t2));
-        tm.command.add(meter::span(t2, t3));
-        tm.drive.add(meter::span(t0, t3));
+        tm.read.add(meter::span(t0, t1), t);
+        tm.tick.add(meter::span(t1, t2), t);
+        tm.command.add(meter::span(t2, t3), t);
+        tm.drive.add(meter::span(t0, t3), t);
         tm.ticks += 1;
         if out.gait_time_us.is_some() {
             tm.digest.push(&out.command);
@@ -157,6 +170,36 @@ fn timed_run(meter: &Meter) -> Timing {
     fail(format_args!("timed run: not Ready after {MAX_TICKS} ticks"))
 }
 
+/// Pass 3: where a tick's instructions go. Times 1000 calls of one STEP (eq. 24, `f64`, the
+/// FPU has single precision only so this is soft-float) and of the Table 4 gait's `at()` in
+/// window 1 (two bars moving), with arguments the compiler cannot fold.
+#[inline(never)]
+fn profile_costs(meter: &Meter) -> (Stats, Stats) {
+    use core::hint::black_box as bb;
+    let (mut step, mut at) = (Stats::new(), Stats::new());
+    let gait = TimetableGait::paper();
+    for k in 0..1000u64 {
+        let x_us = 2_500_000 + k;
+        let t0 = meter.now();
+        let v = sixbar_control::step(
+            bb(x_us as f64),
+            bb(0.0),
+            bb(f64::from(0.18f32)),
+            bb(5.0e6),
+            bb(f64::from(0.26f32)),
+        );
+        let t1 = meter.now();
+        bb(v).ok();
+        step.add(meter::span(t0, t1), x_us);
+        let t0 = meter.now();
+        let g = bb(&gait).at(bb(x_us));
+        let t1 = meter.now();
+        bb(g);
+        at.add(meter::span(t0, t1), x_us);
+    }
+    (step, at)
+}
+
 /// `name mean M min A max B` in instructions.
 struct Per<'a>(&'a Stats, &'a Calibration);
 
@@ -166,11 +209,12 @@ impl fmt::Display for Per<'_> {
         let mean = s.mean_instructions_x10(c);
         write!(
             f,
-            "mean {}.{} min {} max {}",
+            "mean {}.{} min {} max {} (at t={} us)",
             mean / 10,
             mean % 10,
             c.instructions(u64::from(s.min)),
-            c.instructions(u64::from(s.max))
+            c.instructions(u64::from(s.max)),
+            s.max_at
         )
     }
 }
@@ -191,26 +235,65 @@ impl fmt::Display for Lengths<'_> {
     }
 }
 
-#[entry]
-fn main() -> ! {
-    let Some(p) = cortex_m::Peripherals::take() else { fail(format_args!("peripherals taken twice")) };
-    let mut meter = Meter::new(p.SYST);
-    hprintln!("sixbar-firmware: Cortex-M4F thumbv7em-none-eabihf, QEMU mps2-an386, FPU on");
-
-    // The controller's stroke is the model's (Table 3 / section 3), and the model runs here.
+/// The controller's stroke is the model's (Table 3 / section 3), and the model (nalgebra, libm)
+/// runs here too: bar and string lengths in the Table 2 pose.
+#[inline(never)]
+fn model_check() {
     let robot = Robot::paper();
     let cfg = ControllerConfig::default();
     let rp = robot.params();
-    if rp.bar_length_m as f32 != cfg.min_length_m || rp.bar_max_length_m as f32 != cfg.max_length_m {
-        fail(format_args!("controller stroke differs from the robot model"));
+    if rp.bar_length_m as f32 != cfg.min_length_m || rp.bar_max_length_m as f32 != cfg.max_length_m
+    {
+        fail(format_args!(
+            "controller stroke differs from the robot model"
+        ));
     }
     let bars = robot.bar_lengths_m();
     let strings = robot.string_lengths_m();
-    hprintln!("model: L1 {} m, S1 {} m (Table 2 pose)", bars[0], strings[0]);
+    hprintln!(
+        "model: L1 {} m, S1 {} m (Table 2 pose)",
+        bars[0],
+        strings[0]
+    );
+}
 
+/// The FPU is on (cortex-m-rt's reset handler grants CP10/CP11 full access for `eabihf`) and in
+/// the IEEE mode the bit-identity argument relies on: round to nearest, no flush-to-zero, no
+/// default-NaN (docs/embedded.md).
+fn check_fpu(scb: &cortex_m::peripheral::SCB) {
+    let cpacr = scb.cpacr.read();
+    let fpscr = cortex_m::register::fpscr::read();
+    if (cpacr >> 20) & 0b1111 != 0b1111 {
+        fail(format_args!("FPU not enabled: CPACR {cpacr:#010x}"));
+    }
+    if !fpscr.rmode().is_nearest() || fpscr.fz() || fpscr.dn() {
+        fail(format_args!(
+            "FPU not in IEEE mode: FPSCR {:#010x}",
+            fpscr.bits()
+        ));
+    }
+    hprintln!(
+        "fpu: CPACR {:#010x} (CP10/CP11 full access), FPSCR {:#010x} (round to nearest, no flush-to-zero, no default NaN)",
+        cpacr,
+        fpscr.bits()
+    );
+}
+
+#[entry]
+fn main() -> ! {
+    let Some(p) = cortex_m::Peripherals::take() else {
+        fail(format_args!("peripherals taken twice"))
+    };
+    hprintln!("sixbar-firmware: Cortex-M4F thumbv7em-none-eabihf, QEMU mps2-an386");
+    check_fpu(&p.SCB);
+    let meter = Meter::new(p.SYST);
+
+    let ((), model_stack) = stack::measure(model_check);
     let cal = meter.calibrate();
     if !cal.is_valid() {
-        fail(format_args!("SysTick did not count (run QEMU with -icount)"));
+        fail(format_args!(
+            "SysTick did not count (run QEMU with -icount)"
+        ));
     }
     let ipc = cal.instructions_per_count_x1000();
     hprintln!(
@@ -221,13 +304,12 @@ fn main() -> ! {
         ipc % 1000
     );
 
-    // Pass 1: stack depth of the reference run, relative to this frame.
-    let frame_sp = stack::sp();
-    stack::repaint_below_sp();
+    // Pass 1: the reference run, with its stack depth.
     let mut samples = [None; SAMPLE_TIMES_US.len()];
     let mut iteration = Stats::new();
-    let report = reference_run(&meter, &mut samples, &mut iteration);
-    let run_stack = frame_sp.saturating_sub(stack::lowest_used());
+    let frame_sp = stack::sp();
+    let (report, run_stack) =
+        stack::measure(|| reference_run(&meter, &mut samples, &mut iteration));
 
     if report.state != State::Ready {
         fail(format_args!("reference run ended in {:?}", report.state));
@@ -247,7 +329,11 @@ fn main() -> ! {
         }
     }
     // the same text as `sixbar gait --digest` prints on the host
-    hprintln!("digest: fnv1a64={:#018x} ticks={}", report.digest.digest(), report.digest.count());
+    hprintln!(
+        "digest: fnv1a64={:#018x} ticks={}",
+        report.digest.digest(),
+        report.digest.count()
+    );
 
     // Pass 2: per-call instruction counts; must compute exactly the same commands.
     let tm = timed_run(&meter);
@@ -260,16 +346,59 @@ fn main() -> ! {
             report.ticks
         ));
     }
-    hprintln!("instructions-per-tick: tick {} | drive {}", Per(&tm.tick, &cal), Per(&tm.drive, &cal));
-    hprintln!("instructions-mock: read {} | command {}", Per(&tm.read, &cal), Per(&tm.command, &cal));
-    hprintln!("instructions-loop: {} (reference loop, callback to callback)", Per(&iteration, &cal));
-    let total_stack = stack::top().saturating_sub(stack::lowest_used());
     hprintln!(
-        "stack: {} bytes worst since reset (incl. semihosting output), {} bytes for the reference run below main's frame; {} bytes available",
-        total_stack,
+        "instructions-per-tick: tick {} | drive {}",
+        Per(&tm.tick, &cal),
+        Per(&tm.drive, &cal)
+    );
+    hprintln!(
+        "instructions-mock: read {} | command {}",
+        Per(&tm.read, &cal),
+        Per(&tm.command, &cal)
+    );
+    hprintln!(
+        "instructions-loop: {} (run_on_mock iteration: drive, digest, bookkeeping)",
+        Per(&iteration, &cal)
+    );
+    let (step, at) = profile_costs(&meter);
+    hprintln!(
+        "instructions-profile: step() {} | TimetableGait::at() with 2 bars moving {}",
+        Per(&step, &cal),
+        Per(&at, &cal)
+    );
+    hprintln!(
+        "state: Controller<TimetableGait> {} bytes, MockBank {} bytes",
+        core::mem::size_of::<Controller<TimetableGait>>(),
+        core::mem::size_of::<MockBank>()
+    );
+    // Each measurement repaints below main's frame; the worst case since reset is the deepest
+    // of them on top of main's frame, or what the last scan (timed pass and output) saw.
+    let main_frame = stack::top().saturating_sub(frame_sp);
+    let worst = (main_frame + model_stack.max(run_stack))
+        .max(stack::top().saturating_sub(stack::lowest_used()));
+    hprintln!(
+        "stack: reference run {} bytes (controller and mock bank included), model check {} bytes, main frame {} bytes, worst since reset {} bytes (of {} bytes)",
         run_stack,
+        model_stack,
+        main_frame,
+        worst,
         stack::top() - stack::limit()
     );
+    #[cfg(feature = "inject-panic")]
+    {
+        // An index the compiler cannot check at build time: 60002 ticks into a 6-element array.
+        let i = report.ticks as usize;
+        hprintln!(
+            "inject-panic: indexing sample {} of {}",
+            i,
+            SAMPLE_TIMES_US.len()
+        );
+        let _ = core::hint::black_box(SAMPLE_TIMES_US)[core::hint::black_box(i)];
+    }
+    if cfg!(feature = "inject-hardfault") {
+        hprintln!("inject-hardfault: executing an undefined instruction");
+        cortex_m::asm::udf();
+    }
     hprintln!("result: ok");
     exit(true)
 }

@@ -1,4 +1,4 @@
-//! Instruction counting with SysTick under QEMU's `-icount shift=0`.
+//! Instruction counting with SysTick under QEMU's `-icount`.
 //!
 //! QEMU does not emulate the DWT cycle counter. With `-icount shift=S` every guest instruction
 //! advances the virtual clock by exactly 2^S ns, and SysTick on the processor clock
@@ -7,8 +7,8 @@
 //! tick; `scripts/check-embedded.sh` uses `S = 6` (1.6 counts per instruction, so a span is
 //! resolved to better than one instruction). [`Meter::calibrate`] measures the ratio at boot
 //! with a loop of known length, so the figures are right for any `S` and board clock. On real
-//! silicon the counts would be core clock cycles instead, and the calibration says so (one
-//! count per ~1.5 instructions is not what an M4 at 25 MHz shows).
+//! silicon SysTick counts core clock cycles; use the raw counts there, as the calibration loop
+//! then measures cycles per instruction of that loop, not of the controller.
 
 use core::arch::asm;
 use cortex_m::peripheral::{SYST, syst::SystClkSource};
@@ -28,7 +28,8 @@ pub fn span(earlier: u32, later: u32) -> u32 {
 
 /// A free-running SysTick used as a stopwatch (no interrupt).
 pub struct Meter {
-    syst: SYST,
+    /// Owned, so that nothing else reconfigures the counter.
+    _syst: SYST,
 }
 
 /// Result of [`Meter::calibrate`].
@@ -69,7 +70,7 @@ impl Meter {
         syst.set_reload(MASK);
         syst.clear_current();
         syst.enable_counter();
-        Self { syst }
+        Self { _syst: syst }
     }
 
     /// The current count (counts down).
@@ -86,16 +87,23 @@ impl Meter {
     }
 
     /// Times a loop of exactly `2 * CALIBRATION_ITERATIONS` instructions.
-    pub fn calibrate(&mut self) -> Calibration {
+    pub fn calibrate(&self) -> Calibration {
         let start = self.now();
-        let mut n = CALIBRATION_ITERATIONS;
         // SAFETY: a register-only countdown loop, no memory or stack access.
         unsafe {
-            asm!("2:", "subs {n}, {n}, #1", "bne 2b", n = inout(reg) n, options(nomem, nostack));
+            asm!(
+                "2:",
+                "subs {n}, {n}, #1",
+                "bne 2b",
+                n = inout(reg) CALIBRATION_ITERATIONS => _,
+                options(nomem, nostack),
+            );
         }
         let counts = self.since(start);
-        let _ = (n, &mut self.syst);
-        Calibration { counts, instructions: 2 * CALIBRATION_ITERATIONS }
+        Calibration {
+            counts,
+            instructions: 2 * CALIBRATION_ITERATIONS,
+        }
     }
 }
 
@@ -110,24 +118,39 @@ pub struct Stats {
     pub min: u32,
     /// Longest span.
     pub max: u32,
+    /// The caller's label (e.g. the controller time) of the longest span.
+    pub max_at: u64,
 }
 
 impl Stats {
     /// No spans yet.
     pub const fn new() -> Self {
-        Self { n: 0, total: 0, min: u32::MAX, max: 0 }
+        Self {
+            n: 0,
+            total: 0,
+            min: u32::MAX,
+            max: 0,
+            max_at: 0,
+        }
     }
 
-    /// Records one span.
-    pub fn add(&mut self, counts: u32) {
+    /// Records one span labelled `at` (the first of equal longest spans keeps its label).
+    pub fn add(&mut self, counts: u32, at: u64) {
         self.n += 1;
         self.total += u64::from(counts);
         self.min = self.min.min(counts);
-        self.max = self.max.max(counts);
+        if counts > self.max || self.n == 1 {
+            self.max = counts;
+            self.max_at = at;
+        }
     }
 
     /// Mean span in instructions, x10 (one decimal without float formatting).
     pub fn mean_instructions_x10(&self, cal: &Calibration) -> u64 {
-        if self.n == 0 { 0 } else { cal.instructions(self.total * 10) / self.n }
+        if self.n == 0 {
+            0
+        } else {
+            cal.instructions(self.total * 10) / self.n
+        }
     }
 }

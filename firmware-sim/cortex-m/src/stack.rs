@@ -58,7 +58,8 @@ pub fn repaint_below_sp() {
     }
 }
 
-/// The lowest address written since the last painting (or `top()` if none was).
+/// The lowest address written since the last painting (`top()` if the whole region still holds
+/// the paint).
 pub fn lowest_used() -> usize {
     let mut p = limit();
     while p < top() {
@@ -70,4 +71,15 @@ pub fn lowest_used() -> usize {
         p += 4;
     }
     top()
+}
+
+/// Runs `f` and returns its result and the stack it used below the caller's stack pointer
+/// (bytes). `f` should call `#[inline(never)]` functions: locals inlined into the caller's frame
+/// are above the measured region.
+#[inline(always)]
+pub fn measure<R>(f: impl FnOnce() -> R) -> (R, usize) {
+    let frame = sp();
+    repaint_below_sp();
+    let r = f();
+    (r, frame.saturating_sub(lowest_used()))
 }

@@ -1,10 +1,206 @@
-//! Placeholder: this subcommand is being written (see the open issues).
+//! `sixbar ctl`: operator commands to a running instance, its status, and cleanup after a crash.
+//!
+//! `start|pause|resume|stop|estop|reset` publish an operator frame on
+//! `sixbar/<instance>/operator` and then report the controller state that the firmware shows
+//! in its next command frames. `status` prints the newest command, sensor and telemetry frame.
+//! `cleanup` removes the resources of dead processes (what iceoryx2 also does when a process
+//! starts) and lists whatever is still on disk for the prefix.
 
-/// Arguments (none yet).
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::bail;
+use sixbar_ipc::cleanup::{cleanup_dead_nodes, leftover_files, remove_domain_if_idle};
+use sixbar_ipc::{ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, SensorFrame, TelemetryFrame, count_nodes};
+use sixbar_msgs::{ControllerStateCode, OperatorCode, PlantFlags};
+use std::time::{Duration, Instant};
 
-/// Refuses to run until implemented.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not implemented yet")
+/// What to do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Action {
+    /// Home the bars and run the gait.
+    Start,
+    /// Hold the bars, freeze the gait clock.
+    Pause,
+    /// Continue a paused gait.
+    Resume,
+    /// Retract the bars and end in Ready.
+    Stop,
+    /// Emergency stop: hold at once until reset.
+    Estop,
+    /// Clear a fault (re-homing on the next start).
+    Reset,
+    /// Print the newest frames of the instance.
+    Status,
+    /// Remove the resources of dead processes of this prefix; list what is left.
+    Cleanup,
+}
+
+/// Arguments of `sixbar ctl`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// What to do.
+    #[arg(value_enum)]
+    action: Action,
+    /// Instance name.
+    #[arg(long, default_value = "default")]
+    instance: String,
+    /// iceoryx2 file prefix (default: $SIXBAR_IOX2_PREFIX, else iceoryx2's `iox2_`).
+    #[arg(long)]
+    prefix: Option<String>,
+    /// How long to wait for the firmware (and for status frames), milliseconds.
+    #[arg(long, default_value_t = 1000, value_name = "MS")]
+    timeout_ms: u64,
+    /// Print JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+fn operator_code(a: Action) -> Option<OperatorCode> {
+    Some(match a {
+        Action::Start => OperatorCode::Start,
+        Action::Pause => OperatorCode::Pause,
+        Action::Resume => OperatorCode::Resume,
+        Action::Stop => OperatorCode::Stop,
+        Action::Estop => OperatorCode::EmergencyStop,
+        Action::Reset => OperatorCode::Reset,
+        Action::Status | Action::Cleanup => return None,
+    })
+}
+
+/// Runs `sixbar ctl`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
+    let timeout = Duration::from_millis(args.timeout_ms);
+    match operator_code(args.action) {
+        Some(code) => send(&args, &ipc, code, timeout),
+        None if args.action == Action::Status => status(&args, &ipc, timeout),
+        None => cleanup(&args, &ipc),
+    }
+}
+
+fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> anyhow::Result<()> {
+    let node = Endpoint::open(ipc, "sixbar-ctl")?;
+    let commands = node.rx::<ActuatorCommandFrame>()?;
+    let tx = node.tx::<OperatorFrame>()?;
+    let delivered = tx.send(&OperatorFrame::new(sixbar_ipc::new_session_id(), 1, code))?;
+    if delivered == 0 {
+        bail!("no firmware is listening on instance {:?} (prefix {:?})", args.instance, ipc.prefix());
+    }
+    // the firmware applies it at its next tick and reports the result in the command after
+    let deadline = Instant::now() + timeout;
+    let mut seen = 0;
+    let mut last = None;
+    while Instant::now() < deadline && seen < 3 {
+        match commands.try_recv()? {
+            Some(f) => {
+                seen += 1;
+                last = Some(f);
+            }
+            None => std::thread::sleep(Duration::from_micros(200)),
+        }
+    }
+    let state = last.map(|f| (f.controller_state(), f.controller_fault()));
+    if args.json {
+        let (s, f) = state.map_or(("unknown", "none"), |(s, f)| (s.name(), f.name()));
+        println!("{}", serde_json::json!({"sent": code.name(), "instance": args.instance, "state": s, "fault": f}));
+    } else {
+        match state {
+            Some((s, f)) if s == ControllerStateCode::Fault => println!("{}: sent; controller: fault ({})", code.name(), f.name()),
+            Some((s, _)) => println!("{}: sent; controller: {}", code.name(), s.name()),
+            None => println!("{}: sent; the firmware sent no command within {timeout:?}", code.name()),
+        }
+    }
+    Ok(())
+}
+
+fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()> {
+    let node = Endpoint::open(ipc, "sixbar-ctl")?;
+    let (commands, state, telemetry) =
+        (node.rx::<ActuatorCommandFrame>()?, node.rx::<SensorFrame>()?, node.rx::<TelemetryFrame>()?);
+    let deadline = Instant::now() + timeout;
+    let (mut c, mut s, mut t) = (None, None, None);
+    while Instant::now() < deadline && (c.is_none() || s.is_none() || t.is_none()) {
+        c = commands.latest()?.or(c);
+        s = state.latest()?.or(s);
+        t = telemetry.latest()?.or(t);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let (alive, dead) = count_nodes(ipc)?;
+    if args.json {
+        let j = serde_json::json!({
+            "instance": args.instance,
+            "nodes": {"alive": alive, "dead": dead},
+            "controller": c.map(|f| serde_json::json!({
+                "state": f.controller_state().name(), "fault": f.controller_fault().name(),
+                "sequence": f.header.sequence, "tick": f.tick, "time_us": f.time_us,
+                "target_length_m": f.target_length_m})),
+            "plant": s.map(|f| serde_json::json!({
+                "time_us": f.time_us, "answers_sequence": f.answers_sequence, "braked": f.flags().has(PlantFlags::BRAKED),
+                "command_timeout": f.flags().has(PlantFlags::COMMAND_TIMEOUT), "rejected_commands": f.rejected_commands,
+                "length_m": f.length_m})),
+            "telemetry": t.map(|f| serde_json::json!({"time_us": f.time_us, "center_of_mass_m": f.center_of_mass_m, "rejections": f.rejections})),
+        });
+        println!("{j}");
+        return Ok(());
+    }
+    println!("instance {:?}: {alive} node(s) alive, {dead} dead", args.instance);
+    match c {
+        Some(f) => println!(
+            "  firmware  {} (fault {}), command #{} tick {} t={:.3}s targets {:?}",
+            f.controller_state().name(),
+            f.controller_fault().name(),
+            f.header.sequence,
+            f.tick,
+            f.time_us as f64 * 1e-6,
+            f.target_length_m
+        ),
+        None => println!("  firmware  no command frame within {timeout:?}"),
+    }
+    match s {
+        Some(f) => println!(
+            "  plant     t={:.3}s answers #{}, {}{}, {} command(s) rejected, lengths {:?}",
+            f.time_us as f64 * 1e-6,
+            f.answers_sequence,
+            if f.flags().has(PlantFlags::BRAKED) { "braked" } else { "tracking" },
+            if f.flags().has(PlantFlags::COMMAND_TIMEOUT) { " (no commands)" } else { "" },
+            f.rejected_commands,
+            f.length_m
+        ),
+        None => println!("  plant     no sensor frame within {timeout:?}"),
+    }
+    if let Some(f) = t {
+        let [x, y, z] = f.center_of_mass_m;
+        println!("  telemetry t={:.3}s centre of mass ({x:.4}, {y:.4}, {z:.4}) m", f.time_us as f64 * 1e-6);
+    }
+    Ok(())
+}
+
+fn cleanup(args: &Args, ipc: &IpcConfig) -> anyhow::Result<()> {
+    let report = cleanup_dead_nodes(ipc)?;
+    let domain_removed = remove_domain_if_idle(ipc)?;
+    let left = leftover_files(ipc)?;
+    if args.json {
+        let files: Vec<String> = left.iter().map(|p| p.display().to_string()).collect();
+        println!(
+            "{}",
+            serde_json::json!({"prefix": ipc.prefix(), "alive": report.alive, "removed_dead": report.removed,
+                "failed": report.failed, "domain_removed": domain_removed, "leftover_files": files})
+        );
+        return Ok(());
+    }
+    println!(
+        "prefix {:?}: removed {} dead node(s), {} alive, {} could not be cleaned{}",
+        ipc.prefix(),
+        report.removed,
+        report.alive,
+        report.failed,
+        if domain_removed { "; no node left, domain segment removed" } else { "" }
+    );
+    if left.is_empty() {
+        println!("no files left under /dev/shm or the iceoryx2 root for this prefix");
+    } else {
+        println!("files still present ({} belong to live processes if any are alive):", left.len());
+        for p in left {
+            println!("  {}", p.display());
+        }
+    }
+    Ok(())
 }

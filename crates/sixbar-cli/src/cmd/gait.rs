@@ -55,7 +55,7 @@ fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
         bail!("--{what} must be a positive number of seconds, got {s}");
     }
     let us = (s * 1e6).round();
-    if us < 1.0 || us > 1e15 || ((us - s * 1e6).abs() > 1e-6 * us.max(1.0)) {
+    if !(1.0..=1e15).contains(&us) || (us - s * 1e6).abs() > 1e-6 * us {
         bail!("--{what} must be a whole number of microseconds between 1 us and 1e9 s, got {s} s");
     }
     Ok(us as u64)
@@ -101,12 +101,20 @@ const COLUMNS: [&str; 1 + BAR_COUNT] = ["t", "L1", "L2", "L3", "L4", "L5", "L6"]
 pub fn run(args: Args) -> anyhow::Result<()> {
     let dt_us = micros("dt", args.dt)?;
     let window_us = micros("window", args.window)?;
-    let params = ScheduleParams { window_us, ..ScheduleParams::default() };
+    let params = ScheduleParams {
+        window_us,
+        ..ScheduleParams::default()
+    };
     let (schedule, gait_name) = match &args.gait {
-        None => (Schedule::new(params, Schedule::paper_table4().windows())?, "Table 4".to_string()),
+        None => (
+            Schedule::new(params, Schedule::paper_table4().windows())?,
+            "Table 4".to_string(),
+        ),
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let s = Schedule::parse(&text, params).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let s = Schedule::parse(&text, params)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
             (s, p.display().to_string())
         }
     };
@@ -123,7 +131,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let mut csv = match &args.csv {
         Some(p) => {
-            let f = std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
+            let f =
+                std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?;
             let mut w = BufWriter::new(f);
             writeln!(w, "{HEADER}")?;
             Some(w)
@@ -141,14 +150,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let l = cmd.target_length_m;
         if let Some(p) = prev {
             for (a, b) in l.iter().zip(p) {
-                peak_speed_m_per_s = peak_speed_m_per_s.max(f64::from((a - b).abs()) / (dt_us as f64 * 1e-6));
+                peak_speed_m_per_s =
+                    peak_speed_m_per_s.max(f64::from((a - b).abs()) / (dt_us as f64 * 1e-6));
             }
         }
         prev = Some(l);
         if let Some(w) = csv.as_mut()
             && io_error.is_none()
         {
-            let r = writeln!(w, "{},{},{},{},{},{},{}", seconds(t_us), l[0], l[1], l[2], l[3], l[4], l[5]);
+            let r = writeln!(
+                w,
+                "{},{},{},{},{},{},{}",
+                seconds(t_us),
+                l[0],
+                l[1],
+                l[2],
+                l[3],
+                l[4],
+                l[5]
+            );
             if let Err(e) = r {
                 io_error = Some(e);
             }
@@ -193,8 +213,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.profile,
             dt_us as f64 / 1e6
         );
-        println!("  gait ticks        {ticks} (t = 0 .. {} s)", seconds(schedule.duration_us()));
-        println!("  controller ticks  {} (homing and stop included), final state {}", report.ticks, report.state);
+        println!(
+            "  gait ticks        {ticks} (t = 0 .. {} s)",
+            seconds(schedule.duration_us())
+        );
+        println!(
+            "  controller ticks  {} (homing and stop included), final state {}",
+            report.ticks, report.state
+        );
         println!(
             "  peak speed        {:.2} mm/s (rate limit {:.1} mm/s)",
             peak_speed_m_per_s * 1e3,

@@ -1,10 +1,712 @@
-//! Placeholder: this subcommand is being written (see the open issues).
+//! `sixbar plant`: the simulator of `sixbar-plant` behind the iceoryx2 services.
+//!
+//! It receives actuator command frames, checks each one ([`CommandGate`]: protocol version,
+//! stale sequence, non-finite or out-of-stroke lengths are rejected, counted, never applied),
+//! applies it, steps the physics and publishes a sensor frame (to the firmware) and a
+//! telemetry frame (ground truth, to observers).
+//!
+//! * `--clock lockstep` (default): [`sixbar_plant::run_lockstep`], the loop `sixbar simulate`
+//!   runs in-process, with the controller on the other side of the services: publish the
+//!   readings, wait for the command that answers them, apply, advance one period. Simulated
+//!   time stands still while no command comes, so the brakes are only reported
+//!   (`BRAKED | COMMAND_TIMEOUT`) after `--command-timeout-ms` of silence.
+//! * `--clock realtime`: one period of physics at every absolute deadline of the monotonic
+//!   clock, with the newest admitted command; after `--command-timeout-ms` without one the
+//!   brakes hold every bar (`Plant::set_brakes`) until commands come again.
+//!
+//! A `Hold` command (a firmware that shuts down) ends a lockstep run or engages the brakes in
+//! real time; the plant keeps serving and a restarted firmware takes over where the sequence
+//! numbers left off. While silent, the plant removes the resources of dead nodes. SIGINT or
+//! SIGTERM end it cleanly; the report (metrics of section 3.2, counters) goes to `--report`
+//! and, with `--json`, to stdout.
 
-/// Arguments (none yet).
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::{Context, bail};
+use sixbar_hal::{BankCommand, BankReadings};
+use sixbar_ipc::gate::CommandGate;
+use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, tighten_timer_slack};
+use sixbar_ipc::{IpcConfig, IpcError, PlantPorts, WaitMode, cleanup::termination_flag};
+use sixbar_msgs::{CommandLimits, CommandMode, PlantFlags, RejectionCounters, SensorFrame, TelemetryFrame};
+use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
+use sixbar_plant::trajectory::TrajectoryWriter;
+use sixbar_plant::{Plant, PlantConfig, Snapshot, StringLaw, run_lockstep};
+use std::cell::RefCell;
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
 
-/// Refuses to run until implemented.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not implemented yet")
+/// Which clock advances the physics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlantClock {
+    /// One control period per command (deterministic).
+    Lockstep,
+    /// One control period per deadline of the monotonic clock.
+    Realtime,
+}
+
+/// The plant model options (shared with `sixbar demo`, which passes them on).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct PlantOptions {
+    /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub robot: Option<PathBuf>,
+    /// Plant configuration from a TOML file (fields of `PlantConfig`; missing ones: defaults).
+    #[arg(long, value_name = "FILE")]
+    pub plant_config: Option<PathBuf>,
+    /// Physics time step (seconds); must divide the control period.
+    #[arg(long, value_name = "SECONDS")]
+    pub dt: Option<f64>,
+    /// String law: `bidirectional` (the paper's ADAMS springs) or `tension-only`.
+    #[arg(long, value_name = "LAW")]
+    pub string_law: Option<StringLaw>,
+    /// Hull face to rest on first, e.g. `n5,n11,n12` (paper names).
+    #[arg(long, value_name = "FACE")]
+    pub rest_face: Option<String>,
+}
+
+/// Parses `n5,n11,n12` (or `5,11,12`, 1-based) into 0-based node indices.
+pub fn parse_face(s: &str) -> anyhow::Result<[usize; 3]> {
+    let nodes: Vec<usize> = s
+        .split(',')
+        .map(|t| {
+            let t = t.trim();
+            let n: usize = t.strip_prefix('n').unwrap_or(t).parse().with_context(|| format!("bad node {t:?} in {s:?}"))?;
+            if !(1..=12).contains(&n) {
+                bail!("node {t:?} in {s:?} is not one of n1..n12");
+            }
+            Ok(n - 1)
+        })
+        .collect::<anyhow::Result<_>>()?;
+    <[usize; 3]>::try_from(nodes).map_err(|_| anyhow::anyhow!("a face has three nodes, got {s:?}"))
+}
+
+impl PlantOptions {
+    /// The plant, not yet settled, with control period `period_us`.
+    pub fn build(&self, period_us: u64) -> anyhow::Result<Plant> {
+        let robot = super::model::load_robot(self.robot.as_deref())?;
+        let mut config = match &self.plant_config {
+            None => PlantConfig::default(),
+            Some(p) => {
+                let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+                toml::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
+            }
+        };
+        config.control_period_us = period_us;
+        if let Some(dt) = self.dt {
+            config.dt_s = dt;
+        }
+        if let Some(law) = self.string_law {
+            config.string_law = law;
+        }
+        if let Some(face) = &self.rest_face {
+            config.rest_face = Some(parse_face(face)?);
+        }
+        Ok(Plant::new(robot, config)?)
+    }
+
+    /// The same options as command-line arguments (for a child process).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = Vec::new();
+        let mut push = |k: &str, v: String| {
+            a.push(k.to_string());
+            a.push(v);
+        };
+        if let Some(p) = &self.robot {
+            push("--robot", p.display().to_string());
+        }
+        if let Some(p) = &self.plant_config {
+            push("--plant-config", p.display().to_string());
+        }
+        if let Some(dt) = self.dt {
+            push("--dt", dt.to_string());
+        }
+        if let Some(l) = self.string_law {
+            push("--string-law", l.to_string());
+        }
+        if let Some(f) = &self.rest_face {
+            push("--rest-face", f.clone());
+        }
+        a
+    }
+}
+
+/// Arguments of `sixbar plant`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Instance name: the services are `sixbar/<instance>/...`.
+    #[arg(long, default_value = "default")]
+    pub instance: String,
+    /// iceoryx2 file prefix (default: $SIXBAR_IOX2_PREFIX, else iceoryx2's `iox2_`).
+    #[arg(long)]
+    pub prefix: Option<String>,
+    /// Lockstep (one period per command) or real time.
+    #[arg(long, value_enum, default_value = "lockstep")]
+    pub clock: PlantClock,
+    /// Control period (microseconds); must equal the firmware's.
+    #[arg(long, default_value_t = 1000, value_name = "US")]
+    pub period_us: u64,
+    /// The plant model.
+    #[command(flatten)]
+    pub plant: PlantOptions,
+    /// Brake (and report it) after this long without a valid command (milliseconds).
+    #[arg(long, default_value_t = 20, value_name = "MS")]
+    pub command_timeout_ms: u64,
+    /// Publish a telemetry frame every N control periods.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub telemetry_every: u64,
+    /// Lockstep: wait for commands in a WaitSet (`event`) or by busy polling (`busy-poll`).
+    #[arg(long, default_value = "event")]
+    pub wait: WaitMode,
+    /// Real time: busy-wait the last microseconds before each deadline instead of sleeping.
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    pub spin_us: u64,
+    /// Stop after this much plant time (seconds); default: run until SIGINT/SIGTERM.
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Write the trajectory CSV (the format of `sixbar simulate --out`).
+    #[arg(long, value_name = "PATH")]
+    pub out: Option<PathBuf>,
+    /// Write the final report (JSON) to this file.
+    #[arg(long, value_name = "PATH")]
+    pub report: Option<PathBuf>,
+    /// Print the final report as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// No progress messages on stderr.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Command counters of the report.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct CommandReport {
+    /// Frames that passed the gate.
+    pub accepted: u64,
+    /// Frames the gate rejected, by reason.
+    pub rejected: RejectionCounters,
+    /// Admitted commands the plant model itself refused (outside its stroke tolerance).
+    pub refused_by_plant: u64,
+    /// Distinct firmware sessions seen (a restarted firmware is a new one).
+    pub firmware_sessions: u64,
+    /// Times the brakes were engaged (command timeout or Hold).
+    pub brake_events: u64,
+    /// Times no command came within the command timeout.
+    pub command_timeouts: u64,
+}
+
+/// Real-time statistics of the report.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct RealtimeReport {
+    /// Deadlines, misses, wake-up latency, jitter.
+    pub pacer: PacerReport,
+    /// Time from the wake-up to the sensor frame being published.
+    pub step_cost: Percentiles,
+}
+
+/// What `sixbar plant` reports at exit (and `sixbar demo` reads back).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PlantReport {
+    /// Instance name.
+    pub instance: String,
+    /// The clock.
+    pub clock: PlantClock,
+    /// Session id of this plant run (hex).
+    pub session: String,
+    /// Plant time at the end (microseconds from the gait start).
+    pub time_us: u64,
+    /// Control periods simulated.
+    pub periods: u64,
+    /// Counters.
+    pub commands: CommandReport,
+    /// Section 3.2 metrics over the whole run.
+    pub metrics: LocomotionMetrics,
+    /// Rows written to `--out`.
+    pub trajectory_rows: u64,
+    /// Real-time statistics (real-time clock only).
+    pub realtime: Option<RealtimeReport>,
+    /// Ended by SIGINT/SIGTERM.
+    pub terminated_by_signal: bool,
+}
+
+/// Why the serving loop ended early.
+#[derive(Debug)]
+enum Halt {
+    /// `--duration` reached.
+    Done,
+    /// SIGINT/SIGTERM.
+    Terminated,
+    /// The transport failed.
+    Ipc(IpcError),
+}
+
+impl From<IpcError> for Halt {
+    fn from(e: IpcError) -> Self {
+        Self::Ipc(e)
+    }
+}
+
+/// Everything the loops share: ports, gate, counters, flags, observers.
+struct Link<'a> {
+    args: &'a Args,
+    ports: &'a PlantPorts,
+    gate: CommandGate,
+    report: CommandReport,
+    flags: PlantFlags,
+    last_firmware: Option<u32>,
+    state_seq: u64,
+    telemetry_seq: u64,
+    metrics: MetricsRecorder,
+    trajectory: Option<TrajectoryWriter<BufWriter<File>>>,
+    io_error: Option<std::io::Error>,
+    observed: u64,
+    last_observed_us: Option<u64>,
+    last_readings: BankReadings,
+    last_rejection_log: Option<Instant>,
+}
+
+impl Link<'_> {
+    fn log(&self, t_us: u64, msg: std::fmt::Arguments<'_>) {
+        if !self.args.quiet {
+            eprintln!("sixbar-plant[{}] t={:.3}s: {msg}", self.args.instance, t_us as f64 * 1e-6);
+        }
+    }
+
+    fn rejected_total(&self) -> u32 {
+        self.gate.counters().total().saturating_add(self.report.refused_by_plant.min(u64::from(u32::MAX)) as u32)
+    }
+
+    /// Publishes the readings as a sensor frame answering the last admitted command.
+    fn publish_state(&mut self, r: &BankReadings) -> Result<(), IpcError> {
+        self.last_readings = *r;
+        self.state_seq += 1;
+        let mut f = SensorFrame::new(self.ports.session(), self.state_seq, self.gate.last_sequence(), r);
+        f.flags = self.flags.0;
+        f.rejected_commands = self.rejected_total();
+        self.ports.state.send(&f)?;
+        Ok(())
+    }
+
+    /// Takes pending command frames: up to and including the first admitted one (`first`,
+    /// lockstep: every command is one period, in order), or all of them, returning the newest
+    /// admitted (real time: the latest setpoint wins).
+    fn take_commands(&mut self, t_us: u64, first: bool) -> Option<(CommandMode, BankCommand)> {
+        let mut newest = None;
+        while !(first && newest.is_some()) {
+            let f = match self.ports.commands.try_recv() {
+                Ok(Some(f)) => f,
+                Ok(None) => break,
+                Err(e) => {
+                    self.log(t_us, format_args!("receiving commands failed: {e}"));
+                    break;
+                }
+            };
+            match self.gate.admit(&f) {
+                Ok(a) => {
+                    if self.last_firmware != Some(f.header.session) {
+                        self.last_firmware = Some(f.header.session);
+                        self.report.firmware_sessions += 1;
+                        self.log(t_us, format_args!("firmware session {:08x} from command #{}", f.header.session, a.sequence));
+                    }
+                    self.report.accepted += 1;
+                    self.flags = self.flags.with(PlantFlags::LAST_COMMAND_REJECTED, false);
+                    newest = Some((a.mode, a.command));
+                }
+                Err(r) => {
+                    self.flags = self.flags.with(PlantFlags::LAST_COMMAND_REJECTED, true);
+                    // one line per second at most: a flood of bad frames must not flood stderr
+                    if self.last_rejection_log.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+                        self.last_rejection_log = Some(Instant::now());
+                        self.log(t_us, format_args!("rejected command #{}: {r} ({} rejected so far)", f.header.sequence, self.gate.counters().total()));
+                    }
+                }
+            }
+        }
+        self.report.rejected = self.gate.counters();
+        newest
+    }
+
+    /// Engages or releases the brakes' flags (`timeout`: because commands stopped), logging why.
+    fn set_braked(&mut self, t_us: u64, on: bool, timeout: bool, why: &str) {
+        if on && !self.flags.has(PlantFlags::BRAKED) {
+            self.report.brake_events += 1;
+            if timeout {
+                self.report.command_timeouts += 1;
+            }
+            self.log(t_us, format_args!("brakes on ({why})"));
+        } else if !on && self.flags.has(PlantFlags::BRAKED) {
+            self.log(t_us, format_args!("brakes off"));
+        }
+        self.flags = self.flags.with(PlantFlags::BRAKED, on).with(PlantFlags::COMMAND_TIMEOUT, on && timeout);
+    }
+
+    /// Records a snapshot (metrics, CSV) and publishes telemetry every `telemetry_every`
+    /// observations. The same instant is recorded once.
+    fn observe(&mut self, plant: &Plant) {
+        let snap = plant.snapshot();
+        if self.last_observed_us == Some(snap.time_us) {
+            return;
+        }
+        self.last_observed_us = Some(snap.time_us);
+        self.metrics.record(&snap);
+        if let Some(w) = self.trajectory.as_mut()
+            && self.io_error.is_none()
+            && let Err(e) = w.record(&snap)
+        {
+            self.io_error = Some(e);
+        }
+        if self.observed % self.args.telemetry_every.max(1) == 0 {
+            self.telemetry_seq += 1;
+            let t = telemetry_frame(&snap, self.ports.session(), self.telemetry_seq, &self.gate, self.report.accepted, self.flags);
+            if let Err(e) = self.ports.telemetry.send(&t) {
+                self.log(snap.time_us, format_args!("publishing telemetry failed: {e}"));
+            }
+        }
+        self.observed += 1;
+    }
+
+    /// While waiting for commands: serve late subscribers, and remove dead nodes' resources.
+    fn while_silent(&mut self, t_us: u64, last_cleanup: &mut Option<Instant>) {
+        let _ = self.ports.serve_late_joiners();
+        if last_cleanup.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+            *last_cleanup = Some(Instant::now());
+            let n = self.ports.endpoint().cleanup_dead_nodes();
+            if n > 0 {
+                self.log(t_us, format_args!("removed the stale resources of {n} dead node(s)"));
+            }
+        }
+    }
+}
+
+/// The ground-truth frame of a snapshot.
+pub fn telemetry_frame(
+    s: &Snapshot,
+    session: u32,
+    sequence: u64,
+    gate: &CommandGate,
+    commands_applied: u64,
+    flags: PlantFlags,
+) -> TelemetryFrame {
+    let mut t = TelemetryFrame::new(session, sequence);
+    t.time_us = s.time_us;
+    t.answers_sequence = gate.last_sequence();
+    t.commands_applied = commands_applied;
+    t.node_position_m = s.nodes_m;
+    t.node_velocity_m_s = s.velocities_m_s;
+    t.center_of_mass_m = s.com_m;
+    t.center_of_mass_velocity_m_s = s.com_velocity_m_s;
+    t.bar_length_m = s.bar_lengths_m;
+    t.actuator_force_n = s.actuator_forces_n;
+    t.string_tension_n = s.string_tensions_n;
+    t.contact_normal_n = s.contact_normal_n;
+    t.contact_friction_n = s.contact_friction_n;
+    t.kinetic_energy_j = s.kinetic_energy_j;
+    t.potential_energy_j = s.potential_energy_j;
+    t.rejections = gate.counters();
+    t.ground_contact = s.ground_contact;
+    t.flags = flags.0;
+    t
+}
+
+/// The gate's stroke: the plant's own, widened by its command tolerance.
+fn limits(plant: &Plant) -> CommandLimits {
+    let p = plant.robot().params();
+    let tol = plant.config().actuator.command_tolerance_m;
+    CommandLimits { min_length_m: (p.bar_length_m - tol) as f32, max_length_m: (p.bar_max_length_m + tol) as f32 }
+}
+
+/// Runs `sixbar plant`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let stop = termination_flag()?;
+    if args.period_us == 0 {
+        bail!("--period-us must be > 0");
+    }
+    let duration_us = match args.duration {
+        None => None,
+        Some(s) if s.is_finite() && s >= 0.0 => Some((s * 1e6).round() as u64),
+        Some(s) => bail!("--duration must be a non-negative number of seconds, got {s}"),
+    };
+    let mut plant = args.plant.build(args.period_us)?;
+    let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
+    let ports = PlantPorts::open(&ipc).context("opening the plant's iceoryx2 ports")?;
+    let trajectory = match &args.out {
+        None => None,
+        Some(p) => {
+            let f = File::create(p).with_context(|| format!("creating {}", p.display()))?;
+            Some(TrajectoryWriter::new(BufWriter::new(f), 10_000).with_context(|| format!("writing {}", p.display()))?)
+        }
+    };
+    let settle = plant.settle();
+    let mut link = Link {
+        args: &args,
+        ports: &ports,
+        gate: CommandGate::new(limits(&plant)),
+        report: CommandReport::default(),
+        flags: PlantFlags::default().with(PlantFlags::LOCKSTEP, args.clock == PlantClock::Lockstep),
+        last_firmware: None,
+        state_seq: 0,
+        telemetry_seq: 0,
+        metrics: MetricsRecorder::new(plant.robot().params()),
+        trajectory,
+        io_error: None,
+        observed: 0,
+        last_observed_us: None,
+        last_readings: plant.readings(),
+        last_rejection_log: None,
+    };
+    link.log(
+        0,
+        format_args!(
+            "session {:08x}, settled on {} ({}), {} clock, period {} us",
+            ports.session(),
+            sixbar_plant::face_name(&settle.rest_face),
+            if settle.converged { "converged" } else { "NOT converged" },
+            match args.clock {
+                PlantClock::Lockstep => "lockstep",
+                PlantClock::Realtime => "real-time",
+            },
+            args.period_us
+        ),
+    );
+
+    let (halt, realtime) = match args.clock {
+        PlantClock::Lockstep => (serve_lockstep(&mut plant, &RefCell::new(&mut link), duration_us, &stop), None),
+        PlantClock::Realtime => {
+            let (h, rt) = serve_realtime(&mut plant, &mut link, duration_us, &stop);
+            (h, Some(rt))
+        }
+    };
+    if let Some(Halt::Ipc(e)) = &halt {
+        link.log(plant.time_us(), format_args!("transport failed: {e}"));
+    }
+    let trajectory_rows = match link.trajectory.take() {
+        Some(w) => {
+            let rows = w.rows();
+            w.finish().context("writing the trajectory CSV")?;
+            rows
+        }
+        None => 0,
+    };
+    if let Some(e) = link.io_error.take() {
+        return Err(e).context("writing the trajectory CSV");
+    }
+    let report = PlantReport {
+        instance: args.instance.clone(),
+        clock: args.clock,
+        session: format!("{:08x}", ports.session()),
+        time_us: plant.time_us(),
+        periods: plant.time_us() / args.period_us,
+        commands: link.report,
+        metrics: link.metrics.finish(),
+        trajectory_rows,
+        realtime,
+        terminated_by_signal: matches!(halt, Some(Halt::Terminated)),
+    };
+    if let Some(p) = &args.report {
+        write_report(p, &report)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    }
+    link.log(
+        report.time_us,
+        format_args!(
+            "done: {} periods, {} commands accepted, {} rejected, {} firmware session(s)",
+            report.periods,
+            report.commands.accepted,
+            report.commands.rejected.total(),
+            report.commands.firmware_sessions
+        ),
+    );
+    match halt {
+        Some(Halt::Ipc(e)) => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
+fn write_report(path: &Path, report: &PlantReport) -> anyhow::Result<()> {
+    let tmp = path.with_extension("partial");
+    let mut f = BufWriter::new(File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?);
+    serde_json::to_writer_pretty(&mut f, report)?;
+    writeln!(f)?;
+    f.flush()?;
+    drop(f);
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Lockstep: runs of [`run_lockstep`] until SIGINT/SIGTERM; each run ends with a Hold command
+/// (the firmware finished), and the next one continues from the same plant state.
+fn serve_lockstep(plant: &mut Plant, link: &RefCell<&mut Link<'_>>, duration_us: Option<u64>, stop: &AtomicBool) -> Option<Halt> {
+    let args = link.borrow().args;
+    let waiter = match link.borrow().ports.command_waiter(args.wait) {
+        Ok(w) => w,
+        Err(e) => return Some(Halt::Ipc(e)),
+    };
+    let command_timeout = Duration::from_millis(args.command_timeout_ms);
+    loop {
+        let result = run_lockstep(
+            plant,
+            u64::MAX,
+            |t_us, r| -> Result<Option<BankCommand>, Halt> {
+                let mut l = link.borrow_mut();
+                if duration_us.is_some_and(|d| t_us >= d) {
+                    return Err(Halt::Done);
+                }
+                l.publish_state(r)?;
+                let since = Instant::now();
+                let mut last_beat = since;
+                let mut last_cleanup = None;
+                loop {
+                    match l.take_commands(t_us, true) {
+                        Some((CommandMode::Track, cmd)) => {
+                            l.set_braked(t_us, false, false, "");
+                            return Ok(Some(cmd));
+                        }
+                        Some((CommandMode::Hold, _)) => {
+                            l.set_braked(t_us, true, false, "Hold command: the firmware finished");
+                            l.publish_state(r)?;
+                            return Ok(None);
+                        }
+                        None => {}
+                    }
+                    if stop.load(Ordering::Relaxed) {
+                        return Err(Halt::Terminated);
+                    }
+                    let silent = since.elapsed();
+                    if silent >= command_timeout {
+                        if !l.flags.has(PlantFlags::COMMAND_TIMEOUT) {
+                            l.set_braked(t_us, true, true, "no commands: simulated time waits");
+                            l.publish_state(r)?;
+                            last_beat = Instant::now();
+                        } else if last_beat.elapsed() >= Duration::from_millis(100) {
+                            // heartbeat: observers see the flags, a new firmware sees the state
+                            l.publish_state(r)?;
+                            last_beat = Instant::now();
+                        }
+                        l.while_silent(t_us, &mut last_cleanup);
+                    } else {
+                        let _ = l.ports.serve_late_joiners();
+                    }
+                    let budget = if silent >= command_timeout { Duration::from_millis(10) } else { command_timeout - silent };
+                    waiter.wait(budget.min(Duration::from_millis(10)))?;
+                }
+            },
+            |p| link.borrow_mut().observe(p),
+        );
+        match result {
+            Ok(_) => continue,
+            Err(h) => return Some(h),
+        }
+    }
+}
+
+/// Real time: one period of physics per deadline with the newest admitted command.
+fn serve_realtime(plant: &mut Plant, link: &mut Link<'_>, duration_us: Option<u64>, stop: &AtomicBool) -> (Option<Halt>, RealtimeReport) {
+    tighten_timer_slack();
+    let args = link.args;
+    let period = args.period_us;
+    let command_timeout = Duration::from_millis(args.command_timeout_ms);
+    let mut pacer = Pacer::new(Duration::from_micros(period), Duration::from_micros(args.spin_us));
+    let mut step_cost = Latency::default();
+    // no firmware yet: the bars are held until the first command
+    plant.set_brakes(true);
+    link.set_braked(0, true, false, "no firmware yet");
+    link.observe(plant);
+    let mut last_command: Option<Instant> = None;
+    let mut last_cleanup = None;
+    let halt = loop {
+        if stop.load(Ordering::Relaxed) {
+            break Some(Halt::Terminated);
+        }
+        if duration_us.is_some_and(|d| plant.time_us() >= d) {
+            break Some(Halt::Done);
+        }
+        pacer.wait();
+        let woke = Instant::now();
+        let t = plant.time_us();
+        match link.take_commands(t, false) {
+            Some((CommandMode::Track, cmd)) => {
+                last_command = Some(woke);
+                last_cleanup = None; // the next silence cleans up at once
+                if link.flags.has(PlantFlags::BRAKED) {
+                    plant.set_brakes(false);
+                    link.set_braked(t, false, false, "");
+                }
+                if plant.apply_command(&cmd).is_err() {
+                    link.report.refused_by_plant += 1;
+                }
+            }
+            Some((CommandMode::Hold, _)) => {
+                last_command = Some(woke);
+                plant.set_brakes(true);
+                link.set_braked(t, true, false, "Hold command");
+            }
+            None => {
+                let silent = last_command.is_none_or(|at| woke.duration_since(at) >= command_timeout);
+                if silent {
+                    if last_command.is_some() && !link.flags.has(PlantFlags::COMMAND_TIMEOUT) {
+                        plant.set_brakes(true);
+                        link.set_braked(t, true, true, "no commands within the command timeout");
+                    }
+                    link.while_silent(t, &mut last_cleanup);
+                }
+            }
+        }
+        plant.advance(period);
+        let r = plant.readings();
+        if let Err(e) = link.publish_state(&r) {
+            break Some(Halt::Ipc(e));
+        }
+        step_cost.record(woke.elapsed());
+        link.observe(plant);
+    };
+    (halt, RealtimeReport { pacer: pacer.report(), step_cost: step_cost.percentiles() })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faces_parse_in_paper_names() {
+        assert_eq!(parse_face("n5,n11,n12").unwrap(), [4, 10, 11]);
+        assert_eq!(parse_face("1, 2,3").unwrap(), [0, 1, 2]);
+        assert!(parse_face("n0,n1,n2").is_err());
+        assert!(parse_face("n13,n1,n2").is_err());
+        assert!(parse_face("n1,n2").is_err());
+        assert!(parse_face("a,b,c").is_err());
+    }
+
+    #[test]
+    fn options_round_trip_through_arguments() {
+        let o = PlantOptions {
+            robot: Some("r.toml".into()),
+            plant_config: None,
+            dt: Some(2.5e-4),
+            string_law: Some(StringLaw::TensionOnly),
+            rest_face: Some("n5,n11,n12".into()),
+        };
+        assert_eq!(
+            o.to_args(),
+            ["--robot", "r.toml", "--dt", "0.00025", "--string-law", "tension-only", "--rest-face", "n5,n11,n12"]
+        );
+    }
+
+    #[test]
+    fn telemetry_carries_the_snapshot_exactly() {
+        let mut plant = Plant::paper();
+        plant.settle();
+        plant.advance(3000);
+        let s = plant.snapshot();
+        let gate = CommandGate::new(limits(&plant));
+        let t = telemetry_frame(&s, 7, 3, &gate, 2, PlantFlags(PlantFlags::LOCKSTEP));
+        assert_eq!(t.node_position_m, s.nodes_m);
+        assert_eq!(t.string_tension_n, s.string_tensions_n);
+        assert_eq!(t.center_of_mass_m, s.com_m);
+        assert_eq!((t.time_us, t.header.session, t.header.sequence, t.commands_applied), (3000, 7, 3, 2));
+        assert!(t.flags().has(PlantFlags::LOCKSTEP));
+        let l = limits(&plant);
+        assert!(l.min_length_m <= 0.18 && l.max_length_m >= 0.26);
+    }
 }

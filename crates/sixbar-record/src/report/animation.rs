@@ -32,14 +32,22 @@ pub struct AnimationOptions {
     pub azimuth_deg: f64,
     /// View elevation above the ground plane (degrees).
     pub elevation_deg: f64,
-    /// Smallest scale (pixels per metre) at which the camera stays fixed for the whole run;
-    /// below it the camera follows the robot at this scale.
+    /// Smallest scale (pixels per metre, for a picture 400 px high; proportional to the
+    /// height otherwise) at which the camera stays fixed for the whole run; below it the camera
+    /// follows the robot at this scale.
     pub min_scale_px_per_m: f64,
 }
 
 impl Default for AnimationOptions {
     fn default() -> Self {
-        Self { size: (640, 400), fps: 10, speedup: 2.0, azimuth_deg: 25.0, elevation_deg: 22.0, min_scale_px_per_m: 420.0 }
+        Self {
+            size: (640, 400),
+            fps: 10,
+            speedup: 2.0,
+            azimuth_deg: 25.0,
+            elevation_deg: 22.0,
+            min_scale_px_per_m: 420.0,
+        }
     }
 }
 
@@ -71,18 +79,32 @@ impl Camera {
             right[2] * forward[0] - right[0] * forward[2],
             right[0] * forward[1] - right[1] * forward[0],
         ];
-        Self { right, up, forward, target: [0.0; 3], scale: 1.0, center: (o.size.0 as f64 / 2.0, o.size.1 as f64 / 2.0) }
+        Self {
+            right,
+            up,
+            forward,
+            target: [0.0; 3],
+            scale: 1.0,
+            center: (o.size.0 as f64 / 2.0, o.size.1 as f64 / 2.0),
+        }
     }
 
     /// Picture coordinates of world point `p` (unscaled, relative to the target).
     fn plane(&self, p: [f64; 3]) -> (f64, f64) {
-        let d = [p[0] - self.target[0], p[1] - self.target[1], p[2] - self.target[2]];
+        let d = [
+            p[0] - self.target[0],
+            p[1] - self.target[1],
+            p[2] - self.target[2],
+        ];
         (dot(d, self.right), dot(d, self.up))
     }
 
     fn project_f(&self, p: [f64; 3]) -> (f64, f64) {
         let (u, v) = self.plane(p);
-        (self.center.0 + self.scale * u, self.center.1 - self.scale * v)
+        (
+            self.center.0 + self.scale * u,
+            self.center.1 - self.scale * v,
+        )
     }
 
     fn project(&self, p: [f64; 3]) -> (i32, i32) {
@@ -97,7 +119,12 @@ impl Camera {
         let (dx, dy) = (q.0 - p.0, q.1 - p.1);
         let (mut t0, mut t1) = (0.0f64, 1.0f64);
         // Liang-Barsky against [0, w-1] x [0, h-1]
-        for (num, den) in [(p.0, -dx), (f64::from(w - 1) - p.0, dx), (p.1, -dy), (f64::from(h - 1) - p.1, dy)] {
+        for (num, den) in [
+            (p.0, -dx),
+            (f64::from(w - 1) - p.0, dx),
+            (p.1, -dy),
+            (f64::from(h - 1) - p.1, dy),
+        ] {
             if den == 0.0 {
                 if num < 0.0 {
                     return None;
@@ -118,7 +145,14 @@ impl Camera {
     }
 
     fn depth(&self, p: [f64; 3]) -> f64 {
-        dot([p[0] - self.target[0], p[1] - self.target[1], p[2] - self.target[2]], self.forward)
+        dot(
+            [
+                p[0] - self.target[0],
+                p[1] - self.target[1],
+                p[2] - self.target[2],
+            ],
+            self.forward,
+        )
     }
 }
 
@@ -187,16 +221,29 @@ pub fn render_gif(
     let frames = &s.telemetry;
     let picks = sample(frames, o);
     if picks.is_empty() {
-        return Err(ReportError::NoData("the log has no telemetry frames to animate".into()));
+        return Err(ReportError::NoData(
+            "the log has no telemetry frames to animate".into(),
+        ));
     }
     register_font();
     let (w, h) = o.size;
-    let err = |message: String| ReportError::Draw { file: path.display().to_string(), message };
-    let io_err = |source: std::io::Error| ReportError::Io { path: path.to_owned(), source };
+    let err = |message: String| ReportError::Draw {
+        file: path.display().to_string(),
+        message,
+    };
+    let io_err = |source: std::io::Error| ReportError::Io {
+        path: path.to_owned(),
+        source,
+    };
 
     // Fixed camera if the whole run fits at a readable scale, else follow the robot.
     let mut cam = Camera::new(o);
-    let (mut umin, mut umax, mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    let (mut umin, mut umax, mut vmin, mut vmax) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
     for &i in &picks {
         for p in nodes_of(&frames[i]) {
             for q in [p, [p[0], p[1], 0.0]] {
@@ -209,18 +256,30 @@ pub fn render_gif(
         }
     }
     let margin = 0.85;
-    let fit = (margin * f64::from(w) / (umax - umin).max(1e-6)).min(margin * f64::from(h - 40) / (vmax - vmin).max(1e-6));
-    let follow = fit < o.min_scale_px_per_m;
-    cam.scale = if follow { o.min_scale_px_per_m } else { fit.min(4.0 * o.min_scale_px_per_m) };
+    let fit = (margin * f64::from(w) / (umax - umin).max(1e-6))
+        .min(margin * f64::from(h - 40) / (vmax - vmin).max(1e-6));
+    let min_scale = o.min_scale_px_per_m * f64::from(h) / 400.0;
+    let follow = fit < min_scale;
+    // Fixed camera: fit the run, but never magnify the robot beyond ~60% of the height.
+    cam.scale = if follow {
+        min_scale
+    } else {
+        fit.min(1.6 * min_scale)
+    };
     if !follow {
         // centre the bounding box of the whole run
         let (uc, vc) = (0.5 * (umin + umax), 0.5 * (vmin + vmax));
-        cam.center = (f64::from(w) / 2.0 - cam.scale * uc, (f64::from(h) + 30.0) / 2.0 + cam.scale * vc);
+        cam.center = (
+            f64::from(w) / 2.0 - cam.scale * uc,
+            (f64::from(h) + 30.0) / 2.0 + cam.scale * vc,
+        );
     }
 
     let file = File::create(path).map_err(io_err)?;
-    let mut enc = gif::Encoder::new(BufWriter::new(file), w as u16, h as u16, &palette()).map_err(|e| err(e.to_string()))?;
-    enc.set_repeat(gif::Repeat::Infinite).map_err(|e| err(e.to_string()))?;
+    let mut enc = gif::Encoder::new(BufWriter::new(file), w as u16, h as u16, &palette())
+        .map_err(|e| err(e.to_string()))?;
+    enc.set_repeat(gif::Repeat::Infinite)
+        .map_err(|e| err(e.to_string()))?;
     let delay_cs = (100 / o.fps.max(1)).max(2) as u16;
 
     let mut rgb = vec![255u8; (w * h * 3) as usize];
@@ -238,27 +297,54 @@ pub fn render_gif(
             let (u, v) = cam.plane(com);
             let (du, dv) = (cam.scale * u, cam.scale * v);
             if k == 0 || du.abs() > 0.32 * f64::from(w) || dv.abs() > 0.25 * f64::from(h) {
-                let lead = if k == 0 { 0.0 } else { 0.25 * f64::from(w) / cam.scale * du.signum() };
-                cam.target = [com[0] + lead * cam.right[0], com[1] + lead * cam.right[1], 0.0];
-                cam.center = (f64::from(w) / 2.0, (f64::from(h) + 30.0) / 2.0 + 0.1 * cam.scale);
+                let lead = if k == 0 {
+                    0.0
+                } else {
+                    0.25 * f64::from(w) / cam.scale * du.signum()
+                };
+                cam.target = [
+                    com[0] + lead * cam.right[0],
+                    com[1] + lead * cam.right[1],
+                    0.0,
+                ];
+                cam.center = (
+                    f64::from(w) / 2.0,
+                    (f64::from(h) + 30.0) / 2.0 + 0.1 * cam.scale,
+                );
             }
         }
         {
             let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
-            draw_scene(&root, &cam, s, f, &com_trail[..=k], radius, Decor { caption: true, legend: true }).map_err(err)?;
+            draw_scene(
+                &root,
+                &cam,
+                s,
+                f,
+                &com_trail[..=k],
+                radius,
+                Decor {
+                    caption: true,
+                    legend: true,
+                },
+            )
+            .map_err(err)?;
             root.present().map_err(|e| err(e.to_string()))?;
         }
         for (p, px) in idx.iter_mut().zip(rgb.chunks_exact(3)) {
             *p = palette_index(px[0], px[1], px[2]);
         }
-        write_delta(&mut enc, &idx, prev.as_deref(), (w, h), delay_cs).map_err(|e| err(e.to_string()))?;
+        write_delta(&mut enc, &idx, prev.as_deref(), (w, h), delay_cs)
+            .map_err(|e| err(e.to_string()))?;
         match &mut prev {
             Some(p) => p.copy_from_slice(&idx),
             None => prev = Some(idx.clone()),
         }
         progress(k + 1, picks.len());
     }
-    enc.into_inner().map_err(|e| err(e.to_string()))?.into_inner().map_err(|e| io_err(e.into_error()))?;
+    enc.into_inner()
+        .map_err(|e| err(e.to_string()))?
+        .into_inner()
+        .map_err(|e| io_err(e.into_error()))?;
     Ok(picks.len())
 }
 
@@ -281,7 +367,12 @@ fn write_delta<W: std::io::Write>(
                 continue;
             }
             let first = row.iter().zip(prow).position(|(p, q)| p != q).unwrap_or(0);
-            let last = w - row.iter().rev().zip(prow.iter().rev()).position(|(p, q)| p != q).unwrap_or(0);
+            let last = w - row
+                .iter()
+                .rev()
+                .zip(prow.iter().rev())
+                .position(|(p, q)| p != q)
+                .unwrap_or(0);
             a = a.min(first);
             c = c.max(last);
             b = b.min(y);
@@ -342,17 +433,28 @@ fn draw_scene<DB: DrawingBackend>(
     // Ground grid: 0.1 m squares around the view target.
     let grid = RGBColor(215, 215, 215);
     let span = (f64::from(w.max(h)) / cam.scale * 1.6 / 0.1).ceil() as i64;
-    let (gx, gy) = ((cam.target[0] / 0.1).round() as i64, (cam.target[1] / 0.1).round() as i64);
+    let (gx, gy) = (
+        (cam.target[0] / 0.1).round() as i64,
+        (cam.target[1] / 0.1).round() as i64,
+    );
     for k in -span..=span {
         let a = (gx + k) as f64 * 0.1;
         let b = (gy + k) as f64 * 0.1;
         let (y_lo, y_hi) = ((gy - span) as f64 * 0.1, (gy + span) as f64 * 0.1);
         let (x_lo, x_hi) = ((gx - span) as f64 * 0.1, (gx + span) as f64 * 0.1);
-        let style = if (gx + k) % 10 == 0 { ShapeStyle::from(&RGBColor(170, 170, 170)) } else { ShapeStyle::from(&grid) };
+        let style = if (gx + k) % 10 == 0 {
+            ShapeStyle::from(&RGBColor(170, 170, 170))
+        } else {
+            ShapeStyle::from(&grid)
+        };
         if let Some(seg) = cam.clipped([a, y_lo, 0.0], [a, y_hi, 0.0], (w, h)) {
             root.draw(&PathElement::new(seg, style)).map_err(e)?;
         }
-        let style = if (gy + k) % 10 == 0 { ShapeStyle::from(&RGBColor(170, 170, 170)) } else { ShapeStyle::from(&grid) };
+        let style = if (gy + k) % 10 == 0 {
+            ShapeStyle::from(&RGBColor(170, 170, 170))
+        } else {
+            ShapeStyle::from(&grid)
+        };
         if let Some(seg) = cam.clipped([x_lo, b, 0.0], [x_hi, b, 0.0], (w, h)) {
             root.draw(&PathElement::new(seg, style)).map_err(e)?;
         }
@@ -361,7 +463,11 @@ fn draw_scene<DB: DrawingBackend>(
     // Centre-of-mass trail on the ground and the shadow of the COM.
     let trail_style = ShapeStyle::from(&RGBColor(255, 102, 102)).stroke_width(2);
     for pair in trail.windows(2) {
-        if let Some(seg) = cam.clipped([pair[0][0], pair[0][1], 0.0], [pair[1][0], pair[1][1], 0.0], (w, h)) {
+        if let Some(seg) = cam.clipped(
+            [pair[0][0], pair[0][1], 0.0],
+            [pair[1][0], pair[1][1], 0.0],
+            (w, h),
+        ) {
             root.draw(&PathElement::new(seg, trail_style)).map_err(e)?;
         }
     }
@@ -369,30 +475,55 @@ fn draw_scene<DB: DrawingBackend>(
     // Strings thin, then bars thick from far to near, then nodes.
     let n = nodes_of(f);
     for &(a, b) in CORRECTED_STRINGS.iter() {
-        root.draw(&PathElement::new(vec![cam.project(n[a]), cam.project(n[b])], ShapeStyle::from(&RGBColor(51, 102, 153)).stroke_width(1)))
-            .map_err(e)?;
+        root.draw(&PathElement::new(
+            vec![cam.project(n[a]), cam.project(n[b])],
+            ShapeStyle::from(&RGBColor(51, 102, 153)).stroke_width(1),
+        ))
+        .map_err(e)?;
     }
     let mut bars: Vec<usize> = (0..BARS.len()).collect();
     let mid = |i: usize| {
         let (a, b) = BARS[i];
-        cam.depth([0.5 * (n[a][0] + n[b][0]), 0.5 * (n[a][1] + n[b][1]), 0.5 * (n[a][2] + n[b][2])])
+        cam.depth([
+            0.5 * (n[a][0] + n[b][0]),
+            0.5 * (n[a][1] + n[b][1]),
+            0.5 * (n[a][2] + n[b][2]),
+        ])
     };
     bars.sort_by(|&i, &j| mid(j).total_cmp(&mid(i)));
     let bar_px = ((2.0 * radius_m * cam.scale).round() as u32).clamp(3, 12);
     for i in bars {
         let (a, b) = BARS[i];
-        root.draw(&PathElement::new(vec![cam.project(n[a]), cam.project(n[b])], ShapeStyle::from(&BAR_COLORS[i]).stroke_width(bar_px)))
-            .map_err(e)?;
+        root.draw(&PathElement::new(
+            vec![cam.project(n[a]), cam.project(n[b])],
+            ShapeStyle::from(&BAR_COLORS[i]).stroke_width(bar_px),
+        ))
+        .map_err(e)?;
     }
     for (i, p) in n.iter().enumerate() {
         let touching = f.ground_contact & (1 << i) != 0;
         let c = cam.project(*p);
         if touching {
             let g = cam.project([p[0], p[1], 0.0]);
-            root.draw(&Circle::new(g, bar_px as i32 + 3, ShapeStyle::from(&RGBColor(204, 0, 0)).stroke_width(2))).map_err(e)?;
-            root.draw(&Circle::new(c, (bar_px / 2 + 2) as i32, ShapeStyle::from(&RGBColor(204, 0, 0)).filled())).map_err(e)?;
+            root.draw(&Circle::new(
+                g,
+                bar_px as i32 + 3,
+                ShapeStyle::from(&RGBColor(204, 0, 0)).stroke_width(2),
+            ))
+            .map_err(e)?;
+            root.draw(&Circle::new(
+                c,
+                (bar_px / 2 + 2) as i32,
+                ShapeStyle::from(&RGBColor(204, 0, 0)).filled(),
+            ))
+            .map_err(e)?;
         } else {
-            root.draw(&Circle::new(c, (bar_px / 2 + 1) as i32, ShapeStyle::from(&BLACK).filled())).map_err(e)?;
+            root.draw(&Circle::new(
+                c,
+                (bar_px / 2 + 1) as i32,
+                ShapeStyle::from(&BLACK).filled(),
+            ))
+            .map_err(e)?;
         }
     }
 
@@ -400,10 +531,23 @@ fn draw_scene<DB: DrawingBackend>(
     let t = s.plant_s(f.time_us);
     let com = f.center_of_mass_m;
     if decor.caption {
-        let text = format!("t = {t:6.2} s    centre of mass x = {:+.3} m, y = {:+.3} m", com[0], com[1]);
-        root.draw(&Text::new(text, (10, 8), (FONT, 15).into_font().color(&BLACK))).map_err(e)?;
+        let text = format!(
+            "t = {t:6.2} s    centre of mass x = {:+.3} m, y = {:+.3} m",
+            com[0], com[1]
+        );
+        root.draw(&Text::new(
+            text,
+            (10, 8),
+            (FONT, 15).into_font().color(&BLACK),
+        ))
+        .map_err(e)?;
     } else {
-        root.draw(&Text::new(format!("t = {t:.1} s"), (6, 4), (FONT, 13).into_font().color(&BLACK))).map_err(e)?;
+        root.draw(&Text::new(
+            format!("t = {t:.1} s"),
+            (6, 4),
+            (FONT, 13).into_font().color(&BLACK),
+        ))
+        .map_err(e)?;
     }
     if !decor.legend {
         return Ok(());
@@ -411,12 +555,31 @@ fn draw_scene<DB: DrawingBackend>(
     let mut x = 10;
     for (i, c) in BAR_COLORS.iter().enumerate() {
         let y = h as i32 - 18;
-        root.draw(&PathElement::new(vec![(x, y), (x + 18, y)], ShapeStyle::from(c).stroke_width(5))).map_err(e)?;
-        root.draw(&Text::new(format!("L{}", i + 1), (x + 22, y - 7), (FONT, 13).into_font().color(&BLACK))).map_err(e)?;
+        root.draw(&PathElement::new(
+            vec![(x, y), (x + 18, y)],
+            ShapeStyle::from(c).stroke_width(5),
+        ))
+        .map_err(e)?;
+        root.draw(&Text::new(
+            format!("L{}", i + 1),
+            (x + 22, y - 7),
+            (FONT, 13).into_font().color(&BLACK),
+        ))
+        .map_err(e)?;
         x += 52;
     }
-    root.draw(&Circle::new((x + 6, h as i32 - 18), 5, ShapeStyle::from(&RGBColor(204, 0, 0)).filled())).map_err(e)?;
-    root.draw(&Text::new("ground contact", (x + 16, h as i32 - 25), (FONT, 13).into_font().color(&BLACK))).map_err(e)?;
+    root.draw(&Circle::new(
+        (x + 6, h as i32 - 18),
+        5,
+        ShapeStyle::from(&RGBColor(204, 0, 0)).filled(),
+    ))
+    .map_err(e)?;
+    root.draw(&Text::new(
+        "ground contact",
+        (x + 16, h as i32 - 25),
+        (FONT, 13).into_font().color(&BLACK),
+    ))
+    .map_err(e)?;
     Ok(())
 }
 
@@ -432,16 +595,24 @@ pub fn render_snapshots(
 ) -> Result<(), ReportError> {
     let frames = &s.telemetry;
     if frames.is_empty() || times_s.is_empty() {
-        return Err(ReportError::NoData("the log has no telemetry frames to draw".into()));
+        return Err(ReportError::NoData(
+            "the log has no telemetry frames to draw".into(),
+        ));
     }
     register_font();
-    let err = |message: String| ReportError::Draw { file: path.display().to_string(), message };
+    let err = |message: String| ReportError::Draw {
+        file: path.display().to_string(),
+        message,
+    };
     let cols = cols.clamp(1, times_s.len());
     let rows = times_s.len().div_ceil(cols);
     let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let panels = root.split_evenly((rows, cols));
-    let (pw, ph) = (f64::from(size.0) / cols as f64, f64::from(size.1) / rows as f64);
+    let (pw, ph) = (
+        f64::from(size.0) / cols as f64,
+        f64::from(size.1) / rows as f64,
+    );
     // One scale for all panels: the largest robot extent over the chosen frames.
     let mut cam = Camera::new(o);
     let picks: Vec<&TelemetryFrame> = times_s
@@ -449,7 +620,11 @@ pub fn render_snapshots(
         .map(|&t| {
             frames
                 .iter()
-                .min_by(|a, b| (s.plant_s(a.time_us) - t).abs().total_cmp(&(s.plant_s(b.time_us) - t).abs()))
+                .min_by(|a, b| {
+                    (s.plant_s(a.time_us) - t)
+                        .abs()
+                        .total_cmp(&(s.plant_s(b.time_us) - t).abs())
+                })
                 .unwrap_or(&frames[0])
         })
         .collect();
@@ -462,13 +637,37 @@ pub fn render_snapshots(
         }
     }
     cam.scale = 0.42 / extent;
-    let trail: Vec<[f64; 3]> = s.gait_telemetry().iter().map(|f| f.center_of_mass_m).collect();
+    let trail: Vec<[f64; 3]> = s
+        .gait_telemetry()
+        .iter()
+        .map(|f| f.center_of_mass_m)
+        .collect();
     for (panel, f) in panels.iter().zip(&picks) {
         cam.target = [f.center_of_mass_m[0], f.center_of_mass_m[1], 0.0];
         cam.center = (pw / 2.0, ph / 2.0 + 0.05 * ph);
-        let upto = trail.iter().position(|c| *c == f.center_of_mass_m).map_or(0, |i| i + 1);
-        draw_scene(panel, &cam, s, f, &trail[..upto], s.header.robot.bar_radius_m, Decor { caption: false, legend: false }).map_err(err)?;
-        panel.draw(&Rectangle::new([(0, 0), (pw as i32 - 1, ph as i32 - 1)], ShapeStyle::from(&RGBColor(200, 200, 200)))).map_err(|e| err(e.to_string()))?;
+        let upto = trail
+            .iter()
+            .position(|c| *c == f.center_of_mass_m)
+            .map_or(0, |i| i + 1);
+        draw_scene(
+            panel,
+            &cam,
+            s,
+            f,
+            &trail[..upto],
+            s.header.robot.bar_radius_m,
+            Decor {
+                caption: false,
+                legend: false,
+            },
+        )
+        .map_err(err)?;
+        panel
+            .draw(&Rectangle::new(
+                [(0, 0), (pw as i32 - 1, ph as i32 - 1)],
+                ShapeStyle::from(&RGBColor(200, 200, 200)),
+            ))
+            .map_err(|e| err(e.to_string()))?;
     }
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
@@ -482,39 +681,68 @@ mod tests {
     fn palette_maps_the_drawing_colours_exactly() {
         let pal = palette();
         assert_eq!(pal.len(), 768);
-        for c in BAR_COLORS.iter().chain([&RGBColor(204, 0, 0), &RGBColor(51, 102, 153)]) {
+        for c in BAR_COLORS
+            .iter()
+            .chain([&RGBColor(204, 0, 0), &RGBColor(51, 102, 153)])
+        {
             let i = palette_index(c.0, c.1, c.2) as usize;
             assert_eq!(&pal[3 * i..3 * i + 3], &[c.0, c.1, c.2], "{c:?}");
         }
         for v in [0u8, 255, 215, 170] {
             let i = palette_index(v, v, v) as usize;
-            assert!(i >= 216 && i < 255);
-            assert!((i32::from(pal[3 * i]) - i32::from(v)).abs() <= 4, "grey {v}");
+            assert!((216..255).contains(&i));
+            assert!(
+                (i32::from(pal[3 * i]) - i32::from(v)).abs() <= 4,
+                "grey {v}"
+            );
         }
     }
 
     #[test]
     fn segments_are_clipped_to_the_picture() {
-        let mut cam = Camera::new(&AnimationOptions { azimuth_deg: 0.0, elevation_deg: 90.0, ..Default::default() });
+        let mut cam = Camera::new(&AnimationOptions {
+            azimuth_deg: 0.0,
+            elevation_deg: 90.0,
+            ..Default::default()
+        });
         cam.scale = 100.0;
         cam.center = (50.0, 50.0);
         // a long horizontal line through the middle of a 101 x 101 picture
-        let seg = cam.clipped([-10.0, 0.0, 0.0], [10.0, 0.0, 0.0], (101, 101)).unwrap();
+        let seg = cam
+            .clipped([-10.0, 0.0, 0.0], [10.0, 0.0, 0.0], (101, 101))
+            .unwrap();
         assert_eq!(seg, vec![(0, 50), (100, 50)]);
         // entirely outside
-        assert!(cam.clipped([-10.0, 5.0, 0.0], [10.0, 5.0, 0.0], (101, 101)).is_none());
+        assert!(
+            cam.clipped([-10.0, 5.0, 0.0], [10.0, 5.0, 0.0], (101, 101))
+                .is_none()
+        );
         // inside stays as it is
-        assert_eq!(cam.clipped([-0.1, 0.0, 0.0], [0.2, 0.0, 0.0], (101, 101)).unwrap(), vec![(40, 50), (70, 50)]);
+        assert_eq!(
+            cam.clipped([-0.1, 0.0, 0.0], [0.2, 0.0, 0.0], (101, 101))
+                .unwrap(),
+            vec![(40, 50), (70, 50)]
+        );
     }
 
     #[test]
     fn camera_looks_down_on_the_ground_from_the_minus_y_side() {
-        let cam = Camera::new(&AnimationOptions { azimuth_deg: 0.0, elevation_deg: 30.0, ..Default::default() });
+        let cam = Camera::new(&AnimationOptions {
+            azimuth_deg: 0.0,
+            elevation_deg: 30.0,
+            ..Default::default()
+        });
         let (u, v) = cam.plane([1.0, 0.0, 0.0]);
-        assert!((u - 1.0).abs() < 1e-12 && v.abs() < 1e-12, "x is to the right");
+        assert!(
+            (u - 1.0).abs() < 1e-12 && v.abs() < 1e-12,
+            "x is to the right"
+        );
         let (_, v_up) = cam.plane([0.0, 0.0, 1.0]);
         let (_, v_far) = cam.plane([0.0, 1.0, 0.0]);
-        assert!(v_up > 0.8 && v_far > 0.0 && v_far < v_up, "z up, far ground higher");
+        assert!(
+            v_up > 0.8 && v_far > 0.0 && v_far < v_up,
+            "z up, far ground higher"
+        );
         assert!(cam.depth([0.0, 1.0, 0.0]) > cam.depth([0.0, -1.0, 0.0]));
     }
 }

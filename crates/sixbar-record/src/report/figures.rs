@@ -1,11 +1,11 @@
 //! The PNG figures (see the table in the [module docs](super)).
 
 use super::{FIGURE_SIZE, FONT, ReportError, register_font};
-use sixbar_plant::metrics::PAPER_CLAIMS;
 use crate::series::RunSeries;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use sixbar_model::{BAR_COUNT, BARS, NODE_COUNT, node_name};
+use sixbar_plant::metrics::PAPER_CLAIMS;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
@@ -64,10 +64,20 @@ struct Curve {
 
 impl Curve {
     fn new(label: impl Into<String>, color: RGBColor, points: Points) -> Self {
-        Self { label: Some(label.into()), color, width: 2, points }
+        Self {
+            label: Some(label.into()),
+            color,
+            width: 2,
+            points,
+        }
     }
     fn unlabelled(color: RGBColor, width: u32, points: Points) -> Self {
-        Self { label: None, color, width, points }
+        Self {
+            label: None,
+            color,
+            width,
+            points,
+        }
     }
 }
 
@@ -82,7 +92,11 @@ pub(crate) fn decimate(points: &[(f64, f64)], buckets: usize) -> Points {
     let mut out = Vec::with_capacity(3 * buckets + 1);
     let mut i = 0;
     for b in 0..buckets {
-        let end_t = if b + 1 == buckets { f64::INFINITY } else { t0 + width * (b + 1) as f64 };
+        let end_t = if b + 1 == buckets {
+            f64::INFINITY
+        } else {
+            t0 + width * (b + 1) as f64
+        };
         let start = i;
         while i < points.len() && points[i].0 < end_t {
             i += 1;
@@ -130,12 +144,48 @@ pub(crate) fn range_with_pad(values: impl Iterator<Item = f64>, pad: f64) -> Ran
         return 0.0..1.0;
     }
     let span = hi - lo;
-    let pad = if span > 1e-12 { pad * span } else { 0.05 * lo.abs().max(1e-3) };
+    let pad = if span > 1e-12 {
+        pad * span
+    } else {
+        0.05 * lo.abs().max(1e-3)
+    };
     (lo - pad)..(hi + pad)
 }
 
+/// Decimals that tick labels over `span` need, for plotters' 1-2-5 steps of about `span / n`.
+pub(crate) fn label_decimals(span: f64, n: usize) -> usize {
+    if !(span.is_finite() && span > 0.0) {
+        return 2;
+    }
+    let raw = span / n.max(1) as f64;
+    let e = raw.log10().floor();
+    let m = raw / 10f64.powf(e);
+    let step = if m <= 1.0 {
+        1.0
+    } else if m <= 2.0 {
+        2.0
+    } else if m <= 5.0 {
+        5.0
+    } else {
+        10.0
+    } * 10f64.powf(e);
+    (-step.log10().floor()).max(0.0) as usize
+}
+
+/// A tick label with `d` decimals, without a minus sign on zero.
+pub(crate) fn tick_label(v: f64, d: usize) -> String {
+    let t = format!("{v:.d$}");
+    match t.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_owned(),
+        _ => t,
+    }
+}
+
 fn draw_err(file: &str) -> impl Fn(String) -> ReportError + '_ {
-    move |message| ReportError::Draw { file: file.to_owned(), message }
+    move |message| ReportError::Draw {
+        file: file.to_owned(),
+        message,
+    }
 }
 
 /// Draws a line chart of `curves` into `area`.
@@ -147,12 +197,30 @@ fn line_chart(
     curves: &[Curve],
     y_range: Option<Range<f64>>,
 ) -> Result<(), String> {
-    let x_range = range_with_pad(curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)), 0.0);
-    let y_range = y_range.unwrap_or_else(|| padded_range(curves.iter().flat_map(|c| c.points.iter().map(|p| p.1))));
-    let mut chart = ChartBuilder::on(area)
-        .caption(title, (FONT, 18))
-        .margin(8)
-        .x_label_area_size(36)
+    let x_range = range_with_pad(
+        curves.iter().flat_map(|c| c.points.iter().map(|p| p.0)),
+        0.0,
+    );
+    let y_range = y_range
+        .unwrap_or_else(|| padded_range(curves.iter().flat_map(|c| c.points.iter().map(|p| p.1))));
+    let labelled = curves.iter().filter(|c| c.label.is_some()).count();
+    // Many curves: the legend goes into a strip on the right instead of over the data.
+    let (plot, legend_area) = if labelled > 4 {
+        let (w, _) = area.dim_in_pixel();
+        let (a, b) = area.split_horizontally(w.saturating_sub(90));
+        (a, Some(b))
+    } else {
+        (area.clone(), None)
+    };
+    let small = area.dim_in_pixel().1 < 300;
+    let (xd, yd) = (
+        label_decimals(x_range.end - x_range.start, 8),
+        label_decimals(y_range.end - y_range.start, 6),
+    );
+    let mut chart = ChartBuilder::on(&plot)
+        .caption(title, (FONT, if small { 14 } else { 18 }))
+        .margin(if small { 4 } else { 8 })
+        .x_label_area_size(if x_desc.is_empty() { 20 } else { 36 })
         .y_label_area_size(62)
         .build_cartesian_2d(x_range, y_range)
         .map_err(|e| e.to_string())?;
@@ -165,19 +233,41 @@ fn line_chart(
         .light_line_style(GRID.mix(0.5))
         .bold_line_style(GRID)
         .x_labels(8)
-        .y_labels(6)
+        .y_labels(if small { 4 } else { 6 })
+        .x_label_formatter(&|v| tick_label(*v, xd))
+        .y_label_formatter(&|v| tick_label(*v, yd))
         .draw()
         .map_err(|e| e.to_string())?;
-    let mut any_label = false;
     for c in curves {
         let style = ShapeStyle::from(&c.color).stroke_width(c.width);
-        let series = chart.draw_series(LineSeries::new(c.points.iter().copied(), style)).map_err(|e| e.to_string())?;
-        if let Some(label) = &c.label {
-            any_label = true;
-            series.label(label.as_str()).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
+        let series = chart
+            .draw_series(LineSeries::new(c.points.iter().copied(), style))
+            .map_err(|e| e.to_string())?;
+        if let (Some(label), None) = (&c.label, &legend_area) {
+            series
+                .label(label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], style));
         }
     }
-    if any_label {
+    if let Some(strip) = &legend_area {
+        let mut y = 40;
+        for c in curves {
+            if let Some(label) = &c.label {
+                let style = ShapeStyle::from(&c.color).stroke_width(2);
+                strip
+                    .draw(&PathElement::new(vec![(4, y), (22, y)], style))
+                    .map_err(|e| e.to_string())?;
+                strip
+                    .draw(&Text::new(
+                        label.clone(),
+                        (28, y - 7),
+                        (FONT, 12).into_font().color(&BLACK),
+                    ))
+                    .map_err(|e| e.to_string())?;
+                y += 20;
+            }
+        }
+    } else if labelled > 0 {
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
@@ -190,10 +280,15 @@ fn line_chart(
     Ok(())
 }
 
-fn save(dir: &Path, file: &str, draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>) -> Result<PathBuf, ReportError> {
+fn save(
+    dir: &Path,
+    file: &str,
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
+) -> Result<PathBuf, ReportError> {
     let path = dir.join(file);
     let root = BitMapBackend::new(&path, FIGURE_SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| draw_err(file)(e.to_string()))?;
+    root.fill(&WHITE)
+        .map_err(|e| draw_err(file)(e.to_string()))?;
     draw(&root).map_err(draw_err(file))?;
     root.present().map_err(|e| draw_err(file)(e.to_string()))?;
     drop(root);
@@ -201,22 +296,49 @@ fn save(dir: &Path, file: &str, draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>
 }
 
 /// Renders every figure of [`FIGURES`] into `dir`; `progress(done, total)` after each.
-pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize, usize)) -> Result<Vec<PathBuf>, ReportError> {
+pub fn render_figures(
+    s: &RunSeries,
+    dir: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<Vec<PathBuf>, ReportError> {
     if s.telemetry.is_empty() && s.sensors.is_empty() {
-        return Err(ReportError::NoData("the log has neither sensor nor telemetry frames".into()));
+        return Err(ReportError::NoData(
+            "the log has neither sensor nor telemetry frames".into(),
+        ));
     }
     register_font();
-    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io { path: dir.to_owned(), source })?;
+    std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
+        path: dir.to_owned(),
+        source,
+    })?;
     let buckets = FIGURE_SIZE.0 as usize;
     let tel = &s.telemetry;
     let t_tel: Vec<f64> = tel.iter().map(|f| s.plant_s(f.time_us)).collect();
     let t_sen: Vec<f64> = s.sensors.iter().map(|f| s.plant_s(f.time_us)).collect();
-    let com0 = s.gait_telemetry().first().or(tel.first()).map_or([0.0; 3], |f| f.center_of_mass_m);
+    let com0 = s
+        .gait_telemetry()
+        .first()
+        .or(tel.first())
+        .map_or([0.0; 3], |f| f.center_of_mass_m);
     let series_tel = |f: &dyn Fn(&sixbar_msgs::TelemetryFrame) -> f64| -> Points {
-        decimate(&t_tel.iter().zip(tel).map(|(&t, fr)| (t, f(fr))).collect::<Vec<_>>(), buckets)
+        decimate(
+            &t_tel
+                .iter()
+                .zip(tel)
+                .map(|(&t, fr)| (t, f(fr)))
+                .collect::<Vec<_>>(),
+            buckets,
+        )
     };
     let series_sen = |f: &dyn Fn(&sixbar_msgs::SensorFrame) -> f64| -> Points {
-        decimate(&t_sen.iter().zip(&s.sensors).map(|(&t, fr)| (t, f(fr))).collect::<Vec<_>>(), buckets)
+        decimate(
+            &t_sen
+                .iter()
+                .zip(&s.sensors)
+                .map(|(&t, fr)| (t, f(fr)))
+                .collect::<Vec<_>>(),
+            buckets,
+        )
     };
     let t_desc = "time t from gait start (s)";
     let mut out = Vec::new();
@@ -230,12 +352,18 @@ pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize,
     let p = save(dir, FIGURES[0], |root| {
         let (title, body) = root.split_vertically(28);
         title
-            .titled("Bar lengths L1-L6: measured (colour) and commanded (grey)  [Fig. 6, 7]", (FONT, 17))
+            .titled(
+                "Bar lengths L1-L6: measured (colour) and commanded (grey)  [Fig. 6, 7]",
+                (FONT, 17),
+            )
             .map_err(|e| e.to_string())?;
         let y = (s.header.robot.bar_length_m - 0.01)..(s.header.robot.bar_max_length_m + 0.01);
         for (bar, panel) in body.split_evenly((3, 2)).iter().enumerate() {
             let commanded = decimate(
-                &s.commands.iter().map(|c| (s.controller_s(c.time_us), f64::from(c.target_length_m[bar]))).collect::<Vec<_>>(),
+                &s.commands
+                    .iter()
+                    .map(|c| (s.controller_s(c.time_us), f64::from(c.target_length_m[bar])))
+                    .collect::<Vec<_>>(),
                 buckets / 2,
             );
             let measured = series_sen(&|f| f64::from(f.length_m[bar]));
@@ -244,7 +372,10 @@ pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize,
                 &format!("L{}", bar + 1),
                 if bar >= 4 { t_desc } else { "" },
                 "length (m)",
-                &[Curve::unlabelled(RGBColor(150, 150, 150), 1, commanded), Curve::unlabelled(BAR_COLORS[bar], 2, measured)],
+                &[
+                    Curve::unlabelled(RGBColor(150, 150, 150), 1, commanded),
+                    Curve::unlabelled(BAR_COLORS[bar], 2, measured),
+                ],
                 Some(y.clone()),
             )?;
         }
@@ -255,38 +386,85 @@ pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize,
     // Fig. 8a: centre-of-mass displacement.
     let p = save(dir, FIGURES[1], |root| {
         let curves = [
-            Curve::new("x", RGBColor(204, 0, 0), series_tel(&|f| f.center_of_mass_m[0] - com0[0])),
-            Curve::new("y", RGBColor(0, 102, 204), series_tel(&|f| f.center_of_mass_m[1] - com0[1])),
-            Curve::new("z", RGBColor(0, 153, 51), series_tel(&|f| f.center_of_mass_m[2] - com0[2])),
+            Curve::new(
+                "x",
+                RGBColor(204, 0, 0),
+                series_tel(&|f| f.center_of_mass_m[0] - com0[0]),
+            ),
+            Curve::new(
+                "y",
+                RGBColor(0, 102, 204),
+                series_tel(&|f| f.center_of_mass_m[1] - com0[1]),
+            ),
+            Curve::new(
+                "z",
+                RGBColor(0, 153, 51),
+                series_tel(&|f| f.center_of_mass_m[2] - com0[2]),
+            ),
         ];
-        line_chart(root, "Centre-of-mass displacement from the gait start  [Fig. 8a]", t_desc, "displacement (m)", &curves, None)
+        line_chart(
+            root,
+            "Centre-of-mass displacement from the gait start  [Fig. 8a]",
+            t_desc,
+            "displacement (m)",
+            &curves,
+            None,
+        )
     })?;
     step(&mut out, p);
 
     // Fig. 8b: node x displacement.
     let p = save(dir, FIGURES[2], |root| {
-        let first = s.gait_telemetry().first().or(tel.first()).map(|f| f.node_position_m);
+        let first = s
+            .gait_telemetry()
+            .first()
+            .or(tel.first())
+            .map(|f| f.node_position_m);
         let curves: Vec<Curve> = (0..NODE_COUNT)
             .map(|i| {
                 let x0 = first.map_or(0.0, |n| n[i][0]);
-                let mut c = Curve::new(node_name(i), NODE_COLORS[i], series_tel(&|f| f.node_position_m[i][0] - x0));
+                let mut c = Curve::new(
+                    node_name(i),
+                    NODE_COLORS[i],
+                    series_tel(&|f| f.node_position_m[i][0] - x0),
+                );
                 c.width = 1;
                 c
             })
             .collect();
-        line_chart(root, "Node x displacement  [Fig. 8b]", t_desc, "x displacement (m)", &curves, None)
+        line_chart(
+            root,
+            "Node x displacement  [Fig. 8b]",
+            t_desc,
+            "x displacement (m)",
+            &curves,
+            None,
+        )
     })?;
     step(&mut out, p);
 
     // Fig. 9: velocity of the centre of bar L1.
     let p = save(dir, FIGURES[3], |root| {
         let (a, b) = BARS[0];
-        let v = |f: &sixbar_msgs::TelemetryFrame, k: usize| 0.5 * (f.node_velocity_m_s[a][k] + f.node_velocity_m_s[b][k]);
+        let v = |f: &sixbar_msgs::TelemetryFrame, k: usize| {
+            0.5 * (f.node_velocity_m_s[a][k] + f.node_velocity_m_s[b][k])
+        };
         let curves = [
             Curve::new("v_x", RGBColor(204, 0, 0), series_tel(&|f| v(f, 0))),
-            Curve::new("|v|", RGBColor(0, 0, 0), series_tel(&|f| (v(f, 0).powi(2) + v(f, 1).powi(2) + v(f, 2).powi(2)).sqrt())),
+            Curve::new(
+                "|v|",
+                RGBColor(0, 0, 0),
+                series_tel(&|f| (v(f, 0).powi(2) + v(f, 1).powi(2) + v(f, 2).powi(2)).sqrt()),
+            ),
         ];
-        line_chart(root, "Velocity of the centre of bar L1  [Fig. 9]", t_desc, "velocity (m/s)", &curves, None)
+        line_chart(
+            root,
+            "Velocity of the centre of bar L1  [Fig. 9]",
+            t_desc,
+            "velocity (m/s)",
+            &curves,
+            None,
+        )
     })?;
     step(&mut out, p);
 
@@ -297,9 +475,20 @@ pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize,
         let v = PAPER_CLAIMS.mean_speed_m_s;
         let curves = [
             Curve::new("measured", RGBColor(204, 0, 0), measured),
-            Curve::new(format!("paper: {v} m/s (D = {} m in 60 s)", PAPER_CLAIMS.distance_m), RGBColor(120, 120, 120), vec![(0.0, 0.0), (t_end, v * t_end)]),
+            Curve::new(
+                format!("paper: {v} m/s (D = {} m in 60 s)", PAPER_CLAIMS.distance_m),
+                RGBColor(120, 120, 120),
+                vec![(0.0, 0.0), (t_end, v * t_end)],
+            ),
         ];
-        line_chart(root, "Centre-of-mass x displacement  [Fig. 11]", t_desc, "x displacement (m)", &curves, None)
+        line_chart(
+            root,
+            "Centre-of-mass x displacement  [Fig. 11]",
+            t_desc,
+            "x displacement (m)",
+            &curves,
+            None,
+        )
     })?;
     step(&mut out, p);
 
@@ -317,17 +506,46 @@ pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize,
                 (fx * fx + fy * fy + (fz + normal) * (fz + normal)).sqrt()
             };
             let curves = [
-                Curve::new(format!("node {}", node_name(a)), BAR_COLORS[bar], series_tel(&|f| mag(f, a))),
-                Curve::new(format!("node {}", node_name(b)), RGBColor(0, 0, 0), series_tel(&|f| mag(f, b))),
+                Curve::new(
+                    format!("node {}", node_name(a)),
+                    BAR_COLORS[bar],
+                    series_tel(&|f| mag(f, a)),
+                ),
+                Curve::new(
+                    format!("node {}", node_name(b)),
+                    RGBColor(0, 0, 0),
+                    series_tel(&|f| mag(f, b)),
+                ),
             ];
             let fig = if bar == 0 { 13 } else { 15 };
-            line_chart(root, &format!("Ground contact force at the ends of L{}  [Fig. {fig}]", bar + 1), t_desc, "contact force |normal + friction| (N)", &curves, None)
+            line_chart(
+                root,
+                &format!(
+                    "Ground contact force at the ends of L{}  [Fig. {fig}]",
+                    bar + 1
+                ),
+                t_desc,
+                "contact force |normal + friction| (N)",
+                &curves,
+                None,
+            )
         })?;
         step(&mut out, p);
         let p = save(dir, FIGURES[k + 1], |root| {
-            let curves = [Curve::new("axial force (+ pushes the ends apart)", BAR_COLORS[bar], series_sen(&|f| f64::from(f.force_n[bar])))];
+            let curves = [Curve::new(
+                "axial force (+ pushes the ends apart)",
+                BAR_COLORS[bar],
+                series_sen(&|f| f64::from(f.force_n[bar])),
+            )];
             let fig = if bar == 0 { 14 } else { 16 };
-            line_chart(root, &format!("Element (actuator) force of L{}  [Fig. {fig}]", bar + 1), t_desc, "axial force (N)", &curves, None)
+            line_chart(
+                root,
+                &format!("Element (actuator) force of L{}  [Fig. {fig}]", bar + 1),
+                t_desc,
+                "axial force (N)",
+                &curves,
+                None,
+            )
         })?;
         step(&mut out, p);
     }
@@ -337,15 +555,28 @@ pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize,
         let mut curves: Vec<Curve> = (0..sixbar_msgs::STRING_COUNT)
             .map(|k| {
                 let shade = (60 + 6 * k) as u8;
-                Curve::unlabelled(RGBColor(shade, shade + 40, 200), 1, series_tel(&|f| f.string_tension_n[k]))
+                Curve::unlabelled(
+                    RGBColor(shade, shade + 40, 200),
+                    1,
+                    series_tel(&|f| f.string_tension_n[k]),
+                )
             })
             .collect();
         if let Some(c) = curves.first_mut() {
             c.label = Some("each of S1-S24".into());
         }
-        let mean = series_tel(&|f| f.string_tension_n.iter().sum::<f64>() / f.string_tension_n.len() as f64);
+        let mean = series_tel(&|f| {
+            f.string_tension_n.iter().sum::<f64>() / f.string_tension_n.len() as f64
+        });
         curves.push(Curve::new("mean", RGBColor(0, 0, 0), mean));
-        line_chart(root, "String tensions", t_desc, "tension (N)", &curves, None)
+        line_chart(
+            root,
+            "String tensions",
+            t_desc,
+            "tension (N)",
+            &curves,
+            None,
+        )
     })?;
     step(&mut out, p);
     Ok(out)
@@ -355,9 +586,20 @@ pub fn render_figures(s: &RunSeries, dir: &Path, progress: &mut dyn FnMut(usize,
 fn com_path(root: &DrawingArea<BitMapBackend<'_>, Shift>, s: &RunSeries) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<_>| e.to_string();
     let tel = s.gait_telemetry();
-    let tel = if tel.is_empty() { &s.telemetry[..] } else { tel };
-    let pts: Points = tel.iter().map(|f| (f.center_of_mass_m[0], f.center_of_mass_m[1])).collect();
-    let pts = if pts.len() > 4000 { pts.iter().step_by(pts.len() / 2000).copied().collect() } else { pts };
+    let tel = if tel.is_empty() {
+        &s.telemetry[..]
+    } else {
+        tel
+    };
+    let pts: Points = tel
+        .iter()
+        .map(|f| (f.center_of_mass_m[0], f.center_of_mass_m[1]))
+        .collect();
+    let pts = if pts.len() > 4000 {
+        pts.iter().step_by(pts.len() / 2000).copied().collect()
+    } else {
+        pts
+    };
     let xr = padded_range(pts.iter().map(|p| p.0));
     let yr = padded_range(pts.iter().map(|p| p.1));
     // Equal scales: widen the smaller span so that 1 m is as long on both axes.
@@ -366,41 +608,61 @@ fn com_path(root: &DrawingArea<BitMapBackend<'_>, Shift>, s: &RunSeries) -> Resu
     let (cx, cy) = (0.5 * (xr.start + xr.end), 0.5 * (yr.start + yr.end));
     let xr = (cx - 0.5 * scale * plot_w)..(cx + 0.5 * scale * plot_w);
     let yr = (cy - 0.5 * scale * plot_h)..(cy + 0.5 * scale * plot_h);
+    let x_desc = match crate::metrics::Metrics::measure(s) {
+        Some(m) => {
+            let l = &m.locomotion;
+            format!(
+                "x (m)      [D = {:.3} m at {:.1} deg; drift from the straight line: largest {:.3} m, final {:+.3} m]",
+                l.distance_m, l.direction_deg, l.lateral_drift_max_m, l.lateral_drift_final_m
+            )
+        }
+        None => "x (m)".to_owned(),
+    };
+    let (xd, yd) = (
+        label_decimals(xr.end - xr.start, 10),
+        label_decimals(yr.end - yr.start, 10),
+    );
     let mut chart = ChartBuilder::on(root)
-        .caption("Centre-of-mass path on the ground plane  [Fig. 12]", (FONT, 18))
+        .caption(
+            "Centre-of-mass path on the ground plane  [Fig. 12]",
+            (FONT, 18),
+        )
         .margin(8)
         .x_label_area_size(36)
         .y_label_area_size(62)
-        .build_cartesian_2d(xr, yr).map_err(e)?;
+        .build_cartesian_2d(xr, yr)
+        .map_err(e)?;
     chart
         .configure_mesh()
-        .x_desc("x (m)")
+        .x_desc(x_desc)
         .y_desc("y (m)")
+        .x_label_formatter(&|v| tick_label(*v, xd))
+        .y_label_formatter(&|v| tick_label(*v, yd))
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
         .light_line_style(GRID.mix(0.5))
         .bold_line_style(GRID)
-        .draw().map_err(e)?;
+        .draw()
+        .map_err(e)?;
     let path_style = ShapeStyle::from(&RGBColor(204, 0, 0)).stroke_width(2);
     chart
-        .draw_series(LineSeries::new(pts.iter().copied(), path_style)).map_err(e)?
+        .draw_series(LineSeries::new(pts.iter().copied(), path_style))
+        .map_err(e)?
         .label("centre of mass")
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], path_style));
     if let (Some(&a), Some(&b)) = (pts.first(), pts.last()) {
         let chord = ShapeStyle::from(&RGBColor(120, 120, 120)).stroke_width(1);
         chart
-            .draw_series(LineSeries::new([a, b], chord)).map_err(e)?
+            .draw_series(LineSeries::new([a, b], chord))
+            .map_err(e)?
             .label("straight start-end line")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], chord));
-        chart.draw_series([Circle::new(a, 5, ShapeStyle::from(&BLACK).filled()), Circle::new(b, 5, ShapeStyle::from(&RGBColor(204, 0, 0)).filled())]).map_err(e)?;
-        if let Some(m) = crate::metrics::Metrics::measure(s) {
-            let l = &m.locomotion;
-            let note = format!(
-                "D = {:.3} m at {:.1} deg; lateral drift from the straight line: largest {:.3} m, final {:+.3} m",
-                l.distance_m, l.direction_deg, l.lateral_drift_max_m, l.lateral_drift_final_m
-            );
-            root.draw(&Text::new(note, (70, FIGURE_SIZE.1 as i32 - 62), (FONT, 13).into_font().color(&BLACK))).map_err(e)?;
-        }
+        chart
+            .draw_series([
+                Circle::new(a, 5, ShapeStyle::from(&BLACK).filled()),
+                Circle::new(b, 5, ShapeStyle::from(&RGBColor(204, 0, 0)).filled()),
+            ])
+            .map_err(e)?;
     }
     chart
         .configure_series_labels()
@@ -408,7 +670,8 @@ fn com_path(root: &DrawingArea<BitMapBackend<'_>, Shift>, s: &RunSeries) -> Resu
         .label_font((FONT, 12))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK.mix(0.4))
-        .draw().map_err(e)?;
+        .draw()
+        .map_err(e)?;
     Ok(())
 }
 
@@ -418,15 +681,31 @@ mod tests {
 
     #[test]
     fn decimation_keeps_spikes_and_order() {
-        let mut pts: Points = (0..100_000).map(|i| (i as f64 * 1e-3, (i as f64 * 1e-3).sin())).collect();
+        let mut pts: Points = (0..100_000)
+            .map(|i| (i as f64 * 1e-3, (i as f64 * 1e-3).sin()))
+            .collect();
         pts[54_321].1 = 42.0;
         pts[70_000].1 = -42.0;
         let d = decimate(&pts, 500);
         assert!(d.len() <= 1500 && d.len() >= 500);
         assert!(d.windows(2).all(|w| w[0].0 < w[1].0), "time order");
-        assert!(d.contains(&pts[54_321]) && d.contains(&pts[70_000]), "spikes kept");
+        assert!(
+            d.contains(&pts[54_321]) && d.contains(&pts[70_000]),
+            "spikes kept"
+        );
         assert_eq!(d[0], pts[0]);
         assert_eq!(decimate(&pts[..10], 500), pts[..10].to_vec());
+    }
+
+    #[test]
+    fn tick_labels_get_the_decimals_their_step_needs() {
+        assert_eq!(label_decimals(60.0, 8), 0); // steps of 10 s
+        assert_eq!(label_decimals(0.1, 6), 2); // steps of 0.02 m
+        assert_eq!(label_decimals(4.0, 8), 1); // steps of 0.5
+        assert_eq!(label_decimals(f64::NAN, 8), 2);
+        assert_eq!(tick_label(-0.0001, 1), "0.0");
+        assert_eq!(tick_label(-0.05, 1), "-0.1");
+        assert_eq!(tick_label(12.0, 0), "12");
     }
 
     #[test]

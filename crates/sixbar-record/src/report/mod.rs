@@ -59,8 +59,16 @@ pub(crate) fn register_font() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         // Fails only for bytes that are not a font; these are a known-good TTF.
-        let _ = plotters::style::register_font(FONT, plotters::style::FontStyle::Normal, dejavu::sans::regular());
-        let _ = plotters::style::register_font(FONT, plotters::style::FontStyle::Bold, dejavu::sans::bold());
+        let _ = plotters::style::register_font(
+            FONT,
+            plotters::style::FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+        let _ = plotters::style::register_font(
+            FONT,
+            plotters::style::FontStyle::Bold,
+            dejavu::sans::bold(),
+        );
     });
 }
 
@@ -69,7 +77,10 @@ pub const FIGURE_SIZE: (u32, u32) = (800, 500);
 
 /// Writes `metrics.md` for `series`; returns its path and the metrics (`None` if the log has no
 /// telemetry after the gait start).
-pub fn write_metrics(series: &RunSeries, dir: &Path) -> Result<(PathBuf, Option<Metrics>), ReportError> {
+pub fn write_metrics(
+    series: &RunSeries,
+    dir: &Path,
+) -> Result<(PathBuf, Option<Metrics>), ReportError> {
     let path = dir.join("metrics.md");
     let metrics = Metrics::measure(series);
     let h = &series.header;
@@ -77,14 +88,23 @@ pub fn write_metrics(series: &RunSeries, dir: &Path) -> Result<(PathBuf, Option<
         "# Locomotion metrics (paper section 3.2)\n\nRun: `{}` by {}; string law {}, physics step {} s, control period {} us.\n\n",
         if h.source.is_empty() { "?" } else { &h.source },
         if h.tool.is_empty() { "?" } else { &h.tool },
-        if h.string_law.is_empty() { "?" } else { &h.string_law },
+        if h.string_law.is_empty() {
+            "?"
+        } else {
+            &h.string_law
+        },
         h.dt_s,
         h.control_period_us
     );
     match &metrics {
         Some(m) => text.push_str(&m.markdown()),
-        None => text.push_str("The log has no telemetry after the gait start: nothing to measure.\n"),
+        None => {
+            text.push_str("The log has no telemetry after the gait start: nothing to measure.\n")
+        }
     }
-    std::fs::write(&path, text).map_err(|source| ReportError::Io { path: path.clone(), source })?;
+    std::fs::write(&path, text).map_err(|source| ReportError::Io {
+        path: path.clone(),
+        source,
+    })?;
     Ok((path, metrics))
 }

@@ -1,0 +1,169 @@
+//! `sixbar export`, `sixbar report` and `sixbar replay` on logs written by the recorder.
+
+use sixbar_record::run::Record;
+use sixbar_record::{LogWriter, synthetic};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn sixbar(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sixbar"))
+        .args(args)
+        .output()
+        .expect("run sixbar")
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// A 12 s synthetic run (kinematic rolling robot, Table 4 bars) written as a log.
+fn synthetic_log(dir: &Path) -> PathBuf {
+    let (header, records) = synthetic::rolling_run(12.0, 10_000, 1);
+    let path = dir.join("synthetic.log");
+    let mut w = LogWriter::new(std::fs::File::create(&path).unwrap(), &header).unwrap();
+    for r in &records {
+        w.record::<Record>(r).unwrap();
+    }
+    w.finish().unwrap();
+    path
+}
+
+#[test]
+fn export_writes_one_table_per_frame_kind() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = synthetic_log(dir.path());
+    let csv = dir.path().join("csv");
+    let out = sixbar(&[
+        "export",
+        log.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stdout = text(&out.stdout);
+    assert!(
+        stdout.contains("1201 rows") && stdout.contains("commands.csv"),
+        "{stdout}"
+    );
+    let commands = std::fs::read_to_string(csv.join("commands.csv")).unwrap();
+    assert_eq!(commands.lines().count(), 1 + 1201);
+    assert!(
+        commands
+            .lines()
+            .next()
+            .unwrap()
+            .starts_with("t_s,time_us,tick,sequence")
+    );
+    let header: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(csv.join("header.json")).unwrap()).unwrap();
+    assert_eq!(header["source"], "synthetic");
+}
+
+#[test]
+fn report_renders_the_figures_and_the_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = synthetic_log(dir.path());
+    let out_dir = dir.path().join("report");
+    let out = sixbar(&[
+        "report",
+        log.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+        "--speedup",
+        "6",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).is_empty(),
+        "no progress bar when stderr is not a terminal: {}",
+        text(&out.stderr)
+    );
+    for f in [
+        "fig06_07_bar_lengths.png",
+        "fig12_com_path.png",
+        "fig16_element_force_L6.png",
+        "fig10_snapshots.png",
+        "animation.gif",
+        "metrics.md",
+    ] {
+        assert!(out_dir.join(f).is_file(), "{f} missing");
+    }
+    let md = std::fs::read_to_string(out_dir.join("metrics.md")).unwrap();
+    assert!(md.contains("| Mean speed (m/s) |"), "{md}");
+    assert!(
+        text(&out.stdout).contains("animation: 21 frames"),
+        "{}",
+        text(&out.stdout)
+    );
+}
+
+#[test]
+fn a_truncated_log_is_read_up_to_the_damage_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = synthetic_log(dir.path());
+    let bytes = std::fs::read(&log).unwrap();
+    let cut = dir.path().join("cut.log");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3 + 7]).unwrap();
+    let csv = dir.path().join("csv");
+    let out = sixbar(&[
+        "export",
+        cut.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("warning") && err.contains("truncated") && err.contains("byte offset"),
+        "{err}"
+    );
+    let rows = std::fs::read_to_string(csv.join("commands.csv"))
+        .unwrap()
+        .lines()
+        .count()
+        - 1;
+    assert!(rows > 600 && rows < 1201, "{rows}");
+}
+
+#[test]
+fn replay_refuses_a_log_it_cannot_rebuild_the_controller_from() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = synthetic_log(dir.path());
+    let out = sixbar(&["replay", log.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("no controller setup"),
+        "{}",
+        text(&out.stderr)
+    );
+}
+
+#[test]
+fn files_that_are_not_logs_are_refused_clearly() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("run.csv");
+    std::fs::write(&p, "t,com_x\n0,0\n").unwrap();
+    for cmd in ["replay", "report", "export"] {
+        let mut args = vec![cmd, p.to_str().unwrap()];
+        let out_dir = dir.path().join("o");
+        if cmd == "report" {
+            args.extend(["--out", out_dir.to_str().unwrap()]);
+        } else if cmd == "export" {
+            args.extend(["--csv", out_dir.to_str().unwrap()]);
+        }
+        let out = sixbar(&args);
+        assert_eq!(out.status.code(), Some(2), "{cmd}");
+        assert!(
+            text(&out.stderr).contains("not a sixbar log"),
+            "{cmd}: {}",
+            text(&out.stderr)
+        );
+    }
+    let out = sixbar(&["replay", dir.path().join("missing.log").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        text(&out.stderr).contains("missing.log"),
+        "{}",
+        text(&out.stderr)
+    );
+}

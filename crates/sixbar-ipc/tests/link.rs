@@ -1,0 +1,214 @@
+//! The transport end to end inside one process: a fake plant on its own thread (own node)
+//! answers the firmware-side bank over real iceoryx2 shared memory. Every test has its own
+//! instance and prefix, and checks that nothing is left under `/dev/shm` afterwards.
+
+use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, Error as _, ErrorKind};
+use sixbar_ipc::bank::{BankOptions, FirmwarePorts, Pacing};
+use sixbar_ipc::cleanup::{leftover_files, remove_domain_if_idle};
+use sixbar_ipc::gate::CommandGate;
+use sixbar_ipc::{Endpoint, IpcConfig, PlantPorts, WaitMode};
+use sixbar_msgs::{CommandLimits, CommandMode, OperatorCode, OperatorFrame, SensorFrame};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, mpsc};
+use std::thread;
+use std::time::{Duration, Instant};
+
+fn config(test: &str) -> IpcConfig {
+    static N: AtomicU64 = AtomicU64::new(0);
+    let n = N.fetch_add(1, Ordering::Relaxed);
+    IpcConfig::with_prefix(test, &format!("sxlink{}_{n}_", std::process::id())).unwrap()
+}
+
+fn assert_clean(config: &IpcConfig) {
+    remove_domain_if_idle(config).unwrap();
+    assert_eq!(leftover_files(config).unwrap(), Vec::<std::path::PathBuf>::new());
+}
+
+/// A lockstep plant: answers every admitted command with readings whose lengths are the
+/// command's and whose time is one period later. Stops after `answers` answers (then stays
+/// silent until `stop`), reports admitted sequence numbers.
+fn fake_plant(
+    config: IpcConfig,
+    answers: usize,
+    stop: Arc<AtomicBool>,
+    ready: mpsc::Sender<u32>,
+    admitted: mpsc::Sender<u64>,
+) -> thread::JoinHandle<sixbar_msgs::RejectionCounters> {
+    thread::spawn(move || {
+        let ports = PlantPorts::open(&config).unwrap();
+        let waiter = ports.command_waiter(WaitMode::Event).unwrap();
+        let mut gate = CommandGate::new(CommandLimits::PAPER);
+        let mut r = BankReadings::default();
+        r.actuators.iter_mut().for_each(|a| a.length_m = 0.18);
+        let mut seq = 1;
+        ports.state.send(&SensorFrame::new(ports.session(), seq, 0, &r)).unwrap();
+        ready.send(ports.session()).unwrap();
+        let mut answered = 0;
+        while !stop.load(Ordering::Relaxed) {
+            waiter.wait(Duration::from_millis(5)).unwrap();
+            ports.serve_late_joiners().unwrap();
+            while let Some(f) = ports.commands.try_recv().unwrap() {
+                let Ok(a) = gate.admit(&f) else { continue };
+                admitted.send(a.sequence).unwrap();
+                if answered == answers || a.mode == CommandMode::Hold {
+                    continue;
+                }
+                r.time_us += 1000;
+                r.actuators.iter_mut().zip(a.command.target_length_m).for_each(|(x, t)| x.length_m = t);
+                seq += 1;
+                ports.state.send(&SensorFrame::new(ports.session(), seq, a.sequence, &r)).unwrap();
+                answered += 1;
+            }
+        }
+        gate.counters()
+    })
+}
+
+#[test]
+fn lockstep_bank_gets_each_answer_then_times_out() {
+    let cfg = config("lockstep");
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready) = mpsc::channel();
+    let (adm_tx, admitted) = mpsc::channel();
+    let plant = fake_plant(cfg.clone(), 3, stop.clone(), ready_tx, adm_tx);
+    let plant_session = ready.recv().unwrap();
+    {
+        let ports = FirmwarePorts::open(&cfg).unwrap();
+        let opts = BankOptions { answer_timeout: Duration::from_millis(200), ..BankOptions::default() };
+        let mut bank = ports.bank(opts).unwrap();
+        let first = bank.connect(Duration::from_secs(5), &AtomicBool::new(false)).unwrap();
+        assert_eq!(first.header.session, plant_session);
+        assert_eq!(bank.read().unwrap().time_us, 0, "the connect frame is the first reading");
+        for k in 1..=3u64 {
+            let l = 0.18 + 0.01 * k as f32;
+            bank.command(&BankCommand { target_length_m: [l; 6] }).unwrap();
+            let r = bank.read().unwrap();
+            assert_eq!(r.time_us, 1000 * k);
+            assert_eq!(r.lengths_m(), [l; 6], "the answer to command {k}, not an older frame");
+        }
+        // the plant stops answering: a timeout, reported as the HAL's Timeout
+        bank.command(&BankCommand { target_length_m: [0.2; 6] }).unwrap();
+        let t = Instant::now();
+        let e = bank.read().unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::Timeout);
+        assert!(t.elapsed() >= Duration::from_millis(200) && t.elapsed() < Duration::from_secs(2));
+        // refused locally like the mock bank: never sent
+        let e = bank.command(&BankCommand { target_length_m: [f32::NAN; 6] }).unwrap_err();
+        assert_eq!(e.kind(), ErrorKind::InvalidCommand);
+        let s = bank.stats();
+        assert_eq!((s.commands_sent, s.readings, s.timeouts, s.refused_commands), (4, 4, 1, 1));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let counters = plant.join().unwrap();
+    assert_eq!(admitted.try_iter().collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+    assert_eq!(counters.total(), 0);
+    assert_clean(&cfg);
+}
+
+#[test]
+fn a_restarted_firmware_continues_the_plant_sequence_and_stale_frames_are_rejected() {
+    let cfg = config("takeover");
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready) = mpsc::channel();
+    let (adm_tx, admitted) = mpsc::channel();
+    let plant = fake_plant(cfg.clone(), 100, stop.clone(), ready_tx, adm_tx);
+    ready.recv().unwrap();
+    let opts = BankOptions { answer_timeout: Duration::from_millis(500), ..BankOptions::default() };
+    for _run in 0..2 {
+        let ports = FirmwarePorts::open(&cfg).unwrap();
+        let mut bank = ports.bank(opts).unwrap();
+        bank.connect(Duration::from_secs(5), &AtomicBool::new(false)).unwrap();
+        bank.read().unwrap();
+        for _ in 0..2 {
+            bank.command(&BankCommand { target_length_m: [0.2; 6] }).unwrap();
+            bank.read().unwrap();
+        }
+    }
+    // a rogue publisher replays sequence 1 and sends garbage: rejected and counted
+    {
+        let rogue = Endpoint::open(&cfg, "rogue").unwrap();
+        let tx = rogue.tx::<sixbar_msgs::ActuatorCommandFrame>().unwrap();
+        let good = BankCommand { target_length_m: [0.2; 6] };
+        let mut f = sixbar_msgs::ActuatorCommandFrame::track(9, 1, 0, 0, 1000, &good);
+        tx.send(&f).unwrap();
+        f.header.sequence = 1000;
+        f.header.version = 99;
+        tx.send(&f).unwrap();
+        f.header.version = sixbar_msgs::PROTOCOL_VERSION;
+        f.target_length_m[2] = f32::INFINITY;
+        tx.send(&f).unwrap();
+        f.target_length_m[2] = 0.3;
+        tx.send(&f).unwrap();
+        thread::sleep(Duration::from_millis(100));
+    }
+    stop.store(true, Ordering::Relaxed);
+    let c = plant.join().unwrap();
+    // the second firmware went on from the first one's sequence numbers
+    assert_eq!(admitted.try_iter().collect::<Vec<_>>(), vec![1, 2, 3, 4]);
+    assert_eq!((c.stale_sequence, c.unknown_version, c.non_finite, c.out_of_stroke), (1, 1, 1, 1));
+    assert_clean(&cfg);
+}
+
+#[test]
+fn latest_pacing_detects_silence_and_a_plant_restart() {
+    let cfg = config("latest");
+    let ports = FirmwarePorts::open(&cfg).unwrap();
+    let opts = BankOptions { answer_timeout: Duration::from_millis(50), pacing: Pacing::Latest, ..BankOptions::default() };
+    let mut bank = ports.bank(opts).unwrap();
+    assert_eq!(bank.read().unwrap_err().kind(), ErrorKind::Timeout, "no plant yet");
+    let mut sessions = Vec::new();
+    for plant_run in 0..2u64 {
+        let plant = PlantPorts::open(&cfg).unwrap();
+        sessions.push(plant.session());
+        // each plant's clock starts near 0; the second one's readings continue after the first's
+        for (seq, t) in [(1, 77), (2, 1077)] {
+            let r = BankReadings { time_us: t, ..Default::default() };
+            plant.state.send(&SensorFrame::new(plant.session(), seq, 0, &r)).unwrap();
+            let expect = if plant_run == 0 { t } else { 1078 + (t - 77) };
+            assert_eq!(bank.read().unwrap().time_us, expect, "plant run {plant_run}, frame {seq}");
+            assert_eq!(bank.take_plant_restart(), plant_run == 1 && seq == 1);
+        }
+        drop(plant);
+        thread::sleep(Duration::from_millis(60));
+        assert_eq!(bank.read().unwrap_err().kind(), ErrorKind::Timeout, "a silent plant is a timeout");
+    }
+    assert_ne!(sessions[0], sessions[1]);
+    assert_eq!(bank.stats().plant_restarts, 1);
+    drop(bank);
+    drop(ports);
+    assert_clean(&cfg);
+}
+
+#[test]
+fn busy_poll_and_operator_frames() {
+    let cfg = config("busy");
+    let stop = Arc::new(AtomicBool::new(false));
+    let (ready_tx, ready) = mpsc::channel();
+    let (adm_tx, _admitted) = mpsc::channel();
+    let plant = fake_plant(cfg.clone(), 1000, stop.clone(), ready_tx, adm_tx);
+    ready.recv().unwrap();
+    {
+        let ports = FirmwarePorts::open(&cfg).unwrap();
+        let opts = BankOptions { wait: WaitMode::BusyPoll, answer_timeout: Duration::from_secs(1), ..BankOptions::default() };
+        let mut bank = ports.bank(opts).unwrap();
+        bank.connect(Duration::from_secs(5), &AtomicBool::new(false)).unwrap();
+        bank.read().unwrap();
+        for _ in 0..50 {
+            bank.command(&BankCommand { target_length_m: [0.21; 6] }).unwrap();
+            assert_eq!(bank.read().unwrap().lengths_m(), [0.21; 6]);
+        }
+        let op = Endpoint::open(&cfg, "operator").unwrap();
+        let tx = op.tx::<OperatorFrame>().unwrap();
+        tx.send(&OperatorFrame::new(1, 1, OperatorCode::Pause)).unwrap();
+        let mut bad = OperatorFrame::new(1, 2, OperatorCode::Start);
+        bad.command = 42;
+        tx.send(&bad).unwrap();
+        let got = ports.operator_commands().unwrap();
+        assert_eq!(got.len(), 2);
+        assert_eq!(got[0], Ok(OperatorCode::Pause));
+        assert!(got[1].is_err());
+    }
+    stop.store(true, Ordering::Relaxed);
+    plant.join().unwrap();
+    assert_clean(&cfg);
+}

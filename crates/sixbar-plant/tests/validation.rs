@@ -1,0 +1,577 @@
+//! Validation of the plant against physics it must reproduce (issue 3, "Validation").
+//!
+//! The cheap checks run by default; the long ones (`#[ignore]`) are meant for
+//! `cargo test --release -p sixbar-plant -- --ignored` and their results are recorded in
+//! `docs/plant.md`.
+
+use sixbar_hal::{BankCommand, Status};
+use sixbar_model::{Robot, RobotParams};
+use sixbar_plant::world::{BarSpec, V3, World, WorldConfig, step};
+use sixbar_plant::{
+    ActuatorParams, ContactParams, FrictionParams, Plant, PlantConfig, PlantError, StringLaw, run_lockstep,
+};
+
+const G: f64 = 9.81;
+
+/// Table 4 of the paper with the STEP profile of eq. 24 (open loop, for tests only).
+fn table4(t: f64, swap_l1_l2: bool) -> BankCommand {
+    const T4: [&str; 6] = ["+-000000+-00", "00+-00000000", "0000+-00+-00", "000000+-00+-", "0000000000+-", "+-0000000000"];
+    let w = ((t / 5.0).floor() as usize).min(11);
+    let t0 = w as f64 * 5.0;
+    let mut l: [f32; 6] = core::array::from_fn(|k| {
+        (match T4[k].as_bytes()[w] {
+            b'+' => step(t, t0, 0.18, t0 + 5.0, 0.26),
+            b'-' => step(t, t0, 0.26, t0 + 5.0, 0.18),
+            _ => 0.18,
+        }) as f32
+    });
+    if swap_l1_l2 {
+        l.swap(0, 1);
+    }
+    BankCommand { target_length_m: l }
+}
+
+fn run_table4(plant: &mut Plant, seconds: f64, swap: bool, mut each: impl FnMut(&Plant)) {
+    let periods = (seconds * 1000.0).round() as u64;
+    run_lockstep(plant, periods, |t, _| Ok::<_, ()>(Some(table4(t as f64 * 1e-6, swap))), |p| each(p)).unwrap();
+}
+
+fn settled() -> Plant {
+    let mut p = Plant::paper();
+    p.settle();
+    p
+}
+
+// ---- 1. free fall ----------------------------------------------------------------------------
+
+#[test]
+fn free_fall_com_follows_half_g_t_squared() {
+    let cfg = PlantConfig { ground: None, ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    let c0 = p.snapshot().com_m;
+    let h = 1e-3;
+    for n in 1..=500u64 {
+        p.advance(1000);
+        let t = n as f64 * h;
+        let c = p.snapshot().com_m;
+        // symplectic Euler: z_n = z_0 - g h^2 n (n + 1) / 2 exactly, i.e. g t^2 / 2 + g h t / 2
+        let exact = 0.5 * G * t * t;
+        let fallen = c0[2] - c[2];
+        assert!((fallen - (exact + 0.5 * G * h * t)).abs() < 1e-9, "t={t}: fell {fallen}, expected {exact}");
+        assert!((fallen - exact).abs() <= 0.5 * G * h * t + 1e-12);
+        // internal forces (the unbalanced Table 2 pose relaxes while falling) do not move the COM
+        assert!((c[0] - c0[0]).abs() < 1e-12 && (c[1] - c0[1]).abs() < 1e-12);
+    }
+    let fallen = c0[2] - p.snapshot().com_m[2];
+    assert!((fallen / (0.5 * G * 0.25) - 1.0).abs() < 0.005, "within 0.5% of g t^2/2 at 0.5 s");
+}
+
+// ---- 2. energy -------------------------------------------------------------------------------
+
+fn conservative_plant(dt: f64) -> Plant {
+    let params = RobotParams { string_damping_n_s_per_m: 0.0, static_friction: 0.0, dynamic_friction: 0.0, ..Default::default() };
+    let cfg = PlantConfig { dt_s: dt, ground: None, bar_contact: None, ..Default::default() };
+    Plant::new(Robot::new(params).unwrap(), cfg).unwrap()
+}
+
+fn total_energy(p: &Plant) -> f64 {
+    let s = p.snapshot();
+    s.kinetic_energy_j + s.potential_energy_j
+}
+
+#[test]
+fn energy_is_conserved_without_damping_friction_and_ground() {
+    // bars held at their length, the Table 2 pose released: the strings oscillate undamped
+    let mut p = conservative_plant(1e-4);
+    let e0 = total_energy(&p);
+    let elastic0 = p.world().elastic_energy();
+    assert!(elastic0 > 0.2, "preload stores energy: {elastic0}");
+    let mut early = 0.0;
+    let mut late = 0.0;
+    let mut worst: f64 = 0.0;
+    for n in 0..10_000u64 {
+        p.advance(1000);
+        let e = total_energy(&p);
+        worst = worst.max((e - e0).abs());
+        if n < 1000 {
+            early += e;
+        } else if n >= 9000 {
+            late += e;
+        }
+    }
+    // bounded error of a symplectic integrator, no drift over 10 s
+    assert!(worst < 2e-3 * elastic0, "energy error {worst} J of {elastic0} J");
+    assert!(((late - early) / 1000.0).abs() < 1e-4 * elastic0, "drift {} J", (late - early) / 1000.0);
+    assert!(p.snapshot().bar_length_error_m < 1e-12);
+}
+
+#[test]
+fn energy_only_decreases_with_damping() {
+    let cfg = PlantConfig { ground: None, bar_contact: None, ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    let mut e_prev = total_energy(&p);
+    let e0 = e_prev;
+    for _ in 0..2000 {
+        p.advance(1000);
+        let e = total_energy(&p);
+        assert!(e <= e_prev + 1e-12, "energy rose from {e_prev} to {e}");
+        e_prev = e;
+    }
+    assert!(e_prev < e0 - 0.1, "damping removed energy: {e0} -> {e_prev}");
+}
+
+// ---- 3. statics ------------------------------------------------------------------------------
+
+#[test]
+fn settled_robot_is_in_equilibrium_and_does_not_creep() {
+    let mut p = Plant::paper();
+    let r = p.settle();
+    assert!(r.converged, "{r:?}");
+    assert_eq!(r.contact_nodes, vec![4, 10, 11], "rests on n5, n11, n12");
+    assert!(r.contact_is_rest_face);
+    // net force: the ground carries the weight, friction sums to zero
+    assert!((r.ground_reaction_n[2] / r.weight_n - 1.0).abs() < 1e-4, "{:?} vs {}", r.ground_reaction_n, r.weight_n);
+    assert!(r.ground_reaction_n[0].abs() < 1e-3 && r.ground_reaction_n[1].abs() < 1e-3);
+    // net torque about the centre of mass: contact forces against the weight acting at the COM
+    let s = p.snapshot();
+    let c = V3::from(s.com_m);
+    let mut torque = V3::zeros();
+    for i in 0..12 {
+        let f = V3::new(s.contact_friction_n[i][0], s.contact_friction_n[i][1], s.contact_normal_n[i]);
+        torque += (V3::from(s.nodes_m[i]) - c).cross(&f);
+    }
+    assert!(torque.norm() < 1e-4, "net torque {torque:?} N m");
+    // the Table 2 pose is not an equilibrium: 2d - l = 0.22 m, unbalanced node forces
+    assert!((r.table2_equilibrium_residual_m - 0.22).abs() < 1e-12);
+    assert!(r.table2_max_unbalanced_force_n > 1.0);
+    // relaxed: the strings reach their rest length at a spacing of about 195 mm
+    for d in r.relaxed_bar_pair_spacing_m {
+        assert!((d - 0.195).abs() < 1e-3, "{d}");
+    }
+    // no creep under the residual prestress: 10 s with the actuators holding
+    let before = p.snapshot();
+    p.advance(10_000_000);
+    let after = p.snapshot();
+    for i in 0..12 {
+        let d = V3::from(after.nodes_m[i]) - V3::from(before.nodes_m[i]);
+        assert!(d.norm() < 1e-6, "node n{} moved {:e} m", i + 1, d.norm());
+    }
+}
+
+// ---- 4. friction on an incline ---------------------------------------------------------------
+
+/// One bar lying across a slope of `theta` (gravity tilted; downhill is +x), released at rest.
+fn bar_on_slope(theta: f64) -> World {
+    let bar = BarSpec { mass_kg: 0.15, min_length_m: 0.18, max_length_m: 0.26, radius_m: 0.01, fixed: false };
+    let cfg = WorldConfig {
+        gravity_m_s2: V3::new(G * theta.sin(), 0.0, -G * theta.cos()),
+        string_law: StringLaw::Bidirectional,
+        actuator: ActuatorParams::default(),
+        ground: Some(ContactParams::GROUND),
+        bar_contact: None,
+        friction: FrictionParams::default(),
+        static_mu: 0.9,
+        dynamic_mu: 0.7,
+        solver_iterations: 8,
+        dt_s: 1e-3,
+    };
+    // the bar along y, perpendicular to the slope direction, end caps resting on the ground
+    let z = 0.01 - 1.2e-4;
+    World::new(vec![bar], vec![], vec![V3::new(0.0, -0.09, z), V3::new(0.0, 0.09, z)], cfg).unwrap()
+}
+
+#[test]
+fn bar_sticks_below_the_friction_angle() {
+    for deg in [20.0, 35.0, 41.0] {
+        let mut w = bar_on_slope(f64::to_radians(deg));
+        for _ in 0..200 {
+            w.step_period(1e-3, 1);
+        }
+        let x0 = w.com().x;
+        for _ in 0..2000 {
+            w.step_period(1e-3, 1);
+        }
+        let creep = (w.com().x - x0).abs();
+        assert!(creep < 1e-7, "{deg} deg: crept {creep:e} m in 2 s");
+    }
+}
+
+#[test]
+fn bar_slides_above_the_friction_angle_with_dynamic_friction() {
+    for deg in [43.0, 50.0, 60.0] {
+        let th = f64::to_radians(deg);
+        let mut w = bar_on_slope(th);
+        // past the transition velocity (10 mm/s) the dynamic coefficient applies
+        for _ in 0..300 {
+            w.step_period(1e-3, 1);
+        }
+        let (t1, v1) = (w.time_s(), w.com_velocity().x);
+        for _ in 0..500 {
+            w.step_period(1e-3, 1);
+        }
+        let (t2, v2) = (w.time_s(), w.com_velocity().x);
+        let a = (v2 - v1) / (t2 - t1);
+        let expect = G * (th.sin() - 0.7 * th.cos());
+        assert!(v1 > 0.01, "{deg} deg: sliding at {v1} m/s");
+        assert!((a / expect - 1.0).abs() < 0.01, "{deg} deg: a = {a}, expected {expect}");
+        assert!(w.com_velocity().y.abs() < 1e-9, "slides straight down");
+    }
+}
+
+// ---- 5. convergence --------------------------------------------------------------------------
+
+fn com_after(dt: f64, seconds: f64) -> [f64; 3] {
+    let cfg = PlantConfig { dt_s: dt, ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    p.settle();
+    run_table4(&mut p, seconds, false, |_| {});
+    p.snapshot().com_m
+}
+
+#[test]
+fn settling_converges_with_the_step() {
+    let run = |dt: f64| {
+        let mut p = Plant::new(Robot::paper(), PlantConfig { dt_s: dt, ..Default::default() }).unwrap();
+        let r = p.settle();
+        (r.com_height_m, r.bar_pair_spacing_m)
+    };
+    let (h1, s1) = run(1e-3);
+    let (h2, s2) = run(5e-4);
+    assert!((h1 - h2).abs() < 1e-4 * h2, "COM height {h1} vs {h2}");
+    for (a, b) in s1.iter().zip(&s2) {
+        assert!((a - b).abs() < 1e-4 * b);
+    }
+}
+
+#[test]
+fn first_extension_converges_with_the_step() {
+    // bars L1 and L6 extend for 1.5 s: the COM height and the lengths are dt-converged
+    let a = com_after(1e-3, 1.5);
+    let b = com_after(5e-4, 1.5);
+    assert!((a[2] - b[2]).abs() < 1e-3 * b[2], "{a:?} vs {b:?}");
+}
+
+#[test]
+#[ignore = "60 s of Table 4 at four steps; run with --release -- --ignored"]
+fn table4_60s_convergence_study() {
+    let d: Vec<[f64; 3]> = [1e-3, 5e-4, 2.5e-4, 1.25e-4].iter().map(|&dt| com_after(dt, 60.0)).collect();
+    let disp = |c: &[f64; 3]| (c[0] * c[0] + c[1] * c[1]).sqrt();
+    for (i, c) in d.iter().enumerate() {
+        eprintln!("dt = {} ms: COM ({:.4}, {:.4}, {:.4}), |D| = {:.4} m", 1.0 / f64::from(1 << i), c[0], c[1], c[2], disp(c));
+    }
+    for w in d.windows(2) {
+        let rel = ((w[0][0] - w[1][0]).powi(2) + (w[0][1] - w[1][1]).powi(2)).sqrt() / disp(&w[1]);
+        eprintln!("halving dt changes the 60 s COM displacement by {:.1}%", 100.0 * rel);
+    }
+    // first-order convergence of the finest pair; the 1% of the issue is not reached (see docs)
+    let rel = |a: &[f64; 3], b: &[f64; 3]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt() / disp(b);
+    assert!(rel(&d[2], &d[3]) < 0.2, "finest pair differs by {:.1}%", 100.0 * rel(&d[2], &d[3]));
+    // the final resting height (which face it ends on) agrees
+    assert!((d[2][2] - d[3][2]).abs() < 0.01);
+}
+
+// ---- 6. mirror symmetry ----------------------------------------------------------------------
+
+#[test]
+fn mirrored_gait_gives_the_mirrored_trajectory() {
+    // The default rest face (n5, n11, n12) is symmetric about the world plane x = 0, which maps
+    // L1 <-> L2 (n1 <-> n3, n2 <-> n4). Table 4 with L1 and L2 swapped must mirror the motion.
+    let record = |swap: bool| {
+        let mut p = settled();
+        let mut com = Vec::new();
+        run_table4(&mut p, 8.0, swap, |p| com.push(p.snapshot().com_m));
+        com
+    };
+    let a = record(false);
+    let b = record(true);
+    let mut worst: f64 = 0.0;
+    for (x, y) in a.iter().zip(&b) {
+        worst = worst.max((x[0] + y[0]).abs().max((x[1] - y[1]).abs()).max((x[2] - y[2]).abs()));
+    }
+    let moved = a.iter().map(|c| c[0].abs()).fold(0.0, f64::max);
+    assert!(moved > 5e-3, "the gait moves the robot sideways ({moved} m), so the test is not trivial");
+    assert!(worst < 1e-4, "mirror error {worst:e} m");
+}
+
+// ---- 7. bad parameters -----------------------------------------------------------------------
+
+#[test]
+fn bad_parameters_are_refused_with_clear_errors() {
+    let bad_robot = |f: fn(&mut RobotParams)| {
+        let mut p = RobotParams::default();
+        f(&mut p);
+        p.validate().map(|_| ()).map_err(|e| e.to_string())
+    };
+    assert!(bad_robot(|p| p.bar_mass_kg = -0.15).unwrap_err().contains("bar_mass_kg"));
+    assert!(bad_robot(|p| p.string_stiffness_n_per_m = -5.0).unwrap_err().contains("string_stiffness_n_per_m"));
+    assert!(bad_robot(|p| p.string_damping_n_s_per_m = f64::NAN).unwrap_err().contains("not a finite"));
+    assert!(bad_robot(|p| p.bar_max_length_m = 0.1).unwrap_err().contains("bar_max_length_m"));
+
+    let cfg_err = |f: fn(&mut PlantConfig)| {
+        let mut c = PlantConfig::default();
+        f(&mut c);
+        Plant::new(Robot::paper(), c).unwrap_err()
+    };
+    let e = cfg_err(|c| c.dt_s = 3e-4);
+    assert!(matches!(e, PlantError::Config { field: "dt_s", .. }), "{e}");
+    assert!(e.to_string().contains("whole number of substeps"));
+    assert!(cfg_err(|c| c.dt_s = f64::NAN).to_string().contains("not a finite number"));
+    assert!(cfg_err(|c| c.actuator.max_force_n = -1.0).to_string().contains("actuator.max_force_n"));
+    assert!(cfg_err(|c| c.ground = Some(ContactParams { stiffness: -1.0, ..ContactParams::GROUND })).to_string().contains("ground.stiffness"));
+    assert!(cfg_err(|c| c.friction.transition_velocity_m_s = 1e-4).to_string().contains("stiction_velocity"));
+    assert!(cfg_err(|c| c.control_period_us = 0).to_string().contains("control_period_us"));
+
+    // an unknown rest face lists the valid ones with the paper's 1-based names
+    let e = cfg_err(|c| c.rest_face = Some([0, 1, 2]));
+    let msg = e.to_string();
+    assert!(msg.starts_with("n1,n2,n3 is not a face"), "{msg}");
+    assert!(msg.contains("n5,n11,n12") && msg.matches(',').count() >= 40, "{msg}");
+    assert!(matches!(e, PlantError::UnknownRestFace { ref valid, .. } if valid.len() == 20));
+    assert!(cfg_err(|c| c.rest_face = Some([0, 1, 12])).to_string().contains("out of range"));
+}
+
+#[test]
+fn bad_commands_are_refused_and_nothing_is_applied() {
+    let mut p = settled();
+    let ok = BankCommand { target_length_m: [0.2; 6] };
+    p.apply_command(&ok).unwrap();
+    for bad in [f32::NAN, f32::INFINITY, 0.17, 0.27] {
+        let mut c = ok;
+        c.target_length_m[3] = 0.25;
+        c.target_length_m[4] = bad;
+        let e = p.apply_command(&c).unwrap_err();
+        assert_eq!(e.bar, 4);
+        assert!(e.to_string().contains("L5"), "{e}");
+        assert_eq!(sixbar_hal::Error::kind(&e), sixbar_hal::ErrorKind::InvalidCommand);
+    }
+    assert_eq!(p.commands_rejected(), 4);
+    p.advance(500_000);
+    let s = p.snapshot();
+    assert!(s.actuator_targets_m.iter().all(|&t| (t - 0.2f32 as f64).abs() < 1e-12), "{:?}", s.actuator_targets_m);
+    // f32 rounding of the stroke ends is accepted (clamped)
+    p.apply_command(&BankCommand { target_length_m: [0.18, 0.26, 0.18, 0.26, 0.18, 0.26] }).unwrap();
+}
+
+// ---- actuators, bars, determinism, sensors --------------------------------------------------
+
+#[test]
+fn servo_tracks_with_one_period_lag_and_respects_its_speed_limit() {
+    let mut p = settled();
+    // a small step: reached at the end of the next period
+    p.apply_command(&BankCommand { target_length_m: [0.185, 0.18, 0.18, 0.18, 0.18, 0.18] }).unwrap();
+    p.advance(1000);
+    assert!((p.snapshot().bar_lengths_m[0] - 0.185f32 as f64).abs() < 1e-9);
+    // a full-stroke step: limited to 50 mm/s
+    p.apply_command(&BankCommand { target_length_m: [0.185, 0.26, 0.18, 0.18, 0.18, 0.18] }).unwrap();
+    let mut prev = p.snapshot().bar_lengths_m[1];
+    for _ in 0..100 {
+        p.advance(1000);
+        let l = p.snapshot().bar_lengths_m[1];
+        assert!(l - prev <= 0.05 * 1e-3 + 1e-12, "{} m in 1 ms", l - prev);
+        prev = l;
+    }
+    assert!((prev - 0.185).abs() < 1e-6, "100 ms at 50 mm/s: {prev}");
+    let r = p.readings();
+    assert!(r.actuators[1].status.has(Status::MOVING | Status::HOMED));
+    assert!(r.actuators[2].status.has(Status::AT_MIN_STOP));
+    p.advance(2_000_000);
+    let r = p.readings();
+    assert!(r.actuators[1].status.has(Status::AT_MAX_STOP));
+    assert!(!r.actuators[1].status.has(Status::MOVING));
+    assert!((r.actuators[1].length_m - 0.26).abs() < 1e-6);
+}
+
+#[test]
+fn bar_lengths_hold_over_a_gait_window() {
+    let mut p = settled();
+    let mut worst: f64 = 0.0;
+    run_table4(&mut p, 10.0, false, |p| worst = worst.max(p.snapshot().bar_length_error_m));
+    assert!(worst < 1e-12, "bar length error {worst:e} m");
+}
+
+#[test]
+#[ignore = "60 s of Table 4; run with --release -- --ignored"]
+fn bar_lengths_hold_over_60_s() {
+    let mut p = settled();
+    let mut worst: f64 = 0.0;
+    let mut tracking: f64 = 0.0;
+    run_table4(&mut p, 60.0, false, |p| {
+        let s = p.snapshot();
+        worst = worst.max(s.bar_length_error_m);
+        for k in 0..6 {
+            tracking = tracking.max((s.bar_lengths_m[k] - s.actuator_targets_m[k]).abs());
+        }
+    });
+    eprintln!("60 s: bar length error {worst:e} m, servo tracking error {tracking:e} m");
+    assert!(worst < 1e-12, "bar length error {worst:e} m");
+}
+
+#[test]
+fn same_inputs_give_the_same_bits() {
+    let run = || {
+        let mut p = settled();
+        let mut snaps = Vec::new();
+        run_table4(&mut p, 2.0, false, |p| snaps.push(p.snapshot()));
+        (snaps, p.readings())
+    };
+    let (a, ra) = run();
+    let (b, rb) = run();
+    assert_eq!(a, b);
+    assert_eq!(ra, rb);
+    // a clone continues identically
+    let mut p = settled();
+    run_table4(&mut p, 0.5, false, |_| {});
+    let mut q = p.clone();
+    p.advance(300_000);
+    q.advance(300_000);
+    assert_eq!(p.snapshot(), q.snapshot());
+}
+
+#[test]
+fn readings_report_lengths_contacts_and_a_level_imu_at_rest() {
+    let p = settled();
+    let r = p.readings();
+    assert_eq!(r.time_us, 0);
+    assert_eq!(r.ground_contact, (1 << 4) | (1 << 10) | (1 << 11));
+    for a in &r.actuators {
+        assert!((a.length_m - 0.18).abs() < 1e-6);
+        assert!(a.status.has(Status::HOMED | Status::AT_MIN_STOP));
+        assert!(a.status.fault().is_none());
+    }
+    let q = r.imu.orientation_wxyz;
+    let norm = q.iter().map(|c| c * c).sum::<f32>().sqrt();
+    assert!((norm - 1.0).abs() < 1e-6);
+    // at rest the accelerometer reads +g along world up, i.e. |f| = g, and no rotation
+    let f = r.imu.specific_force_m_s2;
+    assert!(((f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt() - 9.81).abs() < 1e-3, "{f:?}");
+    assert!(r.imu.angular_rate_rad_s.iter().all(|w| w.abs() < 1e-4));
+    // world up in the body frame: the body is rolled onto the rest face, so up is not body z
+    let qv = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64));
+    let up_body = qv.inverse() * V3::z();
+    let fb = V3::new(f[0] as f64, f[1] as f64, f[2] as f64) / 9.81;
+    assert!((up_body - fb).norm() < 1e-3, "{up_body:?} vs {fb:?}");
+}
+
+#[test]
+fn the_imu_follows_a_rigid_rotation() {
+    // weightless, no ground: spin the settled shape about z and read the rate back
+    let cfg = PlantConfig { ground: None, ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    p.settle();
+    let w = 0.5;
+    let s = p.snapshot();
+    let c = V3::from(s.com_m);
+    let v: [[f64; 3]; 12] = core::array::from_fn(|i| {
+        let u = V3::z().cross(&(V3::from(s.nodes_m[i]) - c)) * w;
+        [u.x, u.y, u.z]
+    });
+    let mut p2 = p.clone();
+    p2.set_state(&s.nodes_m, &v).unwrap();
+    let r = p2.readings();
+    let q = r.imu.orientation_wxyz;
+    let qv = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64));
+    let rate_world = qv * V3::new(r.imu.angular_rate_rad_s[0] as f64, r.imu.angular_rate_rad_s[1] as f64, r.imu.angular_rate_rad_s[2] as f64);
+    assert!((rate_world - V3::z() * w).norm() < 1e-5, "{rate_world:?}");
+}
+
+#[test]
+fn tension_only_strings_go_slack() {
+    let cfg = PlantConfig { string_law: StringLaw::TensionOnly, settle_max_s: 2.0, ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    let r = p.settle();
+    let s = p.snapshot();
+    assert!(s.string_tensions_n.iter().all(|&t| t >= 0.0));
+    for (t, slack) in s.string_tensions_n.iter().zip(&s.string_slack) {
+        if *slack {
+            assert_eq!(*t, 0.0);
+        }
+    }
+    // Table 3's prestress is lost in the relaxation: the cable net has no stiffness and the
+    // robot sags far below the bidirectional one's 107 mm
+    assert!(r.com_height_m < 0.09, "{}", r.com_height_m);
+}
+
+// ---- bar-bar contact -------------------------------------------------------------------------
+
+fn weightless(bars: Vec<BarSpec>, x: Vec<V3>) -> World {
+    let cfg = WorldConfig {
+        gravity_m_s2: V3::zeros(),
+        string_law: StringLaw::Bidirectional,
+        actuator: ActuatorParams::default(),
+        ground: None,
+        bar_contact: Some(ContactParams::BAR),
+        friction: FrictionParams::default(),
+        static_mu: 0.9,
+        dynamic_mu: 0.7,
+        solver_iterations: 8,
+        dt_s: 1e-3,
+    };
+    World::new(bars, vec![], x, cfg).unwrap()
+}
+
+const FREE: BarSpec = BarSpec { mass_kg: 0.15, min_length_m: 0.18, max_length_m: 0.26, radius_m: 0.01, fixed: false };
+const POST: BarSpec = BarSpec { mass_kg: 1.0, min_length_m: 0.2, max_length_m: 0.2, radius_m: 0.01, fixed: true };
+
+fn axis_distance(w: &World, a: usize, b: usize) -> f64 {
+    let x = w.positions();
+    let (_, _, p, q) = sixbar_plant::world::closest_segments(&x[2 * a], &x[2 * a + 1], &x[2 * b], &x[2 * b + 1]);
+    (p - q).norm()
+}
+
+#[test]
+fn a_bar_extended_between_two_posts_stops_at_the_sum_of_radii() {
+    // bar A along x between fixed posts at x = +-0.111 (1 mm clear of its end caps)
+    let x = vec![
+        V3::new(-0.09, 0.0, 0.5),
+        V3::new(0.09, 0.0, 0.5),
+        V3::new(0.111, 0.0, 0.4),
+        V3::new(0.111, 0.0, 0.6),
+        V3::new(-0.111, 0.0, 0.4),
+        V3::new(-0.111, 0.0, 0.6),
+    ];
+    let mut w = weightless(vec![FREE, POST, POST], x);
+    w.set_target(0, 0.26);
+    let mut closest: f64 = 1.0;
+    let mut saw_limit = false;
+    for _ in 0..400 {
+        w.step_period(1e-3, 1);
+        closest = closest.min(axis_distance(&w, 0, 1)).min(axis_distance(&w, 0, 2));
+        saw_limit |= w.actuators()[0].saturated_in_period;
+    }
+    let a = w.actuators()[0];
+    // jammed: the bar is 2 mm longer and pushes on both posts with the actuator's force limit
+    assert!((a.length_m - 0.2).abs() < 0.5e-3, "length {}", a.length_m);
+    assert!(saw_limit, "the force limit was reached");
+    assert!(closest > 0.02 - 0.3e-3, "axes {closest} m apart, radii sum 0.02 m");
+    assert!(closest < 0.02, "in contact");
+    // held at the limit longer than 0.2 s: an over-force fault, the bar then holds
+    assert_eq!(a.fault, Some(sixbar_hal::ErrorKind::OverForce));
+    w.reset_faults();
+    assert_eq!(w.actuators()[0].fault, None);
+}
+
+#[test]
+fn colliding_bars_do_not_pass_through_each_other() {
+    // A along x falls at 1 m/s onto B along y, 45 mm below (no gravity, no ground)
+    let x = vec![
+        V3::new(-0.09, 0.0, 0.5),
+        V3::new(0.09, 0.0, 0.5),
+        V3::new(0.0, -0.09, 0.455),
+        V3::new(0.0, 0.09, 0.455),
+    ];
+    let v = vec![V3::new(0.0, 0.0, -1.0), V3::new(0.0, 0.0, -1.0), V3::zeros(), V3::zeros()];
+    let mut w = weightless(vec![FREE, FREE], x.clone());
+    w.set_state(&x, &v);
+    let p0 = (w.velocities()[0] + w.velocities()[1] + w.velocities()[2] + w.velocities()[3]) * (0.15 / 2.0);
+    let mut closest: f64 = 1.0;
+    for _ in 0..100 {
+        w.step_period(1e-3, 1);
+        closest = closest.min(axis_distance(&w, 0, 1));
+    }
+    assert!(closest > 0.02 - 1e-3, "axes {closest} m apart");
+    let p1 = (w.velocities()[0] + w.velocities()[1] + w.velocities()[2] + w.velocities()[3]) * (0.15 / 2.0);
+    assert!((p1 - p0).norm() < 1e-12, "momentum {p0:?} -> {p1:?}");
+    // A ends above B, moving apart or together, never below
+    assert!(w.positions()[0].z > w.positions()[2].z);
+    assert!(w.bar_contacts().len() <= 1);
+}

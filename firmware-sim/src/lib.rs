@@ -1,0 +1,446 @@
+//! `sixbar-firmware` (also `sixbar firmware`): the `no_std` gait controller of `sixbar-control` in a fixed-rate loop on
+//! the shared-memory HAL, as a firmware would run it on hardware.
+//!
+//! The controller sees only the HAL's `ActuatorBank`; here it is `sixbar_ipc::bank::IpcBank`
+//! (command frames out, sensor frames in over iceoryx2), driven with `sixbar_control::drive`.
+//! Two clocks:
+//! * `--clock lockstep` (default): controller time is the plant's simulated time; each tick
+//!   waits for the plant's answer to the previous command (the plant advances one period per
+//!   command), so the run is deterministic and as fast as the machine goes;
+//! * `--clock realtime`: ticks at absolute deadlines `k * period` of the monotonic clock
+//!   (`clock_nanosleep(TIMER_ABSTIME)`); each tick takes the plant's newest sensor frame.
+//!   Deadline misses, wake-up latency, period jitter, the age of the sensor data and the tick
+//!   cost are measured and reported.
+//!
+//! Faults: no sensor frame for `--sensor-timeout-ms` (default 10 ms) is a `Timeout` from the
+//! bank; the controller then enters `Fault(sensor timeout)` and holds the bars. When a new
+//! plant session appears (the plant restarted) the firmware re-homes: emergency stop (if not
+//! faulted), reset, start (unless `--no-recover`). Operator commands arrive on the operator
+//! service (`sixbar ctl`). SIGINT/SIGTERM end the loop cleanly: a last `Hold` command asks the
+//! plant to brake, the summary is printed, the shared memory is released.
+
+#![warn(missing_docs)]
+
+mod map;
+
+use anyhow::{Context, bail};
+use clap::ValueEnum;
+pub use clap::Parser;
+use sixbar_control::{
+    CommandDigest, Controller, ControllerConfig, OperatorCommand, Profile, Schedule, ScheduleParams, State,
+    StateKind, TickOutput, TimetableGait, drive,
+};
+use sixbar_ipc::bank::{BankOptions, BankStats, FirmwarePorts, IpcBank, Pacing};
+use sixbar_ipc::cleanup::termination_flag;
+use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, tighten_timer_slack};
+use sixbar_ipc::{IpcConfig, IpcError, WaitMode};
+use sixbar_msgs::CommandLimits;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+/// Which clock paces the control loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// Simulated time: one period per plant answer (deterministic).
+    Lockstep,
+    /// Wall-clock deadlines on the monotonic clock.
+    Realtime,
+}
+
+/// The sixbar firmware: the gait controller over the shared-memory HAL.
+#[derive(Parser, Debug)]
+#[command(name = "sixbar-firmware", version, about)]
+pub struct Args {
+    /// Instance name: the services are `sixbar/<instance>/...`.
+    #[arg(long, default_value = "default")]
+    instance: String,
+    /// iceoryx2 file prefix (default: $SIXBAR_IOX2_PREFIX, else iceoryx2's `iox2_`).
+    #[arg(long)]
+    prefix: Option<String>,
+    /// Lockstep (simulated time) or real time.
+    #[arg(long, value_enum, default_value = "lockstep")]
+    clock: Clock,
+    /// Control period (microseconds); must equal the plant's.
+    #[arg(long, default_value_t = 1000, value_name = "US")]
+    period_us: u32,
+    /// Run this many control ticks, then stop. Default: lockstep runs until the gait is over
+    /// and the bars are retracted again; real time runs until SIGINT/SIGTERM.
+    #[arg(long, conflicts_with = "duration")]
+    ticks: Option<u64>,
+    /// Run this long (seconds of controller time), then stop.
+    #[arg(long, value_name = "SECONDS")]
+    duration: Option<f64>,
+    /// Silence of the plant after which the controller faults (milliseconds). In real time
+    /// this is also how old the newest sensor frame may be.
+    #[arg(long, default_value_t = 10, value_name = "MS")]
+    sensor_timeout_ms: u64,
+    /// Lockstep only: how long to wait for the plant's answer before a tick gets a Timeout
+    /// (milliseconds of wall time; generous because simulated time does not pass meanwhile).
+    #[arg(long, default_value_t = 1000, value_name = "MS")]
+    lockstep_timeout_ms: u64,
+    /// How long to wait for the plant at start-up (milliseconds).
+    #[arg(long, default_value_t = 10_000, value_name = "MS")]
+    connect_timeout_ms: u64,
+    /// Wait for answers in a WaitSet (`event`) or by busy polling (`busy-poll`).
+    #[arg(long, default_value = "event")]
+    wait: WaitMode,
+    /// Real time: busy-wait the last microseconds before each deadline instead of sleeping.
+    #[arg(long, default_value_t = 0, value_name = "US")]
+    spin_us: u64,
+    /// Do not send Start after connecting (wait for `sixbar ctl start`).
+    #[arg(long)]
+    no_autostart: bool,
+    /// Do not re-home automatically when the plant restarts (wait for `sixbar ctl reset`).
+    #[arg(long)]
+    no_recover: bool,
+    /// Gait table in the paper's `+ - 0` text form; default: Table 4.
+    #[arg(long, value_name = "FILE")]
+    gait: Option<PathBuf>,
+    /// Interpolation within a window: `step` (eq. 24) or `step5`.
+    #[arg(long, default_value = "step", value_parser = parse_profile)]
+    profile: Profile,
+    /// Window length (seconds).
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    window: f64,
+    /// Rate limit of the commands (m/s).
+    #[arg(long, value_name = "M_PER_S")]
+    max_rate: Option<f32>,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+    /// No progress messages on stderr.
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+fn parse_profile(s: &str) -> Result<Profile, String> {
+    s.parse::<Profile>().map_err(|e| e.to_string())
+}
+
+/// Runs the firmware and maps the result to an exit code (errors are printed).
+pub fn main_with(args: Args) -> ExitCode {
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("sixbar-firmware: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The controller's setup from the arguments.
+fn controller(args: &Args) -> anyhow::Result<Controller<TimetableGait>> {
+    if !(args.window.is_finite() && args.window > 0.0) {
+        bail!("--window must be a positive number of seconds");
+    }
+    let params = ScheduleParams { window_us: (args.window * 1e6).round() as u64, ..ScheduleParams::default() };
+    let schedule = match &args.gait {
+        None => Schedule::new(params, Schedule::paper_table4().windows())?,
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            Schedule::parse(&text, params).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
+        }
+    };
+    let defaults = ControllerConfig::default();
+    let config = ControllerConfig {
+        control_period_us: u64::from(args.period_us),
+        sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
+        max_rate_m_per_s: args.max_rate.unwrap_or(defaults.max_rate_m_per_s),
+        ..defaults
+    };
+    Controller::new(config, TimetableGait::new(schedule, args.profile))
+        .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))
+}
+
+#[derive(Debug, Default, serde::Serialize)]
+struct OperatorStats {
+    applied: u64,
+    refused: u64,
+    invalid: u64,
+}
+
+#[derive(Debug, serde::Serialize)]
+struct RealtimeReport {
+    pacer: PacerReport,
+    /// Age of the sensor frame each tick's command was computed from.
+    data_age: Percentiles,
+    /// Time from the wake-up to the command being sent.
+    tick_cost: Percentiles,
+}
+
+#[derive(Debug, serde::Serialize)]
+struct Summary {
+    instance: String,
+    clock: Clock,
+    period_us: u32,
+    ticks: u64,
+    end_time_us: u64,
+    final_state: String,
+    final_state_kind: &'static str,
+    gait_ticks: u64,
+    gait_digest: String,
+    plant_restarts: u64,
+    recoveries: u64,
+    faults: u64,
+    operator: OperatorStats,
+    bank: BankStats,
+    terminated_by_signal: bool,
+    realtime: Option<RealtimeReport>,
+}
+
+/// The loop's state besides the controller.
+struct Firmware<'a> {
+    args: &'a Args,
+    ctrl: Controller<TimetableGait>,
+    digest: CommandDigest,
+    operator: OperatorStats,
+    recoveries: u64,
+    plant_restarts: u64,
+    faults: u64,
+    last_state: State,
+    ticks: u64,
+}
+
+impl Firmware<'_> {
+    fn log(&self, now_us: u64, msg: std::fmt::Arguments<'_>) {
+        if !self.args.quiet {
+            eprintln!("sixbar-firmware[{}] t={:.3}s: {msg}", self.args.instance, now_us as f64 * 1e-6);
+        }
+    }
+
+    fn handle(&mut self, now_us: u64, cmd: OperatorCommand, why: &str) {
+        match self.ctrl.handle(now_us, cmd) {
+            Ok(()) => {
+                self.operator.applied += 1;
+                self.log(now_us, format_args!("{cmd} ({why}) -> {}", self.ctrl.state()));
+            }
+            Err(refusal) => {
+                self.operator.refused += 1;
+                self.log(now_us, format_args!("{refusal} ({why})"));
+            }
+        }
+    }
+
+    /// One control period at controller time `now_us`: operator commands, then read, tick,
+    /// command; then the reaction to a plant restart.
+    fn step(&mut self, ports: &FirmwarePorts, bank: &mut IpcBank<'_>, now_us: u64) -> Result<TickOutput, IpcError> {
+        for c in ports.operator_commands()? {
+            match c {
+                Ok(code) => self.handle(now_us, map::operator_command(code), "operator"),
+                Err(r) => {
+                    self.operator.invalid += 1;
+                    self.log(now_us, format_args!("operator frame refused: {r}"));
+                }
+            }
+        }
+        bank.set_stamp(self.ticks, now_us);
+        let out = drive(&mut self.ctrl, bank, now_us);
+        self.ticks += 1;
+        if out.gait_time_us.is_some() {
+            self.digest.push(&out.command);
+        }
+        if bank.take_plant_restart() {
+            self.plant_restarts += 1;
+            self.log(now_us, format_args!("the plant restarted (new session)"));
+            if !self.args.no_recover {
+                self.recover(now_us);
+            }
+        }
+        let state = self.ctrl.state();
+        if state.kind() != self.last_state.kind() {
+            if state.kind() == StateKind::Fault {
+                self.faults += 1;
+            }
+            self.log(now_us, format_args!("{} -> {state}", self.last_state.kind()));
+            self.last_state = state;
+        }
+        bank.set_controller_state(map::state_code(&state), map::fault_code(&state));
+        Ok(out)
+    }
+
+    /// Re-homes on a new plant: whatever the controller was doing refers to the old one.
+    fn recover(&mut self, now_us: u64) {
+        if self.ctrl.state().kind() == StateKind::Idle {
+            self.handle(now_us, OperatorCommand::Start, "recover");
+            return;
+        }
+        if self.ctrl.state().kind() != StateKind::Fault {
+            self.handle(now_us, OperatorCommand::EmergencyStop, "recover");
+        }
+        self.handle(now_us, OperatorCommand::Reset, "recover");
+        self.handle(now_us, OperatorCommand::Start, "recover");
+        self.recoveries += 1;
+    }
+
+    /// Whether a run without a tick limit is over: the gait ran and the bars are back.
+    fn gait_done(&self) -> bool {
+        self.digest.count() > 0 && self.ctrl.state().kind() == StateKind::Ready
+    }
+}
+
+/// Runs the firmware until its tick limit, the end of the gait (lockstep without a limit), or
+/// SIGINT/SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let stop = termination_flag()?;
+    if args.period_us == 0 {
+        bail!("--period-us must be > 0");
+    }
+    let tick_limit = match (args.ticks, args.duration) {
+        (Some(n), _) => Some(n),
+        (None, Some(s)) if s.is_finite() && s >= 0.0 => Some((s * 1e6 / f64::from(args.period_us)).round() as u64),
+        (None, Some(s)) => bail!("--duration must be a non-negative number of seconds, got {s}"),
+        (None, None) => None,
+    };
+    let ctrl = controller(&args)?;
+    let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
+    let ports = FirmwarePorts::open(&ipc).context("opening the firmware's iceoryx2 ports")?;
+    let cfg = *ctrl.config();
+    let options = BankOptions {
+        answer_timeout: Duration::from_millis(match args.clock {
+            Clock::Lockstep => args.lockstep_timeout_ms,
+            Clock::Realtime => args.sensor_timeout_ms,
+        }),
+        wait: args.wait,
+        pacing: match args.clock {
+            Clock::Lockstep => Pacing::Lockstep,
+            Clock::Realtime => Pacing::Latest,
+        },
+        period_us: args.period_us,
+        limits: CommandLimits { min_length_m: cfg.min_length_m, max_length_m: cfg.max_length_m },
+    };
+    let mut bank = ports.bank(options)?;
+    let mut fw = Firmware {
+        args: &args,
+        last_state: ctrl.state(),
+        ctrl,
+        digest: CommandDigest::new(),
+        operator: OperatorStats::default(),
+        recoveries: 0,
+        plant_restarts: 0,
+        faults: 0,
+        ticks: 0,
+    };
+
+    let first = match bank.connect(Duration::from_millis(args.connect_timeout_ms), &stop) {
+        Ok(f) => f,
+        Err(IpcError::Terminated) => return Ok(()),
+        Err(IpcError::Timeout(t)) => bail!("no plant on instance {:?} within {t:?}", args.instance),
+        Err(e) => return Err(e.into()),
+    };
+    fw.log(
+        if args.clock == Clock::Lockstep { first.time_us } else { 0 },
+        format_args!(
+            "connected to plant session {:08x} ({} clock, period {} us, first command #{})",
+            first.header.session,
+            match args.clock {
+                Clock::Lockstep => "lockstep",
+                Clock::Realtime => "real-time",
+            },
+            args.period_us,
+            bank.next_sequence()
+        ),
+    );
+
+    let (end_us, realtime) = match args.clock {
+        Clock::Lockstep => (run_lockstep(&mut fw, &ports, &mut bank, first.time_us, tick_limit, &stop)?, None),
+        Clock::Realtime => {
+            let (end, rt) = run_realtime(&mut fw, &ports, &mut bank, tick_limit, &stop)?;
+            (end, Some(rt))
+        }
+    };
+    let terminated = stop.load(Ordering::Relaxed);
+    if bank.send_hold().unwrap_or(false) {
+        fw.log(end_us, format_args!("sent Hold: the plant brakes"));
+    }
+    let state = fw.ctrl.state();
+    let summary = Summary {
+        instance: args.instance.clone(),
+        clock: args.clock,
+        period_us: args.period_us,
+        ticks: fw.ticks,
+        end_time_us: end_us,
+        final_state: state.to_string(),
+        final_state_kind: state.kind().name(),
+        gait_ticks: fw.digest.count(),
+        gait_digest: format!("{:#018x}", fw.digest.digest()),
+        plant_restarts: fw.plant_restarts,
+        recoveries: fw.recoveries,
+        faults: fw.faults,
+        operator: std::mem::take(&mut fw.operator),
+        bank: bank.stats(),
+        terminated_by_signal: terminated,
+        realtime,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else if !args.quiet {
+        eprintln!(
+            "sixbar-firmware[{}]: {} ticks, final state {}, gait digest fnv1a64={} ({} gait ticks), {} timeouts, {} plant restarts",
+            summary.instance,
+            summary.ticks,
+            summary.final_state,
+            summary.gait_digest,
+            summary.gait_ticks,
+            summary.bank.timeouts,
+            summary.plant_restarts
+        );
+    }
+    Ok(())
+}
+
+/// Lockstep: controller time `t0 + k * period`, one plant answer per tick.
+fn run_lockstep(
+    fw: &mut Firmware<'_>,
+    ports: &FirmwarePorts,
+    bank: &mut IpcBank<'_>,
+    t0_us: u64,
+    tick_limit: Option<u64>,
+    stop: &AtomicBool,
+) -> anyhow::Result<u64> {
+    let period = u64::from(fw.args.period_us);
+    if !fw.args.no_autostart {
+        fw.handle(t0_us, OperatorCommand::Start, "autostart");
+    }
+    let mut now = t0_us;
+    for k in 0.. {
+        if stop.load(Ordering::Relaxed) || tick_limit.is_some_and(|n| k >= n) {
+            break;
+        }
+        now = t0_us + k * period;
+        fw.step(ports, bank, now)?;
+        if tick_limit.is_none() && fw.gait_done() {
+            break;
+        }
+    }
+    Ok(now)
+}
+
+/// Real time: ticks at absolute deadlines; controller time is the deadline.
+fn run_realtime(
+    fw: &mut Firmware<'_>,
+    ports: &FirmwarePorts,
+    bank: &mut IpcBank<'_>,
+    tick_limit: Option<u64>,
+    stop: &AtomicBool,
+) -> anyhow::Result<(u64, RealtimeReport)> {
+    tighten_timer_slack();
+    let mut pacer = Pacer::new(Duration::from_micros(u64::from(fw.args.period_us)), Duration::from_micros(fw.args.spin_us));
+    if !fw.args.no_autostart {
+        fw.handle(0, OperatorCommand::Start, "autostart");
+    }
+    let (mut data_age, mut tick_cost) = (Latency::default(), Latency::default());
+    let mut now = 0;
+    while !stop.load(Ordering::Relaxed) && tick_limit.is_none_or(|n| fw.ticks < n) {
+        now = pacer.wait();
+        let woke = Instant::now();
+        fw.step(ports, bank, now)?;
+        tick_cost.record(woke.elapsed());
+        if let Some(age) = bank.last_read_age() {
+            data_age.record(age);
+        }
+    }
+    Ok((now, RealtimeReport { pacer: pacer.report(), data_age: data_age.percentiles(), tick_cost: tick_cost.percentiles() }))
+}

@@ -1,0 +1,104 @@
+//! Faults across the process boundary, in real time: a plant killed with SIGKILL and started
+//! again, a firmware killed and started again. The survivor keeps running, detects the silence,
+//! recovers when the peer is back, and no file is left behind.
+
+use sixbar_e2e::{Observer, Proc, Scratch, firmware, sixbar};
+use sixbar_msgs::{ControllerFault, ControllerStateCode, PlantFlags};
+use std::time::{Duration, Instant};
+
+fn plant(s: &Scratch, name: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["plant".to_string(), "--clock".into(), "realtime".into()];
+    args.extend(s.ipc_args());
+    args.extend(extra.iter().map(|a| a.to_string()));
+    Proc::spawn(s, name, &sixbar(), &args)
+}
+
+fn firmware_proc(s: &Scratch, name: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["--clock".to_string(), "realtime".into(), "--json".into()];
+    args.extend(s.ipc_args());
+    args.extend(extra.iter().map(|a| a.to_string()));
+    Proc::spawn(s, name, &firmware(), &args)
+}
+
+#[test]
+fn plant_killed_and_restarted() {
+    let s = Scratch::new("plant-restart");
+    let mut p1 = plant(&s, "plant1", &[]);
+    let mut fw = firmware_proc(&s, "firmware", &[]);
+    let mut obs = Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(10), |o| o.command.is_some_and(|c| c.controller_state() == ControllerStateCode::Running)),
+        "the gait did not start\n{}\n{}",
+        fw.output(),
+        p1.output()
+    );
+
+    p1.kill9();
+    let killed = Instant::now();
+    assert!(
+        obs.until(Duration::from_secs(2), |o| o.command.is_some_and(|c| c.controller_fault() == ControllerFault::SensorTimeout)),
+        "no sensor-timeout fault after the plant died\n{}",
+        fw.output()
+    );
+    // 10 ms sensor timeout at 1 kHz; generous bound for a loaded 2-core machine
+    assert!(killed.elapsed() < Duration::from_millis(1500), "fault seen after {:?}", killed.elapsed());
+    assert!(fw.running(), "the firmware survives the plant");
+
+    let mut p2 = plant(&s, "plant2", &[]);
+    assert!(
+        obs.until(Duration::from_secs(10), |o| o.command.is_some_and(|c| c.controller_state() == ControllerStateCode::Running)),
+        "the firmware did not re-home and continue on the new plant\n{}",
+        fw.output()
+    );
+    fw.terminate();
+    fw.wait_success(Duration::from_secs(5));
+    p2.terminate();
+    p2.wait_success(Duration::from_secs(5));
+
+    let summary = fw.json();
+    assert_eq!(summary["plant_restarts"], 1, "{summary}");
+    assert_eq!(summary["recoveries"], 1, "{summary}");
+    assert_eq!(summary["terminated_by_signal"], true);
+    assert!(summary["bank"]["timeouts"].as_u64().unwrap() > 0);
+    assert!(fw.stderr().contains("the plant restarted"), "{}", fw.stderr());
+    drop(obs);
+    assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new(), "the dead plant's resources were cleaned up");
+}
+
+#[test]
+fn firmware_killed_and_restarted() {
+    let s = Scratch::new("fw-restart");
+    let mut p = plant(&s, "plant", &["--json", "--command-timeout-ms", "20"]);
+    let mut fw1 = firmware_proc(&s, "firmware1", &[]);
+    let mut obs = Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(10), |o| o.sensor.is_some_and(|f| f.answers_sequence > 50)),
+        "the plant did not get commands\n{}",
+        p.output()
+    );
+    let before = obs.sensor.unwrap().answers_sequence;
+
+    fw1.kill9();
+    assert!(
+        obs.until(Duration::from_secs(2), |o| o.sensor.is_some_and(|f| f.flags().has(PlantFlags::BRAKED | PlantFlags::COMMAND_TIMEOUT))),
+        "the plant did not brake when the commands stopped\n{}",
+        p.output()
+    );
+    assert!(p.running(), "the plant survives the firmware");
+    let braked_at = obs.sensor.unwrap();
+    assert!(braked_at.status.iter().all(|&b| b & sixbar_hal::Status::BRAKED != 0), "every bar reports BRAKED");
+
+    let mut fw2 = firmware_proc(&s, "firmware2", &["--duration", "0.5"]);
+    fw2.wait_success(Duration::from_secs(15));
+    let last = obs.poll().sensor.unwrap();
+    assert!(last.answers_sequence > before + 400, "the new firmware took over: #{before} -> #{}", last.answers_sequence);
+    p.terminate();
+    p.wait_success(Duration::from_secs(5));
+    let report = p.json();
+    assert_eq!(report["commands"]["firmware_sessions"], 2, "{report}");
+    assert_eq!(report["commands"]["rejected"]["stale_sequence"], 0, "the new firmware continued the sequence");
+    assert!(report["commands"]["command_timeouts"].as_u64().unwrap() >= 1);
+    assert!(p.stderr().contains("dead node"), "the survivor cleaned up the dead firmware\n{}", p.stderr());
+    drop(obs);
+    assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
+}
