@@ -5,7 +5,7 @@
 use sixbar_e2e::{Observer, Proc, Scratch, sixbar};
 use sixbar_hal::BankCommand;
 use sixbar_ipc::Endpoint;
-use sixbar_msgs::{ActuatorCommandFrame, PlantFlags, PROTOCOL_VERSION};
+use sixbar_msgs::{ActuatorCommandFrame, PROTOCOL_VERSION, PlantFlags};
 use std::time::Duration;
 
 #[test]
@@ -15,13 +15,19 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     args.extend(s.ipc_args());
     let mut plant = Proc::spawn(&s, "plant", &sixbar(), &args);
     let mut obs = Observer::new(&s);
-    assert!(obs.until(Duration::from_secs(10), |o| o.sensor.is_some()), "no sensor frame\n{}", plant.output());
+    assert!(
+        obs.until(Duration::from_secs(10), |o| o.sensor.is_some()),
+        "no sensor frame\n{}",
+        plant.output()
+    );
     let start = obs.sensor.unwrap();
     assert_eq!((start.time_us, start.answers_sequence), (0, 0));
 
     let rogue = Endpoint::open(&s.ipc, "rogue").unwrap();
     let tx = rogue.tx::<ActuatorCommandFrame>().unwrap();
-    let good = BankCommand { target_length_m: [0.2; 6] };
+    let good = BankCommand {
+        target_length_m: [0.2; 6],
+    };
     let frame = |seq| ActuatorCommandFrame::track(0xbad, seq, 0, 0, 1000, &good);
     let mut v = frame(1);
     v.header.version = PROTOCOL_VERSION + 1;
@@ -37,15 +43,35 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     // nothing was applied: in lockstep the plant would have advanced and answered
     std::thread::sleep(Duration::from_millis(200));
     let still = obs.poll().sensor.unwrap();
-    assert_eq!((still.time_us, still.answers_sequence), (0, 0), "a rejected frame moved the plant");
+    assert_eq!(
+        (still.time_us, still.answers_sequence),
+        (0, 0),
+        "a rejected frame moved the plant"
+    );
     assert_eq!(still.rejected_commands, 4);
     assert!(still.flags().has(PlantFlags::LAST_COMMAND_REJECTED));
 
     tx.send(&frame(5)).unwrap();
-    assert!(obs.until(Duration::from_secs(5), |o| o.sensor.is_some_and(|f| f.answers_sequence == 5)), "{}", plant.output());
-    assert_eq!(obs.sensor.unwrap().time_us, 1000, "the good frame was applied: one period");
+    assert!(
+        obs.until(Duration::from_secs(5), |o| o
+            .sensor
+            .is_some_and(|f| f.answers_sequence == 5)),
+        "{}",
+        plant.output()
+    );
+    assert_eq!(
+        obs.sensor.unwrap().time_us,
+        1000,
+        "the good frame was applied: one period"
+    );
     tx.send(&frame(3)).unwrap(); // stale
-    assert!(obs.until(Duration::from_secs(5), |o| o.sensor.is_some_and(|f| f.rejected_commands == 5)), "{}", plant.output());
+    assert!(
+        obs.until(Duration::from_secs(5), |o| o
+            .sensor
+            .is_some_and(|f| f.rejected_commands == 5)),
+        "{}",
+        plant.output()
+    );
     assert_eq!(obs.sensor.unwrap().answers_sequence, 5);
 
     plant.terminate();
@@ -53,13 +79,23 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     let r = plant.json();
     let c = &r["commands"]["rejected"];
     assert_eq!(
-        [&c["unknown_version"], &c["malformed"], &c["non_finite"], &c["out_of_stroke"], &c["stale_sequence"]],
+        [
+            &c["unknown_version"],
+            &c["malformed"],
+            &c["non_finite"],
+            &c["out_of_stroke"],
+            &c["stale_sequence"]
+        ],
         [1, 1, 1, 1, 1].map(serde_json::Value::from).each_ref(),
         "{r}"
     );
     assert_eq!(r["commands"]["accepted"], 1);
     assert_eq!(r["periods"], 1, "exactly one command was applied");
-    assert!(plant.stderr().contains("rejected command"), "{}", plant.stderr());
+    assert!(
+        plant.stderr().contains("rejected command"),
+        "{}",
+        plant.stderr()
+    );
     drop((obs, tx, rogue));
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }

@@ -27,7 +27,9 @@ fn plant_killed_and_restarted() {
     let mut fw = firmware_proc(&s, "firmware", &[]);
     let mut obs = Observer::new(&s);
     assert!(
-        obs.until(Duration::from_secs(10), |o| o.command.is_some_and(|c| c.controller_state() == ControllerStateCode::Running)),
+        obs.until(Duration::from_secs(10), |o| o.command.is_some_and(|c| c
+            .controller_state()
+            == ControllerStateCode::Running)),
         "the gait did not start\n{}\n{}",
         fw.output(),
         p1.output()
@@ -36,17 +38,25 @@ fn plant_killed_and_restarted() {
     p1.kill9();
     let killed = Instant::now();
     assert!(
-        obs.until(Duration::from_secs(2), |o| o.command.is_some_and(|c| c.controller_fault() == ControllerFault::SensorTimeout)),
+        obs.until(Duration::from_secs(2), |o| o.command.is_some_and(|c| c
+            .controller_fault()
+            == ControllerFault::SensorTimeout)),
         "no sensor-timeout fault after the plant died\n{}",
         fw.output()
     );
     // 10 ms sensor timeout at 1 kHz; generous bound for a loaded 2-core machine
-    assert!(killed.elapsed() < Duration::from_millis(1500), "fault seen after {:?}", killed.elapsed());
+    assert!(
+        killed.elapsed() < Duration::from_millis(1500),
+        "fault seen after {:?}",
+        killed.elapsed()
+    );
     assert!(fw.running(), "the firmware survives the plant");
 
     let mut p2 = plant(&s, "plant2", &[]);
     assert!(
-        obs.until(Duration::from_secs(10), |o| o.command.is_some_and(|c| c.controller_state() == ControllerStateCode::Running)),
+        obs.until(Duration::from_secs(10), |o| o.command.is_some_and(|c| c
+            .controller_state()
+            == ControllerStateCode::Running)),
         "the firmware did not re-home and continue on the new plant\n{}",
         fw.output()
     );
@@ -60,9 +70,17 @@ fn plant_killed_and_restarted() {
     assert_eq!(summary["recoveries"], 1, "{summary}");
     assert_eq!(summary["terminated_by_signal"], true);
     assert!(summary["bank"]["timeouts"].as_u64().unwrap() > 0);
-    assert!(fw.stderr().contains("the plant restarted"), "{}", fw.stderr());
+    assert!(
+        fw.stderr().contains("the plant restarted"),
+        "{}",
+        fw.stderr()
+    );
     drop(obs);
-    assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new(), "the dead plant's resources were cleaned up");
+    assert_eq!(
+        s.leftovers(),
+        Vec::<std::path::PathBuf>::new(),
+        "the dead plant's resources were cleaned up"
+    );
 }
 
 #[test]
@@ -72,7 +90,9 @@ fn firmware_killed_and_restarted() {
     let mut fw1 = firmware_proc(&s, "firmware1", &[]);
     let mut obs = Observer::new(&s);
     assert!(
-        obs.until(Duration::from_secs(10), |o| o.sensor.is_some_and(|f| f.answers_sequence > 50)),
+        obs.until(Duration::from_secs(10), |o| o
+            .sensor
+            .is_some_and(|f| f.answers_sequence > 50)),
         "the plant did not get commands\n{}",
         p.output()
     );
@@ -80,25 +100,44 @@ fn firmware_killed_and_restarted() {
 
     fw1.kill9();
     assert!(
-        obs.until(Duration::from_secs(2), |o| o.sensor.is_some_and(|f| f.flags().has(PlantFlags::BRAKED | PlantFlags::COMMAND_TIMEOUT))),
+        obs.until(Duration::from_secs(2), |o| o.sensor.is_some_and(|f| f
+            .flags()
+            .has(PlantFlags::BRAKED | PlantFlags::COMMAND_TIMEOUT))),
         "the plant did not brake when the commands stopped\n{}",
         p.output()
     );
     assert!(p.running(), "the plant survives the firmware");
     let braked_at = obs.sensor.unwrap();
-    assert!(braked_at.status.iter().all(|&b| b & sixbar_hal::Status::BRAKED != 0), "every bar reports BRAKED");
+    assert!(
+        braked_at
+            .status
+            .iter()
+            .all(|&b| b & sixbar_hal::Status::BRAKED != 0),
+        "every bar reports BRAKED"
+    );
 
     let mut fw2 = firmware_proc(&s, "firmware2", &["--duration", "0.5"]);
     fw2.wait_success(Duration::from_secs(15));
     let last = obs.poll().sensor.unwrap();
-    assert!(last.answers_sequence > before + 400, "the new firmware took over: #{before} -> #{}", last.answers_sequence);
+    assert!(
+        last.answers_sequence > before + 400,
+        "the new firmware took over: #{before} -> #{}",
+        last.answers_sequence
+    );
     p.terminate();
     p.wait_success(Duration::from_secs(5));
     let report = p.json();
     assert_eq!(report["commands"]["firmware_sessions"], 2, "{report}");
-    assert_eq!(report["commands"]["rejected"]["stale_sequence"], 0, "the new firmware continued the sequence");
+    assert_eq!(
+        report["commands"]["rejected"]["stale_sequence"], 0,
+        "the new firmware continued the sequence"
+    );
     assert!(report["commands"]["command_timeouts"].as_u64().unwrap() >= 1);
-    assert!(p.stderr().contains("dead node"), "the survivor cleaned up the dead firmware\n{}", p.stderr());
+    assert!(
+        p.stderr().contains("dead node"),
+        "the survivor cleaned up the dead firmware\n{}",
+        p.stderr()
+    );
     drop(obs);
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }

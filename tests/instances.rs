@@ -9,9 +9,18 @@ use std::time::Duration;
 fn two_demos_side_by_side_never_cross() {
     let s = Scratch::new("pair");
     let demo = |name: &str| {
-        let args: Vec<String> = ["demo", "--json", "--duration", "1.5", "--instance", name, "--prefix", s.ipc.prefix()]
-            .map(String::from)
-            .into();
+        let args: Vec<String> = [
+            "demo",
+            "--json",
+            "--duration",
+            "1.5",
+            "--instance",
+            name,
+            "--prefix",
+            s.ipc.prefix(),
+        ]
+        .map(String::from)
+        .into();
         Proc::spawn(&s, name, &sixbar(), &args)
     };
     let (mut a, mut b) = (demo("left"), demo("right"));
@@ -23,10 +32,19 @@ fn two_demos_side_by_side_never_cross() {
     for j in [&ja, &jb] {
         assert_eq!(j["firmware"]["ticks"], 1500, "{j}");
         assert_eq!(j["firmware"]["bank"]["timeouts"], 0, "{j}");
-        assert_eq!(j["plant"]["commands"]["firmware_sessions"], 1, "one firmware each: {j}");
-        assert_eq!(j["plant"]["commands"]["rejected"]["stale_sequence"], 0, "{j}");
+        assert_eq!(
+            j["plant"]["commands"]["firmware_sessions"], 1,
+            "one firmware each: {j}"
+        );
+        assert_eq!(
+            j["plant"]["commands"]["rejected"]["stale_sequence"], 0,
+            "{j}"
+        );
     }
-    assert_eq!(ja["metrics"], jb["metrics"], "deterministic: the same run twice");
+    assert_eq!(
+        ja["metrics"], jb["metrics"],
+        "deterministic: the same run twice"
+    );
     assert_eq!(ja["firmware"]["gait_digest"], jb["firmware"]["gait_digest"]);
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }
@@ -34,13 +52,24 @@ fn two_demos_side_by_side_never_cross() {
 #[test]
 fn sigint_and_sigterm_shut_down_cleanly() {
     let s = Scratch::new("signals");
-    let mut args = vec!["plant".to_string(), "--clock".into(), "realtime".into(), "--json".into()];
+    let mut args = vec![
+        "plant".to_string(),
+        "--clock".into(),
+        "realtime".into(),
+        "--json".into(),
+    ];
     args.extend(s.ipc_args());
     let mut plant = Proc::spawn(&s, "plant", &sixbar(), &args);
     let mut fw_args = vec!["--clock".to_string(), "realtime".into(), "--json".into()];
     fw_args.extend(s.ipc_args());
     let mut fw = Proc::spawn(&s, "firmware", &firmware(), &fw_args);
-    assert!(wait_until(Duration::from_secs(10), || fw.stderr().contains("connected")), "{}", fw.output());
+    assert!(
+        wait_until(Duration::from_secs(10), || fw
+            .stderr()
+            .contains("connected")),
+        "{}",
+        fw.output()
+    );
     std::thread::sleep(Duration::from_millis(300));
     fw.interrupt();
     fw.wait_success(Duration::from_secs(5));
@@ -50,7 +79,10 @@ fn sigint_and_sigterm_shut_down_cleanly() {
     let r = plant.json();
     assert_eq!(r["terminated_by_signal"], true, "{r}");
     assert!(r["commands"]["accepted"].as_u64().unwrap() > 100, "{r}");
-    assert!(plant.stderr().contains("Hold command"), "the firmware's last frame asked the plant to brake");
+    assert!(
+        plant.stderr().contains("Hold command"),
+        "the firmware's last frame asked the plant to brake"
+    );
     // both released everything; only the prefix's domain segment was left, and it goes
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }

@@ -16,7 +16,10 @@ use std::time::{Duration, Instant};
 /// The directory of the workspace's binaries (`target/<profile>`), next to the test's `deps/`.
 fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    exe.parent().and_then(Path::parent).expect("target/<profile>/deps/<test>").to_path_buf()
+    exe.parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps/<test>")
+        .to_path_buf()
 }
 
 /// Builds `sixbar` and `sixbar-firmware` once per test process with the cargo that runs the
@@ -31,7 +34,15 @@ fn ensure_built() {
         let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
         let dir = bin_dir();
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "--quiet", "-p", "sixbar-cli", "-p", "sixbar-firmware", "--bins"]);
+        cmd.args([
+            "build",
+            "--quiet",
+            "-p",
+            "sixbar-cli",
+            "-p",
+            "sixbar-firmware",
+            "--bins",
+        ]);
         if dir.file_name().is_some_and(|n| n == "release") {
             cmd.arg("--release");
         }
@@ -39,7 +50,10 @@ fn ensure_built() {
             cmd.arg("--target-dir").arg(target);
         }
         let status = cmd.status().expect("running cargo build");
-        assert!(status.success(), "cargo build of the binaries failed: {status}");
+        assert!(
+            status.success(),
+            "cargo build of the binaries failed: {status}"
+        );
     });
 }
 
@@ -70,7 +84,8 @@ impl Scratch {
         static N: AtomicU64 = AtomicU64::new(0);
         let n = N.fetch_add(1, Ordering::Relaxed);
         let pid = std::process::id();
-        let ipc = IpcConfig::with_prefix(name, &format!("sxe2e{pid}x{n}_")).expect("valid test names");
+        let ipc =
+            IpcConfig::with_prefix(name, &format!("sxe2e{pid}x{n}_")).expect("valid test names");
         let dir = std::env::temp_dir().join(format!("sixbar-e2e-{pid}-{n}-{name}"));
         std::fs::create_dir_all(&dir).expect("scratch dir");
         Self { ipc, dir }
@@ -78,7 +93,12 @@ impl Scratch {
 
     /// `--instance NAME --prefix PREFIX` for a child process.
     pub fn ipc_args(&self) -> [String; 4] {
-        ["--instance".into(), self.ipc.instance().to_string(), "--prefix".into(), self.ipc.prefix().to_string()]
+        [
+            "--instance".into(),
+            self.ipc.instance().to_string(),
+            "--prefix".into(),
+            self.ipc.prefix().to_string(),
+        ]
     }
 
     /// A path in the scratch directory.
@@ -123,7 +143,12 @@ impl Proc {
             .stderr(std::fs::File::create(&stderr).expect("stderr file"))
             .spawn()
             .unwrap_or_else(|e| panic!("spawning {name} ({}): {e}", program.display()));
-        Self { name: name.to_string(), child, stdout, stderr }
+        Self {
+            name: name.to_string(),
+            child,
+            stdout,
+            stderr,
+        }
     }
 
     /// The process id.
@@ -138,7 +163,11 @@ impl Proc {
 
     /// SIGINT.
     pub fn interrupt(&self) {
-        let status = Command::new("kill").arg("-INT").arg(self.pid().to_string()).status().expect("kill -INT");
+        let status = Command::new("kill")
+            .arg("-INT")
+            .arg(self.pid().to_string())
+            .status()
+            .expect("kill -INT");
         assert!(status.success());
     }
 
@@ -163,7 +192,11 @@ impl Proc {
             if Instant::now() >= end {
                 let _ = self.child.kill();
                 let _ = self.child.wait();
-                panic!("{} did not exit within {timeout:?}\n{}", self.name, self.output());
+                panic!(
+                    "{} did not exit within {timeout:?}\n{}",
+                    self.name,
+                    self.output()
+                );
             }
             std::thread::sleep(Duration::from_millis(5));
         }
@@ -172,7 +205,12 @@ impl Proc {
     /// Waits and asserts a successful exit.
     pub fn wait_success(&mut self, timeout: Duration) {
         let s = self.wait(timeout);
-        assert!(s.success(), "{} exited with {s}\n{}", self.name, self.output());
+        assert!(
+            s.success(),
+            "{} exited with {s}\n{}",
+            self.name,
+            self.output()
+        );
     }
 
     /// Captured stdout.
@@ -187,7 +225,13 @@ impl Proc {
 
     /// Both, for failure messages.
     pub fn output(&self) -> String {
-        format!("--- {} stdout\n{}\n--- {} stderr\n{}", self.name, self.stdout(), self.name, self.stderr())
+        format!(
+            "--- {} stdout\n{}\n--- {} stderr\n{}",
+            self.name,
+            self.stdout(),
+            self.name,
+            self.stderr()
+        )
     }
 
     /// Stdout parsed as one JSON document.

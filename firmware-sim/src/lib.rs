@@ -24,15 +24,15 @@
 mod map;
 
 use anyhow::{Context, bail};
-use clap::ValueEnum;
 pub use clap::Parser;
+use clap::ValueEnum;
 use sixbar_control::{
-    CommandDigest, Controller, ControllerConfig, OperatorCommand, Profile, Schedule, ScheduleParams, State,
-    StateKind, TickOutput, TimetableGait, drive,
+    CommandDigest, Controller, ControllerConfig, OperatorCommand, Profile, Schedule,
+    ScheduleParams, State, StateKind, TickOutput, TimetableGait, drive,
 };
 use sixbar_ipc::bank::{BankOptions, BankStats, FirmwarePorts, IpcBank, Pacing};
 use sixbar_ipc::cleanup::termination_flag;
-use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, tighten_timer_slack};
+use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack};
 use sixbar_ipc::{IpcConfig, IpcError, WaitMode};
 use sixbar_msgs::CommandLimits;
 use std::path::PathBuf;
@@ -90,6 +90,9 @@ pub struct Args {
     /// Real time: busy-wait the last microseconds before each deadline instead of sleeping.
     #[arg(long, default_value_t = 0, value_name = "US")]
     spin_us: u64,
+    /// Real time: run under SCHED_FIFO at this priority (1-99) with locked memory.
+    #[arg(long, value_name = "PRIO")]
+    rt_priority: Option<i32>,
     /// Do not send Start after connecting (wait for `sixbar ctl start`).
     #[arg(long)]
     no_autostart: bool,
@@ -136,11 +139,15 @@ fn controller(args: &Args) -> anyhow::Result<Controller<TimetableGait>> {
     if !(args.window.is_finite() && args.window > 0.0) {
         bail!("--window must be a positive number of seconds");
     }
-    let params = ScheduleParams { window_us: (args.window * 1e6).round() as u64, ..ScheduleParams::default() };
+    let params = ScheduleParams {
+        window_us: (args.window * 1e6).round() as u64,
+        ..ScheduleParams::default()
+    };
     let schedule = match &args.gait {
         None => Schedule::new(params, Schedule::paper_table4().windows())?,
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
             Schedule::parse(&text, params).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
         }
     };
@@ -207,7 +214,11 @@ struct Firmware<'a> {
 impl Firmware<'_> {
     fn log(&self, now_us: u64, msg: std::fmt::Arguments<'_>) {
         if !self.args.quiet {
-            eprintln!("sixbar-firmware[{}] t={:.3}s: {msg}", self.args.instance, now_us as f64 * 1e-6);
+            eprintln!(
+                "sixbar-firmware[{}] t={:.3}s: {msg}",
+                self.args.instance,
+                now_us as f64 * 1e-6
+            );
         }
     }
 
@@ -215,7 +226,10 @@ impl Firmware<'_> {
         match self.ctrl.handle(now_us, cmd) {
             Ok(()) => {
                 self.operator.applied += 1;
-                self.log(now_us, format_args!("{cmd} ({why}) -> {}", self.ctrl.state()));
+                self.log(
+                    now_us,
+                    format_args!("{cmd} ({why}) -> {}", self.ctrl.state()),
+                );
             }
             Err(refusal) => {
                 self.operator.refused += 1;
@@ -226,7 +240,12 @@ impl Firmware<'_> {
 
     /// One control period at controller time `now_us`: operator commands, then read, tick,
     /// command; then the reaction to a plant restart.
-    fn step(&mut self, ports: &FirmwarePorts, bank: &mut IpcBank<'_>, now_us: u64) -> Result<TickOutput, IpcError> {
+    fn step(
+        &mut self,
+        ports: &FirmwarePorts,
+        bank: &mut IpcBank<'_>,
+        now_us: u64,
+    ) -> Result<TickOutput, IpcError> {
         for c in ports.operator_commands()? {
             match c {
                 Ok(code) => self.handle(now_us, map::operator_command(code), "operator"),
@@ -254,7 +273,10 @@ impl Firmware<'_> {
             if state.kind() == StateKind::Fault {
                 self.faults += 1;
             }
-            self.log(now_us, format_args!("{} -> {state}", self.last_state.kind()));
+            self.log(
+                now_us,
+                format_args!("{} -> {state}", self.last_state.kind()),
+            );
             self.last_state = state;
         }
         bank.set_controller_state(map::state_code(&state), map::fault_code(&state));
@@ -290,7 +312,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let tick_limit = match (args.ticks, args.duration) {
         (Some(n), _) => Some(n),
-        (None, Some(s)) if s.is_finite() && s >= 0.0 => Some((s * 1e6 / f64::from(args.period_us)).round() as u64),
+        (None, Some(s)) if s.is_finite() && s >= 0.0 => {
+            Some((s * 1e6 / f64::from(args.period_us)).round() as u64)
+        }
         (None, Some(s)) => bail!("--duration must be a non-negative number of seconds, got {s}"),
         (None, None) => None,
     };
@@ -309,7 +333,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             Clock::Realtime => Pacing::Latest,
         },
         period_us: args.period_us,
-        limits: CommandLimits { min_length_m: cfg.min_length_m, max_length_m: cfg.max_length_m },
+        limits: CommandLimits {
+            min_length_m: cfg.min_length_m,
+            max_length_m: cfg.max_length_m,
+        },
     };
     let mut bank = ports.bank(options)?;
     let mut fw = Firmware {
@@ -331,7 +358,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Err(e) => return Err(e.into()),
     };
     fw.log(
-        if args.clock == Clock::Lockstep { first.time_us } else { 0 },
+        if args.clock == Clock::Lockstep {
+            first.time_us
+        } else {
+            0
+        },
         format_args!(
             "connected to plant session {:08x} ({} clock, period {} us, first command #{})",
             first.header.session,
@@ -345,7 +376,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
 
     let (end_us, realtime) = match args.clock {
-        Clock::Lockstep => (run_lockstep(&mut fw, &ports, &mut bank, first.time_us, tick_limit, &stop)?, None),
+        Clock::Lockstep => (
+            run_lockstep(&mut fw, &ports, &mut bank, first.time_us, tick_limit, &stop)?,
+            None,
+        ),
         Clock::Realtime => {
             let (end, rt) = run_realtime(&mut fw, &ports, &mut bank, tick_limit, &stop)?;
             (end, Some(rt))
@@ -427,7 +461,13 @@ fn run_realtime(
     stop: &AtomicBool,
 ) -> anyhow::Result<(u64, RealtimeReport)> {
     tighten_timer_slack();
-    let mut pacer = Pacer::new(Duration::from_micros(u64::from(fw.args.period_us)), Duration::from_micros(fw.args.spin_us));
+    if let Some(p) = fw.args.rt_priority {
+        set_realtime_priority(p).with_context(|| format!("SCHED_FIFO priority {p}"))?;
+    }
+    let mut pacer = Pacer::new(
+        Duration::from_micros(u64::from(fw.args.period_us)),
+        Duration::from_micros(fw.args.spin_us),
+    );
     if !fw.args.no_autostart {
         fw.handle(0, OperatorCommand::Start, "autostart");
     }
@@ -442,5 +482,12 @@ fn run_realtime(
             data_age.record(age);
         }
     }
-    Ok((now, RealtimeReport { pacer: pacer.report(), data_age: data_age.percentiles(), tick_cost: tick_cost.percentiles() }))
+    Ok((
+        now,
+        RealtimeReport {
+            pacer: pacer.report(),
+            data_age: data_age.percentiles(),
+            tick_cost: tick_cost.percentiles(),
+        },
+    ))
 }

@@ -59,13 +59,25 @@ mod tests {
     #[test]
     fn states_and_faults() {
         assert_eq!(state_code(&State::Idle), ControllerStateCode::Idle);
-        let run = State::Running { window: 1, time_in_window_us: 5 };
+        let run = State::Running {
+            window: 1,
+            time_in_window_us: 5,
+        };
         assert_eq!(state_code(&run), ControllerStateCode::Running);
         assert_eq!(fault_code(&run), ControllerFault::None);
         let f = State::Fault(FaultReason::SensorTimeout { silent_us: 11_000 });
-        assert_eq!((state_code(&f), fault_code(&f)), (ControllerStateCode::Fault, ControllerFault::SensorTimeout));
-        let a = State::Fault(FaultReason::Actuator { bar: Some(2), kind: ErrorKind::OverForce });
+        assert_eq!(
+            (state_code(&f), fault_code(&f)),
+            (ControllerStateCode::Fault, ControllerFault::SensorTimeout)
+        );
+        let a = State::Fault(FaultReason::Actuator {
+            bar: Some(2),
+            kind: ErrorKind::OverForce,
+        });
         assert_eq!(fault_code(&a), ControllerFault::Actuator);
-        assert_eq!(fault_code(&State::Fault(FaultReason::HomingTimeout)), ControllerFault::RampTimeout);
+        assert_eq!(
+            fault_code(&State::Fault(FaultReason::HomingTimeout)),
+            ControllerFault::RampTimeout
+        );
     }
 }

@@ -25,6 +25,8 @@
 extern crate std;
 
 mod config;
+pub mod geom;
+pub mod shape;
 mod controller;
 pub mod digest;
 pub mod gait;

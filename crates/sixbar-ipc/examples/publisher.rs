@@ -23,10 +23,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             break;
         }
         readings.time_us = sequence * 100_000;
-        readings.actuators.iter_mut().for_each(|a| a.length_m = 0.2 + 0.001 * (sequence % 50) as f32);
+        readings
+            .actuators
+            .iter_mut()
+            .for_each(|a| a.length_m = 0.2 + 0.001 * (sequence % 50) as f32);
         let frame = SensorFrame::new(session, sequence, 0, &readings);
         let subscribers = tx.send(&frame)?;
-        println!("sent #{sequence} t={} us to {subscribers} subscriber(s)", readings.time_us);
+        println!(
+            "sent #{sequence} t={} us to {subscribers} subscriber(s)",
+            readings.time_us
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
     Ok(())

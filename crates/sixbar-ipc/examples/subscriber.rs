@@ -1,7 +1,9 @@
 //! Minimal subscriber: blocks in a WaitSet until a `SensorFrame` arrives on instance
 //! `example`, prints it. See `publisher.rs` for how to run the pair.
 
-use sixbar_ipc::{Endpoint, IpcConfig, SensorFrame, WaitMode, Waiter, cleanup::termination_flag, new_waitset};
+use sixbar_ipc::{
+    Endpoint, IpcConfig, SensorFrame, WaitMode, Waiter, cleanup::termination_flag, new_waitset,
+};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
@@ -17,7 +19,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         waiter.wait(Duration::from_secs(1))?;
         while let Some(frame) = rx.try_recv()? {
             let r = frame.readings();
-            println!("#{} t={} us L1={:.3} m", frame.header.sequence, r.time_us, r.actuators[0].length_m);
+            println!(
+                "#{} t={} us L1={:.3} m",
+                frame.header.sequence, r.time_us, r.actuators[0].length_m
+            );
         }
     }
     Ok(())

@@ -20,8 +20,8 @@ use crate::{Endpoint, IpcConfig, IpcError, Rx, Service, Tx, WaitMode, Waiter};
 use iceoryx2::prelude::WaitSet;
 use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, ErrorKind, ErrorType};
 use sixbar_msgs::{
-    ActuatorCommandFrame, CommandLimits, CommandMode, ControllerFault, ControllerStateCode, FrameKind, OperatorCode,
-    OperatorFrame, Rejection, SensorFrame,
+    ActuatorCommandFrame, CommandLimits, CommandMode, ControllerFault, ControllerStateCode,
+    FrameKind, OperatorCode, OperatorFrame, Rejection, SensorFrame,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -170,6 +170,7 @@ impl FirmwarePorts {
             tick: 0,
             time_us: 0,
             controller: (ControllerStateCode::Unknown, ControllerFault::None),
+            gait: false,
             last_command: None,
             last_read_age: None,
             time_offset_us: 0,
@@ -193,6 +194,7 @@ pub struct IpcBank<'a> {
     tick: u64,
     time_us: u64,
     controller: (ControllerStateCode, ControllerFault),
+    gait: bool,
     last_command: Option<BankCommand>,
     last_read_age: Option<Duration>,
     time_offset_us: u64,
@@ -203,7 +205,11 @@ pub struct IpcBank<'a> {
 impl IpcBank<'_> {
     /// Waits up to `timeout` for the plant's first sensor frame (polling `stop`), and continues
     /// the command sequence the plant has seen, so that a restarted firmware takes over.
-    pub fn connect(&mut self, timeout: Duration, stop: &AtomicBool) -> Result<SensorFrame, IpcError> {
+    pub fn connect(
+        &mut self,
+        timeout: Duration,
+        stop: &AtomicBool,
+    ) -> Result<SensorFrame, IpcError> {
         let deadline = Instant::now() + timeout;
         loop {
             self.drain()?;
@@ -218,7 +224,8 @@ impl IpcBank<'_> {
             if now >= deadline {
                 return Err(IpcError::Timeout(timeout));
             }
-            self.waiter.wait((deadline - now).min(Duration::from_millis(50)))?;
+            self.waiter
+                .wait((deadline - now).min(Duration::from_millis(50)))?;
             if self.waiter.mode() == WaitMode::BusyPoll {
                 std::thread::yield_now();
             }
@@ -231,9 +238,11 @@ impl IpcBank<'_> {
         self.time_us = time_us;
     }
 
-    /// Reports the controller's state in the next command frames (for observers).
-    pub fn set_controller_state(&mut self, state: ControllerStateCode, fault: ControllerFault) {
+    /// Reports the controller's state in the next command frames (for observers), and whether
+    /// they are computed in a gait tick ([`CommandFlags::GAIT`](sixbar_msgs::CommandFlags)).
+    pub fn set_controller_state(&mut self, state: ControllerStateCode, fault: ControllerFault, gait: bool) {
         self.controller = (state, fault);
+        self.gait = gait;
     }
 
     /// Whether a plant restart was seen since the last call.
@@ -265,7 +274,9 @@ impl IpcBank<'_> {
     /// Sends a [`CommandMode::Hold`] frame repeating the last targets (if any command was
     /// sent): a firmware that shuts down asks the plant to brake now.
     pub fn send_hold(&mut self) -> Result<bool, IpcError> {
-        let Some(cmd) = self.last_command else { return Ok(false) };
+        let Some(cmd) = self.last_command else {
+            return Ok(false);
+        };
         let frame = self.frame(&cmd).with_mode(CommandMode::Hold);
         self.ports.commands.send(&frame)?;
         self.next_sequence += 1;
@@ -282,6 +293,7 @@ impl IpcBank<'_> {
             cmd,
         )
         .with_state(self.controller.0, self.controller.1)
+        .with_gait(self.gait)
     }
 
     /// Takes every pending sensor frame: tracks the plant session, the newest frame, and the

@@ -49,12 +49,10 @@ pub fn cleanup_dead_nodes(config: &IpcConfig) -> Result<CleanupReport, IpcError>
     Node::<Service>::list(&iox, |state| {
         match state {
             NodeState::Alive(_) => report.alive += 1,
-            NodeState::Dead(view) => {
-                match view.try_remove_stale_resources() {
-                    Ok(()) => report.removed += 1,
-                    Err(_) => report.failed += 1,
-                }
-            }
+            NodeState::Dead(view) => match view.try_remove_stale_resources() {
+                Ok(()) => report.removed += 1,
+                Err(_) => report.failed += 1,
+            },
             _ => report.failed += 1,
         }
         CallbackProgression::Continue
@@ -64,7 +62,9 @@ pub fn cleanup_dead_nodes(config: &IpcConfig) -> Result<CleanupReport, IpcError>
 }
 
 fn collect(dir: &Path, prefix: &str, recurse: bool, out: &mut Vec<PathBuf>) {
-    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in entries.flatten() {
         let path = e.path();
         let is_dir = e.file_type().map(|t| t.is_dir()).unwrap_or(false);
@@ -110,5 +110,9 @@ pub fn remove_domain_if_idle(config: &IpcConfig) -> Result<bool, IpcError> {
 pub fn terminate(pid: u32) -> std::io::Result<()> {
     let pid = libc::pid_t::try_from(pid).map_err(|_| std::io::Error::other("pid out of range"))?;
     // SAFETY: kill(2) has no memory-safety preconditions.
-    if unsafe { libc::kill(pid, libc::SIGTERM) } == 0 { Ok(()) } else { Err(std::io::Error::last_os_error()) }
+    if unsafe { libc::kill(pid, libc::SIGTERM) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
 }

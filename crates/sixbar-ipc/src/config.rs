@@ -24,7 +24,10 @@ pub enum ConfigError {
 }
 
 fn valid(s: &str, max: usize, extra: &[char]) -> bool {
-    !s.is_empty() && s.len() <= max && s.chars().all(|c| c.is_ascii_alphanumeric() || extra.contains(&c))
+    !s.is_empty()
+        && s.len() <= max
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || extra.contains(&c))
 }
 
 /// The name of one running robot (a plant, its firmware and their observers). Two instances
@@ -35,7 +38,11 @@ pub struct InstanceName(String);
 impl InstanceName {
     /// Validates `name`: 1-40 characters of `[A-Za-z0-9_-]`.
     pub fn new(name: &str) -> Result<Self, ConfigError> {
-        if valid(name, 40, &['_', '-']) { Ok(Self(name.to_owned())) } else { Err(ConfigError::Instance(name.to_owned())) }
+        if valid(name, 40, &['_', '-']) {
+            Ok(Self(name.to_owned()))
+        } else {
+            Err(ConfigError::Instance(name.to_owned()))
+        }
     }
 
     /// The name.
@@ -78,7 +85,10 @@ impl IpcConfig {
         if !valid(prefix, 32, &['_', '.', '-']) {
             return Err(ConfigError::Prefix(prefix.to_owned()));
         }
-        Ok(Self { instance, prefix: prefix.to_owned() })
+        Ok(Self {
+            instance,
+            prefix: prefix.to_owned(),
+        })
     }
 
     /// Like [`IpcConfig::with_prefix`] when `prefix` is given, else [`IpcConfig::new`].
@@ -109,8 +119,8 @@ impl IpcConfig {
     pub fn iceoryx2_config(&self) -> Result<Config, ConfigError> {
         crate::endpoint::init_logging();
         let mut config = Config::global_config().clone();
-        config.global.prefix =
-            FileName::new(self.prefix.as_bytes()).map_err(|_| ConfigError::Prefix(self.prefix.clone()))?;
+        config.global.prefix = FileName::new(self.prefix.as_bytes())
+            .map_err(|_| ConfigError::Prefix(self.prefix.clone()))?;
         Ok(config)
     }
 }
@@ -124,11 +134,20 @@ mod tests {
         assert!(InstanceName::new("default").is_ok());
         assert!(InstanceName::new("test-42_a").is_ok());
         for bad in ["", "a/b", "a b", "ä", &"x".repeat(41)] {
-            assert_eq!(InstanceName::new(bad), Err(ConfigError::Instance(bad.to_owned())));
+            assert_eq!(
+                InstanceName::new(bad),
+                Err(ConfigError::Instance(bad.to_owned()))
+            );
         }
         assert!(IpcConfig::with_prefix("a", "sixbar_t1.").is_ok());
-        assert!(matches!(IpcConfig::with_prefix("a", "a/b"), Err(ConfigError::Prefix(_))));
-        assert!(matches!(IpcConfig::with_prefix("a", ""), Err(ConfigError::Prefix(_))));
+        assert!(matches!(
+            IpcConfig::with_prefix("a", "a/b"),
+            Err(ConfigError::Prefix(_))
+        ));
+        assert!(matches!(
+            IpcConfig::with_prefix("a", ""),
+            Err(ConfigError::Prefix(_))
+        ));
     }
 
     #[test]
@@ -136,6 +155,9 @@ mod tests {
         let c = IpcConfig::with_prefix("left", "px_").unwrap();
         assert_eq!(c.service_name(Channel::Command), "sixbar/left/command");
         assert_eq!(c.service_name(Channel::Telemetry), "sixbar/left/telemetry");
-        assert_eq!(c.iceoryx2_config().unwrap().global.prefix.as_bytes(), b"px_");
+        assert_eq!(
+            c.iceoryx2_config().unwrap().global.prefix.as_bytes(),
+            b"px_"
+        );
     }
 }

@@ -6,7 +6,9 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::{CallbackProgression, LogLevel, NodeName, ServiceName, SignalHandlingMode, ZeroCopySend};
+use iceoryx2::prelude::{
+    CallbackProgression, LogLevel, NodeName, ServiceName, SignalHandlingMode, ZeroCopySend,
+};
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use sixbar_msgs::{ActuatorCommandFrame, Frame, OperatorFrame, SensorFrame, TelemetryFrame};
 use std::fmt::Debug;
@@ -36,26 +38,49 @@ pub trait Wire: Frame + ZeroCopySend + Debug + Send + 'static {
 
 impl Wire for ActuatorCommandFrame {
     const CHANNEL: Channel = Channel::Command;
-    const QOS: Qos = Qos { buffer: 8, history: 0, max_publishers: 4, max_subscribers: 8 };
+    const QOS: Qos = Qos {
+        buffer: 8,
+        history: 0,
+        max_publishers: 4,
+        max_subscribers: 8,
+    };
 }
 
 impl Wire for SensorFrame {
     const CHANNEL: Channel = Channel::State;
-    const QOS: Qos = Qos { buffer: 8, history: 1, max_publishers: 4, max_subscribers: 8 };
+    const QOS: Qos = Qos {
+        buffer: 8,
+        history: 1,
+        max_publishers: 4,
+        max_subscribers: 8,
+    };
 }
 
 impl Wire for TelemetryFrame {
     const CHANNEL: Channel = Channel::Telemetry;
-    const QOS: Qos = Qos { buffer: 64, history: 1, max_publishers: 4, max_subscribers: 8 };
+    const QOS: Qos = Qos {
+        buffer: 64,
+        history: 1,
+        max_publishers: 4,
+        max_subscribers: 8,
+    };
 }
 
 impl Wire for OperatorFrame {
     const CHANNEL: Channel = Channel::Operator;
-    const QOS: Qos = Qos { buffer: 16, history: 0, max_publishers: 8, max_subscribers: 4 };
+    const QOS: Qos = Qos {
+        buffer: 16,
+        history: 0,
+        max_publishers: 8,
+        max_subscribers: 4,
+    };
 }
 
 /// The publish-subscribe service of `T` and its event service of the same name.
-type Services<T> = (publish_subscribe::PortFactory<Service, T, ()>, event::PortFactory<Service>);
+type Services<T> = (
+    publish_subscribe::PortFactory<Service, T, ()>,
+    event::PortFactory<Service>,
+);
 
 /// Nodes per service: the plant, the firmware, a restarted one of each before cleanup, and
 /// observers.
@@ -80,7 +105,10 @@ pub struct Endpoint {
 
 impl Debug for Endpoint {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Endpoint").field("config", &self.config).field("node", &self.node.name()).finish()
+        f.debug_struct("Endpoint")
+            .field("config", &self.config)
+            .field("node", &self.node.name())
+            .finish()
     }
 }
 
@@ -90,14 +118,18 @@ impl Endpoint {
     pub fn open(config: &IpcConfig, role: &str) -> Result<Self, IpcError> {
         init_logging();
         let iox = config.iceoryx2_config()?;
-        let name = NodeName::new(role).map_err(|e| IpcError::iox(format!("node name {role:?}"), format!("{e:?}")))?;
+        let name = NodeName::new(role)
+            .map_err(|e| IpcError::iox(format!("node name {role:?}"), format!("{e:?}")))?;
         let node = NodeBuilder::new()
             .name(&name)
             .config(&iox)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Service>()
             .map_err(|e| IpcError::iox("creating the node", e))?;
-        Ok(Self { node, config: config.clone() })
+        Ok(Self {
+            node,
+            config: config.clone(),
+        })
     }
 
     /// The configuration this endpoint was opened with.
@@ -112,7 +144,8 @@ impl Endpoint {
 
     fn service_name<T: Wire>(&self) -> Result<ServiceName, IpcError> {
         let s = self.config.service_name(T::CHANNEL);
-        ServiceName::new(&s).map_err(|e| IpcError::iox(format!("service name {s:?}"), format!("{e:?}")))
+        ServiceName::new(&s)
+            .map_err(|e| IpcError::iox(format!("service name {s:?}"), format!("{e:?}")))
     }
 
     fn services<T: Wire>(&self) -> Result<Services<T>, IpcError> {
@@ -154,7 +187,12 @@ impl Endpoint {
             .notifier_builder()
             .create()
             .map_err(|e| IpcError::iox(format!("creating a {} notifier", T::CHANNEL.name()), e))?;
-        Ok(Tx { publisher, notifier, _pubsub: pubsub, _events: events })
+        Ok(Tx {
+            publisher,
+            notifier,
+            _pubsub: pubsub,
+            _events: events,
+        })
     }
 
     /// A subscriber of `T` with its listener.
@@ -164,12 +202,19 @@ impl Endpoint {
             .subscriber_builder()
             .buffer_size(T::QOS.buffer)
             .create()
-            .map_err(|e| IpcError::iox(format!("creating a {} subscriber", T::CHANNEL.name()), e))?;
+            .map_err(|e| {
+                IpcError::iox(format!("creating a {} subscriber", T::CHANNEL.name()), e)
+            })?;
         let listener = events
             .listener_builder()
             .create()
             .map_err(|e| IpcError::iox(format!("creating a {} listener", T::CHANNEL.name()), e))?;
-        Ok(Rx { subscriber, listener, _pubsub: pubsub, _events: events })
+        Ok(Rx {
+            subscriber,
+            listener,
+            _pubsub: pubsub,
+            _events: events,
+        })
     }
 
     /// Removes the stale resources of dead nodes (of any instance with this prefix). Returns
@@ -212,16 +257,26 @@ impl<T: Wire> Tx<T> {
     /// Writes `frame` into shared memory, delivers it and notifies. Returns the number of
     /// subscribers it was delivered to.
     pub fn send(&self, frame: &T) -> Result<usize, IpcError> {
-        let sample = self.publisher.loan_uninit().map_err(|e| IpcError::iox("loaning a sample", e))?;
-        let delivered = sample.write_payload(*frame).send().map_err(|e| IpcError::iox("sending a sample", e))?;
-        self.notifier.notify().map_err(|e| IpcError::iox("notifying", e))?;
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| IpcError::iox("loaning a sample", e))?;
+        let delivered = sample
+            .write_payload(*frame)
+            .send()
+            .map_err(|e| IpcError::iox("sending a sample", e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| IpcError::iox("notifying", e))?;
         Ok(delivered)
     }
 
     /// Delivers history to subscribers that connected since the last send.
     pub fn update_connections(&self) -> Result<(), IpcError> {
         use iceoryx2::port::update_connections::UpdateConnections;
-        self.publisher.update_connections().map_err(|e| IpcError::iox("updating connections", e))
+        self.publisher
+            .update_connections()
+            .map_err(|e| IpcError::iox("updating connections", e))
     }
 }
 
@@ -237,7 +292,10 @@ impl<T: Wire> Rx<T> {
     /// The oldest unread frame, if any (copied out of shared memory; every bit pattern of a
     /// frame is a valid value, so a corrupt sender cannot cause undefined behaviour here).
     pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
-        let sample = self.subscriber.receive().map_err(|e| IpcError::iox("receiving a sample", e))?;
+        let sample = self
+            .subscriber
+            .receive()
+            .map_err(|e| IpcError::iox("receiving a sample", e))?;
         Ok(sample.map(|s| *s.payload()))
     }
 
@@ -252,7 +310,9 @@ impl<T: Wire> Rx<T> {
 
     /// Consumes pending notifications (call before draining the frames).
     pub fn clear_events(&self) -> Result<(), IpcError> {
-        self.listener.try_wait(|_| {}).map_err(|e| IpcError::iox("consuming events", e))?;
+        self.listener
+            .try_wait(|_| {})
+            .map_err(|e| IpcError::iox("consuming events", e))?;
         Ok(())
     }
 

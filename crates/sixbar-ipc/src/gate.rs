@@ -1,7 +1,9 @@
 //! The plant side's admission of command frames: checked, counted, never applied when bad.
 
 use sixbar_hal::BankCommand;
-use sixbar_msgs::{ActuatorCommandFrame, CommandLimits, CommandMode, Rejection, RejectionCounters, SequenceGuard};
+use sixbar_msgs::{
+    ActuatorCommandFrame, CommandLimits, CommandMode, Rejection, RejectionCounters, SequenceGuard,
+};
 
 /// Checks every incoming [`ActuatorCommandFrame`] in this order: protocol version and kind,
 /// sequence number (strictly newer than the last accepted), mode, finite lengths within the
@@ -50,7 +52,11 @@ impl CommandGate {
                 self.sequence.commit(frame.header.sequence);
                 self.accepted += 1;
                 self.last_rejection = None;
-                Ok(Admitted { sequence: frame.header.sequence, mode, command })
+                Ok(Admitted {
+                    sequence: frame.header.sequence,
+                    mode,
+                    command,
+                })
             }
             Err(r) => {
                 self.counters.record(&r);
@@ -87,26 +93,62 @@ mod tests {
     use sixbar_msgs::{Header, PROTOCOL_VERSION};
 
     fn frame(seq: u64, l: f32) -> ActuatorCommandFrame {
-        ActuatorCommandFrame::track(1, seq, seq, 0, 1000, &BankCommand { target_length_m: [l; 6] })
+        ActuatorCommandFrame::track(
+            1,
+            seq,
+            seq,
+            0,
+            1000,
+            &BankCommand {
+                target_length_m: [l; 6],
+            },
+        )
     }
 
     #[test]
     fn admits_in_order_and_counts_every_reason() {
         let mut g = CommandGate::new(CommandLimits::PAPER);
         assert_eq!(g.admit(&frame(1, 0.2)).unwrap().sequence, 1);
-        assert_eq!(g.admit(&frame(1, 0.2)), Err(Rejection::StaleSequence { sequence: 1, last: 1 }));
-        assert_eq!(g.admit(&frame(2, f32::NAN)), Err(Rejection::NonFinite { bar: 0 }));
-        assert!(matches!(g.admit(&frame(2, 0.5)), Err(Rejection::OutOfStroke { bar: 0, .. })));
+        assert_eq!(
+            g.admit(&frame(1, 0.2)),
+            Err(Rejection::StaleSequence {
+                sequence: 1,
+                last: 1
+            })
+        );
+        assert_eq!(
+            g.admit(&frame(2, f32::NAN)),
+            Err(Rejection::NonFinite { bar: 0 })
+        );
+        assert!(matches!(
+            g.admit(&frame(2, 0.5)),
+            Err(Rejection::OutOfStroke { bar: 0, .. })
+        ));
         let mut v = frame(2, 0.2);
-        v.header = Header { version: PROTOCOL_VERSION + 7, ..v.header };
+        v.header = Header {
+            version: PROTOCOL_VERSION + 7,
+            ..v.header
+        };
         assert!(matches!(g.admit(&v), Err(Rejection::UnknownVersion { .. })));
         assert!(g.last_rejection().is_some());
         // a rejected frame does not consume its sequence number
         let ok = g.admit(&frame(2, 0.25)).unwrap();
-        assert_eq!((ok.sequence, ok.mode, ok.command.target_length_m[0]), (2, CommandMode::Track, 0.25));
+        assert_eq!(
+            (ok.sequence, ok.mode, ok.command.target_length_m[0]),
+            (2, CommandMode::Track, 0.25)
+        );
         assert_eq!(g.last_rejection(), None);
         let c = g.counters();
-        assert_eq!((c.stale_sequence, c.non_finite, c.out_of_stroke, c.unknown_version, c.total()), (1, 1, 1, 1, 4));
+        assert_eq!(
+            (
+                c.stale_sequence,
+                c.non_finite,
+                c.out_of_stroke,
+                c.unknown_version,
+                c.total()
+            ),
+            (1, 1, 1, 1, 4)
+        );
         assert_eq!((g.accepted(), g.last_sequence()), (2, 2));
     }
 
@@ -114,6 +156,9 @@ mod tests {
     fn stale_check_precedes_value_checks() {
         let mut g = CommandGate::new(CommandLimits::PAPER);
         g.admit(&frame(5, 0.2)).unwrap();
-        assert!(matches!(g.admit(&frame(3, f32::NAN)), Err(Rejection::StaleSequence { .. })));
+        assert!(matches!(
+            g.admit(&frame(3, f32::NAN)),
+            Err(Rejection::StaleSequence { .. })
+        ));
     }
 }

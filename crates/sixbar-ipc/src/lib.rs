@@ -94,17 +94,27 @@ pub enum IpcError {
 
 impl IpcError {
     pub(crate) fn iox(what: impl Into<String>, e: impl std::fmt::Display) -> Self {
-        Self::Iceoryx { what: what.into(), detail: e.to_string() }
+        Self::Iceoryx {
+            what: what.into(),
+            detail: e.to_string(),
+        }
     }
 }
 
 /// A session id for this process run: nonzero, and different for every run in practice (process
 /// id mixed with the clock), so a peer can tell a restarted process from the old one.
 pub fn new_session_id() -> u32 {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     // FNV-1a over pid and time
     let mut h: u32 = 0x811c_9dc5;
-    for b in u64::from(std::process::id()).to_le_bytes().into_iter().chain((nanos as u64).to_le_bytes()) {
+    for b in u64::from(std::process::id())
+        .to_le_bytes()
+        .into_iter()
+        .chain((nanos as u64).to_le_bytes())
+    {
         h = (h ^ u32::from(b)).wrapping_mul(0x0100_0193);
     }
     h.max(1)

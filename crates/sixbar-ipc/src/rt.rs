@@ -11,7 +11,10 @@ use std::time::Duration;
 
 /// Nanoseconds on `CLOCK_MONOTONIC`.
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -19,9 +22,19 @@ pub fn monotonic_ns() -> u64 {
 
 /// Sleeps until `deadline_ns` on `CLOCK_MONOTONIC` (returns early only on a signal).
 fn sleep_until_ns(deadline_ns: u64) {
-    let ts = libc::timespec { tv_sec: (deadline_ns / 1_000_000_000) as _, tv_nsec: (deadline_ns % 1_000_000_000) as _ };
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as _,
+        tv_nsec: (deadline_ns % 1_000_000_000) as _,
+    };
     // SAFETY: valid timespec, no remainder pointer is needed with TIMER_ABSTIME.
-    unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        )
+    };
 }
 
 /// Asks the kernel to wake this thread within 1 ns of its timers instead of the default 50 us
@@ -29,6 +42,22 @@ fn sleep_until_ns(deadline_ns: u64) {
 pub fn tighten_timer_slack() {
     // SAFETY: prctl with PR_SET_TIMERSLACK takes an unsigned long value and nothing else.
     unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+}
+
+/// Runs this thread under `SCHED_FIFO` at `priority` (1-99) and locks the process's memory
+/// (`mlockall`), as a real-time loop on Linux should; needs root or `CAP_SYS_NICE`.
+pub fn set_realtime_priority(priority: i32) -> std::io::Result<()> {
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: plain syscalls on the calling thread/process with a valid parameter struct.
+    unsafe {
+        if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    Ok(())
 }
 
 /// Percentiles of a latency distribution (microseconds, as floats).
@@ -174,7 +203,8 @@ impl Pacer {
         let wake = monotonic_ns();
         self.lateness.record_ns(wake - deadline);
         if let Some(last) = self.last_wake_ns {
-            self.jitter.record_ns((wake - last).abs_diff(self.period_ns));
+            self.jitter
+                .record_ns((wake - last).abs_diff(self.period_ns));
         }
         self.last_wake_ns = Some(wake);
         self.periods += 1;
@@ -216,8 +246,15 @@ mod tests {
         }
         let elapsed_ms = (monotonic_ns() - t0) as f64 / 1e6;
         // deadlines are k * period unless one was missed on a loaded machine
-        assert!(at.windows(2).all(|w| w[1] > w[0] && (w[1] - w[0]) % 2000 == 0), "{at:?}");
-        assert!(elapsed_ms >= 9.9, "five 2 ms periods cannot end before 10 ms: {elapsed_ms}");
+        assert!(
+            at.windows(2)
+                .all(|w| w[1] > w[0] && (w[1] - w[0]) % 2000 == 0),
+            "{at:?}"
+        );
+        assert!(
+            elapsed_ms >= 9.9,
+            "five 2 ms periods cannot end before 10 ms: {elapsed_ms}"
+        );
         let r = p.report();
         assert_eq!(r.periods, 5);
         assert_eq!(r.wake_latency.samples, 5);

@@ -2,7 +2,9 @@
 
 use crate::{IpcError, Rx, Service, Wire};
 use iceoryx2::port::listener::Listener;
-use iceoryx2::prelude::{CallbackProgression, SignalHandlingMode, WaitSet, WaitSetBuilder, WaitSetGuard};
+use iceoryx2::prelude::{
+    CallbackProgression, SignalHandlingMode, WaitSet, WaitSetBuilder, WaitSetGuard,
+};
 use iceoryx2::waitset::WaitSetRunResult;
 use std::time::Duration;
 
@@ -49,7 +51,11 @@ pub struct Waiter<'a> {
 
 impl<'a> Waiter<'a> {
     /// A waiter on `rx`. In [`WaitMode::Event`] the listener is attached to `waitset`.
-    pub fn new<T: Wire>(rx: &'a Rx<T>, waitset: &'a WaitSet<Service>, mode: WaitMode) -> Result<Self, IpcError> {
+    pub fn new<T: Wire>(
+        rx: &'a Rx<T>,
+        waitset: &'a WaitSet<Service>,
+        mode: WaitMode,
+    ) -> Result<Self, IpcError> {
         let listener = rx.listener();
         let waitset = match mode {
             WaitMode::Event => {
@@ -60,7 +66,11 @@ impl<'a> Waiter<'a> {
             }
             WaitMode::BusyPoll => None,
         };
-        Ok(Self { mode, listener, waitset })
+        Ok(Self {
+            mode,
+            listener,
+            waitset,
+        })
     }
 
     /// The mode.
@@ -84,7 +94,9 @@ impl<'a> Waiter<'a> {
                 if result == WaitSetRunResult::TerminationRequest {
                     return Err(IpcError::Terminated);
                 }
-                self.listener.try_wait(|_| {}).map_err(|e| IpcError::iox("consuming events", e))?;
+                self.listener
+                    .try_wait(|_| {})
+                    .map_err(|e| IpcError::iox("consuming events", e))?;
                 Ok(())
             }
         }

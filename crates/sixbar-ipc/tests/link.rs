@@ -21,7 +21,10 @@ fn config(test: &str) -> IpcConfig {
 
 fn assert_clean(config: &IpcConfig) {
     remove_domain_if_idle(config).unwrap();
-    assert_eq!(leftover_files(config).unwrap(), Vec::<std::path::PathBuf>::new());
+    assert_eq!(
+        leftover_files(config).unwrap(),
+        Vec::<std::path::PathBuf>::new()
+    );
 }
 
 /// A lockstep plant: answers every admitted command with readings whose lengths are the
@@ -41,7 +44,10 @@ fn fake_plant(
         let mut r = BankReadings::default();
         r.actuators.iter_mut().for_each(|a| a.length_m = 0.18);
         let mut seq = 1;
-        ports.state.send(&SensorFrame::new(ports.session(), seq, 0, &r)).unwrap();
+        ports
+            .state
+            .send(&SensorFrame::new(ports.session(), seq, 0, &r))
+            .unwrap();
         ready.send(ports.session()).unwrap();
         let mut answered = 0;
         while !stop.load(Ordering::Relaxed) {
@@ -54,9 +60,15 @@ fn fake_plant(
                     continue;
                 }
                 r.time_us += 1000;
-                r.actuators.iter_mut().zip(a.command.target_length_m).for_each(|(x, t)| x.length_m = t);
+                r.actuators
+                    .iter_mut()
+                    .zip(a.command.target_length_m)
+                    .for_each(|(x, t)| x.length_m = t);
                 seq += 1;
-                ports.state.send(&SensorFrame::new(ports.session(), seq, a.sequence, &r)).unwrap();
+                ports
+                    .state
+                    .send(&SensorFrame::new(ports.session(), seq, a.sequence, &r))
+                    .unwrap();
                 answered += 1;
             }
         }
@@ -74,29 +86,55 @@ fn lockstep_bank_gets_each_answer_then_times_out() {
     let plant_session = ready.recv().unwrap();
     {
         let ports = FirmwarePorts::open(&cfg).unwrap();
-        let opts = BankOptions { answer_timeout: Duration::from_millis(200), ..BankOptions::default() };
+        let opts = BankOptions {
+            answer_timeout: Duration::from_millis(200),
+            ..BankOptions::default()
+        };
         let mut bank = ports.bank(opts).unwrap();
-        let first = bank.connect(Duration::from_secs(5), &AtomicBool::new(false)).unwrap();
+        let first = bank
+            .connect(Duration::from_secs(5), &AtomicBool::new(false))
+            .unwrap();
         assert_eq!(first.header.session, plant_session);
-        assert_eq!(bank.read().unwrap().time_us, 0, "the connect frame is the first reading");
+        assert_eq!(
+            bank.read().unwrap().time_us,
+            0,
+            "the connect frame is the first reading"
+        );
         for k in 1..=3u64 {
             let l = 0.18 + 0.01 * k as f32;
-            bank.command(&BankCommand { target_length_m: [l; 6] }).unwrap();
+            bank.command(&BankCommand {
+                target_length_m: [l; 6],
+            })
+            .unwrap();
             let r = bank.read().unwrap();
             assert_eq!(r.time_us, 1000 * k);
-            assert_eq!(r.lengths_m(), [l; 6], "the answer to command {k}, not an older frame");
+            assert_eq!(
+                r.lengths_m(),
+                [l; 6],
+                "the answer to command {k}, not an older frame"
+            );
         }
         // the plant stops answering: a timeout, reported as the HAL's Timeout
-        bank.command(&BankCommand { target_length_m: [0.2; 6] }).unwrap();
+        bank.command(&BankCommand {
+            target_length_m: [0.2; 6],
+        })
+        .unwrap();
         let t = Instant::now();
         let e = bank.read().unwrap_err();
         assert_eq!(e.kind(), ErrorKind::Timeout);
         assert!(t.elapsed() >= Duration::from_millis(200) && t.elapsed() < Duration::from_secs(2));
         // refused locally like the mock bank: never sent
-        let e = bank.command(&BankCommand { target_length_m: [f32::NAN; 6] }).unwrap_err();
+        let e = bank
+            .command(&BankCommand {
+                target_length_m: [f32::NAN; 6],
+            })
+            .unwrap_err();
         assert_eq!(e.kind(), ErrorKind::InvalidCommand);
         let s = bank.stats();
-        assert_eq!((s.commands_sent, s.readings, s.timeouts, s.refused_commands), (4, 4, 1, 1));
+        assert_eq!(
+            (s.commands_sent, s.readings, s.timeouts, s.refused_commands),
+            (4, 4, 1, 1)
+        );
     }
     stop.store(true, Ordering::Relaxed);
     let counters = plant.join().unwrap();
@@ -113,14 +151,21 @@ fn a_restarted_firmware_continues_the_plant_sequence_and_stale_frames_are_reject
     let (adm_tx, admitted) = mpsc::channel();
     let plant = fake_plant(cfg.clone(), 100, stop.clone(), ready_tx, adm_tx);
     ready.recv().unwrap();
-    let opts = BankOptions { answer_timeout: Duration::from_millis(500), ..BankOptions::default() };
+    let opts = BankOptions {
+        answer_timeout: Duration::from_millis(500),
+        ..BankOptions::default()
+    };
     for _run in 0..2 {
         let ports = FirmwarePorts::open(&cfg).unwrap();
         let mut bank = ports.bank(opts).unwrap();
-        bank.connect(Duration::from_secs(5), &AtomicBool::new(false)).unwrap();
+        bank.connect(Duration::from_secs(5), &AtomicBool::new(false))
+            .unwrap();
         bank.read().unwrap();
         for _ in 0..2 {
-            bank.command(&BankCommand { target_length_m: [0.2; 6] }).unwrap();
+            bank.command(&BankCommand {
+                target_length_m: [0.2; 6],
+            })
+            .unwrap();
             bank.read().unwrap();
         }
     }
@@ -128,7 +173,9 @@ fn a_restarted_firmware_continues_the_plant_sequence_and_stale_frames_are_reject
     {
         let rogue = Endpoint::open(&cfg, "rogue").unwrap();
         let tx = rogue.tx::<sixbar_msgs::ActuatorCommandFrame>().unwrap();
-        let good = BankCommand { target_length_m: [0.2; 6] };
+        let good = BankCommand {
+            target_length_m: [0.2; 6],
+        };
         let mut f = sixbar_msgs::ActuatorCommandFrame::track(9, 1, 0, 0, 1000, &good);
         tx.send(&f).unwrap();
         f.header.sequence = 1000;
@@ -145,7 +192,15 @@ fn a_restarted_firmware_continues_the_plant_sequence_and_stale_frames_are_reject
     let c = plant.join().unwrap();
     // the second firmware went on from the first one's sequence numbers
     assert_eq!(admitted.try_iter().collect::<Vec<_>>(), vec![1, 2, 3, 4]);
-    assert_eq!((c.stale_sequence, c.unknown_version, c.non_finite, c.out_of_stroke), (1, 1, 1, 1));
+    assert_eq!(
+        (
+            c.stale_sequence,
+            c.unknown_version,
+            c.non_finite,
+            c.out_of_stroke
+        ),
+        (1, 1, 1, 1)
+    );
     assert_clean(&cfg);
 }
 
@@ -153,24 +208,46 @@ fn a_restarted_firmware_continues_the_plant_sequence_and_stale_frames_are_reject
 fn latest_pacing_detects_silence_and_a_plant_restart() {
     let cfg = config("latest");
     let ports = FirmwarePorts::open(&cfg).unwrap();
-    let opts = BankOptions { answer_timeout: Duration::from_millis(50), pacing: Pacing::Latest, ..BankOptions::default() };
+    let opts = BankOptions {
+        answer_timeout: Duration::from_millis(50),
+        pacing: Pacing::Latest,
+        ..BankOptions::default()
+    };
     let mut bank = ports.bank(opts).unwrap();
-    assert_eq!(bank.read().unwrap_err().kind(), ErrorKind::Timeout, "no plant yet");
+    assert_eq!(
+        bank.read().unwrap_err().kind(),
+        ErrorKind::Timeout,
+        "no plant yet"
+    );
     let mut sessions = Vec::new();
     for plant_run in 0..2u64 {
         let plant = PlantPorts::open(&cfg).unwrap();
         sessions.push(plant.session());
         // each plant's clock starts near 0; the second one's readings continue after the first's
         for (seq, t) in [(1, 77), (2, 1077)] {
-            let r = BankReadings { time_us: t, ..Default::default() };
-            plant.state.send(&SensorFrame::new(plant.session(), seq, 0, &r)).unwrap();
+            let r = BankReadings {
+                time_us: t,
+                ..Default::default()
+            };
+            plant
+                .state
+                .send(&SensorFrame::new(plant.session(), seq, 0, &r))
+                .unwrap();
             let expect = if plant_run == 0 { t } else { 1078 + (t - 77) };
-            assert_eq!(bank.read().unwrap().time_us, expect, "plant run {plant_run}, frame {seq}");
+            assert_eq!(
+                bank.read().unwrap().time_us,
+                expect,
+                "plant run {plant_run}, frame {seq}"
+            );
             assert_eq!(bank.take_plant_restart(), plant_run == 1 && seq == 1);
         }
         drop(plant);
         thread::sleep(Duration::from_millis(60));
-        assert_eq!(bank.read().unwrap_err().kind(), ErrorKind::Timeout, "a silent plant is a timeout");
+        assert_eq!(
+            bank.read().unwrap_err().kind(),
+            ErrorKind::Timeout,
+            "a silent plant is a timeout"
+        );
     }
     assert_ne!(sessions[0], sessions[1]);
     assert_eq!(bank.stats().plant_restarts, 1);
@@ -189,17 +266,26 @@ fn busy_poll_and_operator_frames() {
     ready.recv().unwrap();
     {
         let ports = FirmwarePorts::open(&cfg).unwrap();
-        let opts = BankOptions { wait: WaitMode::BusyPoll, answer_timeout: Duration::from_secs(1), ..BankOptions::default() };
+        let opts = BankOptions {
+            wait: WaitMode::BusyPoll,
+            answer_timeout: Duration::from_secs(1),
+            ..BankOptions::default()
+        };
         let mut bank = ports.bank(opts).unwrap();
-        bank.connect(Duration::from_secs(5), &AtomicBool::new(false)).unwrap();
+        bank.connect(Duration::from_secs(5), &AtomicBool::new(false))
+            .unwrap();
         bank.read().unwrap();
         for _ in 0..50 {
-            bank.command(&BankCommand { target_length_m: [0.21; 6] }).unwrap();
+            bank.command(&BankCommand {
+                target_length_m: [0.21; 6],
+            })
+            .unwrap();
             assert_eq!(bank.read().unwrap().lengths_m(), [0.21; 6]);
         }
         let op = Endpoint::open(&cfg, "operator").unwrap();
         let tx = op.tx::<OperatorFrame>().unwrap();
-        tx.send(&OperatorFrame::new(1, 1, OperatorCode::Pause)).unwrap();
+        tx.send(&OperatorFrame::new(1, 1, OperatorCode::Pause))
+            .unwrap();
         let mut bad = OperatorFrame::new(1, 2, OperatorCode::Start);
         bad.command = 42;
         tx.send(&bad).unwrap();

@@ -50,13 +50,21 @@ impl fmt::Display for Rejection {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Self::UnknownVersion { found } => {
-                write!(f, "unknown protocol version {found} (expected {})", crate::PROTOCOL_VERSION)
+                write!(
+                    f,
+                    "unknown protocol version {found} (expected {})",
+                    crate::PROTOCOL_VERSION
+                )
             }
             Self::WrongKind { found } => write!(f, "wrong frame kind {found}"),
             Self::UnknownMode { found } => write!(f, "unknown command mode {found}"),
             Self::NonFinite { bar } => write!(f, "non-finite target length for bar L{}", bar + 1),
             Self::OutOfStroke { bar, length_m } => {
-                write!(f, "target length {length_m} m for bar L{} is outside the stroke", bar + 1)
+                write!(
+                    f,
+                    "target length {length_m} m for bar L{} is outside the stroke",
+                    bar + 1
+                )
             }
             Self::StaleSequence { sequence, last } => {
                 write!(f, "stale sequence number {sequence} (last accepted {last})")
@@ -78,7 +86,10 @@ pub struct CommandLimits {
 
 impl CommandLimits {
     /// The paper's stroke, 0.18-0.26 m (Table 3).
-    pub const PAPER: Self = Self { min_length_m: 0.18, max_length_m: 0.26 };
+    pub const PAPER: Self = Self {
+        min_length_m: 0.18,
+        max_length_m: 0.26,
+    };
 }
 
 impl ActuatorCommandFrame {
@@ -87,13 +98,18 @@ impl ActuatorCommandFrame {
     /// are not applied: a frame with garbage in it is refused whole).
     pub fn check(&self, limits: &CommandLimits) -> Result<(CommandMode, BankCommand), Rejection> {
         self.header.check(FrameKind::ActuatorCommand)?;
-        let mode = self.mode().ok_or(Rejection::UnknownMode { found: self.mode })?;
+        let mode = self
+            .mode()
+            .ok_or(Rejection::UnknownMode { found: self.mode })?;
         for (bar, &l) in self.target_length_m.iter().enumerate() {
             if !l.is_finite() {
                 return Err(Rejection::NonFinite { bar: bar as u8 });
             }
             if l < limits.min_length_m || l > limits.max_length_m {
-                return Err(Rejection::OutOfStroke { bar: bar as u8, length_m: l });
+                return Err(Rejection::OutOfStroke {
+                    bar: bar as u8,
+                    length_m: l,
+                });
             }
         }
         Ok((mode, self.bank_command()))
@@ -120,7 +136,10 @@ impl SequenceGuard {
     /// Whether `sequence` would be accepted.
     pub const fn check(&self, sequence: u64) -> Result<(), Rejection> {
         if sequence <= self.last {
-            Err(Rejection::StaleSequence { sequence, last: self.last })
+            Err(Rejection::StaleSequence {
+                sequence,
+                last: self.last,
+            })
         } else {
             Ok(())
         }
@@ -161,8 +180,14 @@ assert_layout!(RejectionCounters, size = 24, align = 4, {
 
 impl RejectionCounters {
     /// No rejections.
-    pub const ZERO: Self =
-        Self { unknown_version: 0, malformed: 0, non_finite: 0, out_of_stroke: 0, stale_sequence: 0, reserved: 0 };
+    pub const ZERO: Self = Self {
+        unknown_version: 0,
+        malformed: 0,
+        non_finite: 0,
+        out_of_stroke: 0,
+        stale_sequence: 0,
+        reserved: 0,
+    };
 
     /// Counts one rejection (saturating).
     pub fn record(&mut self, r: &Rejection) {
@@ -192,7 +217,16 @@ mod tests {
     use crate::{Header, PROTOCOL_VERSION};
 
     fn frame(lengths: [f32; 6]) -> ActuatorCommandFrame {
-        ActuatorCommandFrame::track(1, 1, 0, 0, 1000, &BankCommand { target_length_m: lengths })
+        ActuatorCommandFrame::track(
+            1,
+            1,
+            0,
+            0,
+            1000,
+            &BankCommand {
+                target_length_m: lengths,
+            },
+        )
     }
 
     #[test]
@@ -213,30 +247,78 @@ mod tests {
         assert_eq!(f.check(&lim), Err(Rejection::NonFinite { bar: 3 }));
         f.target_length_m[3] = 0.2;
         f.target_length_m[5] = 0.261;
-        assert_eq!(f.check(&lim), Err(Rejection::OutOfStroke { bar: 5, length_m: 0.261 }));
+        assert_eq!(
+            f.check(&lim),
+            Err(Rejection::OutOfStroke {
+                bar: 5,
+                length_m: 0.261
+            })
+        );
         f.target_length_m[5] = 0.179;
-        assert!(matches!(f.check(&lim), Err(Rejection::OutOfStroke { bar: 5, .. })));
+        assert!(matches!(
+            f.check(&lim),
+            Err(Rejection::OutOfStroke { bar: 5, .. })
+        ));
         f.target_length_m[5] = 0.2;
-        let hold_nan = ActuatorCommandFrame { target_length_m: [f32::NAN; 6], ..f }.with_mode(CommandMode::Hold);
+        let hold_nan = ActuatorCommandFrame {
+            target_length_m: [f32::NAN; 6],
+            ..f
+        }
+        .with_mode(CommandMode::Hold);
         assert_eq!(hold_nan.check(&lim), Err(Rejection::NonFinite { bar: 0 }));
-        let v2 = ActuatorCommandFrame { header: Header { version: PROTOCOL_VERSION + 1, ..f.header }, ..f };
-        assert_eq!(v2.check(&lim), Err(Rejection::UnknownVersion { found: PROTOCOL_VERSION + 1 }));
+        let v2 = ActuatorCommandFrame {
+            header: Header {
+                version: PROTOCOL_VERSION + 1,
+                ..f.header
+            },
+            ..f
+        };
+        assert_eq!(
+            v2.check(&lim),
+            Err(Rejection::UnknownVersion {
+                found: PROTOCOL_VERSION + 1
+            })
+        );
         let m = ActuatorCommandFrame { mode: 9, ..f };
         assert_eq!(m.check(&lim), Err(Rejection::UnknownMode { found: 9 }));
-        let k = ActuatorCommandFrame { header: Header { kind: FrameKind::Sensor as u8, ..f.header }, ..f };
+        let k = ActuatorCommandFrame {
+            header: Header {
+                kind: FrameKind::Sensor as u8,
+                ..f.header
+            },
+            ..f
+        };
         assert_eq!(k.check(&lim), Err(Rejection::WrongKind { found: 2 }));
     }
 
     #[test]
     fn sequence_guard_accepts_only_newer() {
         let mut g = SequenceGuard::new();
-        assert_eq!(g.check(0), Err(Rejection::StaleSequence { sequence: 0, last: 0 }));
+        assert_eq!(
+            g.check(0),
+            Err(Rejection::StaleSequence {
+                sequence: 0,
+                last: 0
+            })
+        );
         g.check(1).unwrap();
         g.commit(1);
         g.check(5).unwrap();
         g.commit(5);
-        assert_eq!(g.check(5), Err(Rejection::StaleSequence { sequence: 5, last: 5 }));
-        assert_eq!(g.check(3), Err(Rejection::StaleSequence { sequence: 3, last: 5 }));
+        assert_eq!(
+            g.check(5),
+            Err(Rejection::StaleSequence {
+                sequence: 5,
+                last: 5
+            })
+        );
+        assert_eq!(
+            g.check(3),
+            Err(Rejection::StaleSequence {
+                sequence: 3,
+                last: 5
+            })
+        );
         g.commit(2);
         assert_eq!(g.last(), 5, "commit never goes backwards");
     }
@@ -249,15 +331,36 @@ mod tests {
             Rejection::WrongKind { found: 3 },
             Rejection::UnknownMode { found: 0 },
             Rejection::NonFinite { bar: 0 },
-            Rejection::OutOfStroke { bar: 1, length_m: 1.0 },
-            Rejection::StaleSequence { sequence: 1, last: 1 },
-            Rejection::StaleSequence { sequence: 1, last: 2 },
+            Rejection::OutOfStroke {
+                bar: 1,
+                length_m: 1.0,
+            },
+            Rejection::StaleSequence {
+                sequence: 1,
+                last: 1,
+            },
+            Rejection::StaleSequence {
+                sequence: 1,
+                last: 2,
+            },
         ] {
             c.record(&r);
         }
-        assert_eq!((c.unknown_version, c.malformed, c.non_finite, c.out_of_stroke, c.stale_sequence), (1, 2, 1, 1, 2));
+        assert_eq!(
+            (
+                c.unknown_version,
+                c.malformed,
+                c.non_finite,
+                c.out_of_stroke,
+                c.stale_sequence
+            ),
+            (1, 2, 1, 1, 2)
+        );
         assert_eq!(c.total(), 7);
-        let mut sat = RejectionCounters { non_finite: u32::MAX, ..RejectionCounters::ZERO };
+        let mut sat = RejectionCounters {
+            non_finite: u32::MAX,
+            ..RejectionCounters::ZERO
+        };
         sat.record(&Rejection::NonFinite { bar: 0 });
         assert_eq!(sat.non_finite, u32::MAX);
         assert_eq!(sat.total(), u32::MAX);

@@ -141,6 +141,21 @@ impl ControllerFault {
     }
 }
 
+/// Bits of [`ActuatorCommandFrame::flags`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct CommandFlags(pub u8);
+
+impl CommandFlags {
+    /// The command was computed in a gait tick (the gait clock runs): the plant process starts
+    /// its recording window at the first such command, as `sixbar simulate` does.
+    pub const GAIT: u8 = 1 << 0;
+
+    /// Whether all bits of `mask` are set.
+    pub const fn has(self, mask: u8) -> bool {
+        self.0 & mask == mask
+    }
+}
+
 /// Six target lengths for one control period (firmware -> plant). 64 bytes.
 ///
 /// In lockstep the plant applies the command, advances exactly one control period and answers
@@ -168,20 +183,27 @@ pub struct ActuatorCommandFrame {
     pub controller_state: u8,
     /// [`ControllerFault`] as a byte.
     pub controller_fault: u8,
-    /// Zero.
-    pub reserved: u8,
+    /// [`CommandFlags`] bits.
+    pub flags: u8,
     /// Target length of each bar `L1..L6` (metres).
     pub target_length_m: [f32; BAR_COUNT],
 }
 
 assert_layout!(ActuatorCommandFrame, size = 64, align = 8, {
     header @ 0, tick @ 16, time_us @ 24, period_us @ 32, mode @ 36, controller_state @ 37,
-    controller_fault @ 38, reserved @ 39, target_length_m @ 40,
+    controller_fault @ 38, flags @ 39, target_length_m @ 40,
 });
 
 impl ActuatorCommandFrame {
     /// A [`CommandMode::Track`] frame for `command`.
-    pub const fn track(session: u32, sequence: u64, tick: u64, time_us: u64, period_us: u32, command: &BankCommand) -> Self {
+    pub const fn track(
+        session: u32,
+        sequence: u64,
+        tick: u64,
+        time_us: u64,
+        period_us: u32,
+        command: &BankCommand,
+    ) -> Self {
         Self {
             header: Header::new(FrameKind::ActuatorCommand, session, sequence),
             tick,
@@ -190,7 +212,7 @@ impl ActuatorCommandFrame {
             mode: CommandMode::Track as u8,
             controller_state: ControllerStateCode::Unknown as u8,
             controller_fault: ControllerFault::None as u8,
-            reserved: 0,
+            flags: 0,
             target_length_m: command.target_length_m,
         }
     }
@@ -200,6 +222,17 @@ impl ActuatorCommandFrame {
         self.controller_state = state as u8;
         self.controller_fault = fault as u8;
         self
+    }
+
+    /// The same frame with the [`CommandFlags::GAIT`] bit set or cleared.
+    pub const fn with_gait(mut self, gait: bool) -> Self {
+        self.flags = if gait { self.flags | CommandFlags::GAIT } else { self.flags & !CommandFlags::GAIT };
+        self
+    }
+
+    /// The flags.
+    pub const fn flags(&self) -> CommandFlags {
+        CommandFlags(self.flags)
     }
 
     /// The same frame in another mode.
@@ -225,7 +258,9 @@ impl ActuatorCommandFrame {
 
     /// The HAL command carried by the frame (unchecked; see [`ActuatorCommandFrame::check`]).
     pub const fn bank_command(&self) -> BankCommand {
-        BankCommand { target_length_m: self.target_length_m }
+        BankCommand {
+            target_length_m: self.target_length_m,
+        }
     }
 }
 
@@ -249,10 +284,15 @@ mod tests {
 
     #[test]
     fn bank_command_round_trip_is_bit_exact() {
-        let cmd = BankCommand { target_length_m: [0.18, 0.2, 0.21, 0.22, 0.25, f32::from_bits(0x3e6b_851f)] };
+        let cmd = BankCommand {
+            target_length_m: [0.18, 0.2, 0.21, 0.22, 0.25, f32::from_bits(0x3e6b_851f)],
+        };
         let f = ActuatorCommandFrame::track(9, 4, 3, 3000, 1000, &cmd);
         let back = BankCommand::from(&f);
-        assert_eq!(back.target_length_m.map(f32::to_bits), cmd.target_length_m.map(f32::to_bits));
+        assert_eq!(
+            back.target_length_m.map(f32::to_bits),
+            cmd.target_length_m.map(f32::to_bits)
+        );
         assert_eq!(f.mode(), Some(CommandMode::Track));
         assert_eq!(f.header.sequence, 4);
         assert_eq!(f.header.session, 9);
@@ -263,18 +303,34 @@ mod tests {
         for s in 0..=7u8 {
             assert_eq!(ControllerStateCode::from_u8(s) as u8, s);
         }
-        assert_eq!(ControllerStateCode::from_u8(200), ControllerStateCode::Unknown);
+        assert_eq!(
+            ControllerStateCode::from_u8(200),
+            ControllerStateCode::Unknown
+        );
         for f in [0u8, 1, 2, 3, 4, 5, 6, 7, 8, 255] {
             assert_eq!(ControllerFault::from_u8(f) as u8, f);
         }
         assert_eq!(ControllerFault::from_u8(17), ControllerFault::Other);
         assert_eq!(CommandMode::from_u8(2), Some(CommandMode::Hold));
         assert_eq!(CommandMode::from_u8(0), None);
-        let f = ActuatorCommandFrame::track(1, 1, 0, 0, 1000, &BankCommand { target_length_m: [0.2; 6] })
-            .with_state(ControllerStateCode::Fault, ControllerFault::SensorTimeout)
-            .with_mode(CommandMode::Hold);
+        let f = ActuatorCommandFrame::track(
+            1,
+            1,
+            0,
+            0,
+            1000,
+            &BankCommand {
+                target_length_m: [0.2; 6],
+            },
+        )
+        .with_state(ControllerStateCode::Fault, ControllerFault::SensorTimeout)
+        .with_mode(CommandMode::Hold);
         assert_eq!(f.controller_state(), ControllerStateCode::Fault);
         assert_eq!(f.controller_fault(), ControllerFault::SensorTimeout);
         assert_eq!(f.mode(), Some(CommandMode::Hold));
+        assert!(!f.flags().has(CommandFlags::GAIT));
+        let g = f.with_gait(true);
+        assert!(g.flags().has(CommandFlags::GAIT));
+        assert!(!g.with_gait(false).flags().has(CommandFlags::GAIT));
     }
 }

@@ -34,7 +34,7 @@ mod sensor;
 mod telemetry;
 
 pub use check::{CommandLimits, Rejection, RejectionCounters, SequenceGuard};
-pub use command::{ActuatorCommandFrame, CommandMode, ControllerFault, ControllerStateCode};
+pub use command::{ActuatorCommandFrame, CommandFlags, CommandMode, ControllerFault, ControllerStateCode};
 pub use operator::{OperatorCode, OperatorFrame};
 pub use sensor::{PlantFlags, SensorFrame};
 pub use telemetry::TelemetryFrame;
@@ -88,8 +88,14 @@ impl FrameKind {
 /// | 3 | 1 | `reserved` |
 /// | 4 | 4 | `session` |
 /// | 8 | 8 | `sequence` |
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "iceoryx2", derive(iceoryx2_bb_derive_macros::ZeroCopySend), type_name("sixbar::Header"))]
+#[derive(
+    Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(iceoryx2_bb_derive_macros::ZeroCopySend),
+    type_name("sixbar::Header")
+)]
 #[repr(C)]
 pub struct Header {
     /// [`PROTOCOL_VERSION`] of the sender.
@@ -107,13 +113,21 @@ pub struct Header {
 impl Header {
     /// A header of this crate's protocol version.
     pub const fn new(kind: FrameKind, session: u32, sequence: u64) -> Self {
-        Self { version: PROTOCOL_VERSION, kind: kind as u8, reserved: 0, session, sequence }
+        Self {
+            version: PROTOCOL_VERSION,
+            kind: kind as u8,
+            reserved: 0,
+            session,
+            sequence,
+        }
     }
 
     /// Checks the protocol version and the frame kind.
     pub const fn check(&self, kind: FrameKind) -> Result<(), Rejection> {
         if self.version != PROTOCOL_VERSION {
-            return Err(Rejection::UnknownVersion { found: self.version });
+            return Err(Rejection::UnknownVersion {
+                found: self.version,
+            });
         }
         if self.kind != kind as u8 {
             return Err(Rejection::WrongKind { found: self.kind });
@@ -154,14 +168,30 @@ mod tests {
     fn header_check_refuses_other_versions_and_kinds() {
         let h = Header::new(FrameKind::Sensor, 7, 3);
         assert_eq!(h.check(FrameKind::Sensor), Ok(()));
-        assert_eq!(h.check(FrameKind::Telemetry), Err(Rejection::WrongKind { found: 2 }));
-        let old = Header { version: PROTOCOL_VERSION + 1, ..h };
-        assert_eq!(old.check(FrameKind::Sensor), Err(Rejection::UnknownVersion { found: PROTOCOL_VERSION + 1 }));
+        assert_eq!(
+            h.check(FrameKind::Telemetry),
+            Err(Rejection::WrongKind { found: 2 })
+        );
+        let old = Header {
+            version: PROTOCOL_VERSION + 1,
+            ..h
+        };
+        assert_eq!(
+            old.check(FrameKind::Sensor),
+            Err(Rejection::UnknownVersion {
+                found: PROTOCOL_VERSION + 1
+            })
+        );
     }
 
     #[test]
     fn frame_kinds_round_trip() {
-        for k in [FrameKind::ActuatorCommand, FrameKind::Sensor, FrameKind::Telemetry, FrameKind::Operator] {
+        for k in [
+            FrameKind::ActuatorCommand,
+            FrameKind::Sensor,
+            FrameKind::Telemetry,
+            FrameKind::Operator,
+        ] {
             assert_eq!(FrameKind::from_u8(k as u8), Some(k));
         }
         assert_eq!(FrameKind::from_u8(0), None);
@@ -197,14 +227,28 @@ mod tests {
     #[test]
     fn every_frame_survives_postcard() {
         use sixbar_hal::BankCommand;
-        let cmd = ActuatorCommandFrame::track(3, 1_000_000, 999_999, 999_999_000, 1000, &BankCommand {
-            target_length_m: [0.18, 0.19, 0.2, 0.21, 0.22, 0.26],
-        });
+        let cmd = ActuatorCommandFrame::track(
+            3,
+            1_000_000,
+            999_999,
+            999_999_000,
+            1000,
+            &BankCommand {
+                target_length_m: [0.18, 0.19, 0.2, 0.21, 0.22, 0.26],
+            },
+        );
         let (back, n) = postcard_round_trip(&cmd);
         assert_eq!(back, cmd);
-        assert!(n < core::mem::size_of::<ActuatorCommandFrame>(), "varints make it smaller: {n}");
+        assert!(
+            n < core::mem::size_of::<ActuatorCommandFrame>(),
+            "varints make it smaller: {n}"
+        );
 
-        let mut r = sixbar_hal::BankReadings { time_us: 5, ground_contact: 0x0801, ..Default::default() };
+        let mut r = sixbar_hal::BankReadings {
+            time_us: 5,
+            ground_contact: 0x0801,
+            ..Default::default()
+        };
         r.actuators[0].length_m = 0.2;
         let s = SensorFrame::new(3, 8, 7, &r);
         assert_eq!(postcard_round_trip(&s).0, s);
@@ -233,7 +277,10 @@ mod tests {
             // SAFETY: only reads the type name; the layouts are asserted above.
             unsafe { <T as ZeroCopySend>::type_name() }
         }
-        assert_eq!(name::<ActuatorCommandFrame>(), ActuatorCommandFrame::TYPE_NAME);
+        assert_eq!(
+            name::<ActuatorCommandFrame>(),
+            ActuatorCommandFrame::TYPE_NAME
+        );
         assert_eq!(name::<SensorFrame>(), SensorFrame::TYPE_NAME);
         assert_eq!(name::<TelemetryFrame>(), TelemetryFrame::TYPE_NAME);
         assert_eq!(name::<OperatorFrame>(), OperatorFrame::TYPE_NAME);

@@ -25,7 +25,14 @@ pub enum OperatorCode {
 
 impl OperatorCode {
     /// Every code, in wire order.
-    pub const ALL: [Self; 6] = [Self::Start, Self::Pause, Self::Resume, Self::Stop, Self::EmergencyStop, Self::Reset];
+    pub const ALL: [Self; 6] = [
+        Self::Start,
+        Self::Pause,
+        Self::Resume,
+        Self::Stop,
+        Self::EmergencyStop,
+        Self::Reset,
+    ];
 
     /// The code of a raw byte, if known.
     pub const fn from_u8(v: u8) -> Option<Self> {
@@ -55,7 +62,11 @@ impl OperatorCode {
 
 /// One operator command. 24 bytes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "iceoryx2", derive(iceoryx2_bb_derive_macros::ZeroCopySend), type_name("sixbar::OperatorFrame"))]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(iceoryx2_bb_derive_macros::ZeroCopySend),
+    type_name("sixbar::OperatorFrame")
+)]
 #[repr(C)]
 pub struct OperatorFrame {
     /// Kind [`FrameKind::Operator`].
@@ -71,7 +82,11 @@ assert_layout!(OperatorFrame, size = 24, align = 8, { header @ 0, command @ 16, 
 impl OperatorFrame {
     /// A frame carrying `command`.
     pub const fn new(session: u32, sequence: u64, command: OperatorCode) -> Self {
-        Self { header: Header::new(FrameKind::Operator, session, sequence), command: command as u8, reserved: [0; 7] }
+        Self {
+            header: Header::new(FrameKind::Operator, session, sequence),
+            command: command as u8,
+            reserved: [0; 7],
+        }
     }
 
     /// The command, if the byte is a known one.
@@ -101,6 +116,9 @@ mod tests {
         assert_eq!(OperatorCode::from_u8(0), None);
         assert_eq!(OperatorCode::from_u8(7), None);
         let names: [&str; 6] = OperatorCode::ALL.map(OperatorCode::name);
-        assert_eq!(names, ["start", "pause", "resume", "stop", "estop", "reset"]);
+        assert_eq!(
+            names,
+            ["start", "pause", "resume", "stop", "estop", "reset"]
+        );
     }
 }

@@ -27,13 +27,21 @@ impl PlantFlags {
 
     /// Sets or clears the bits of `mask`.
     pub const fn with(self, mask: u32, on: bool) -> Self {
-        if on { Self(self.0 | mask) } else { Self(self.0 & !mask) }
+        if on {
+            Self(self.0 | mask)
+        } else {
+            Self(self.0 & !mask)
+        }
     }
 }
 
 /// One sample of every sensor of the robot (plant -> firmware). 136 bytes.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "iceoryx2", derive(iceoryx2_bb_derive_macros::ZeroCopySend), type_name("sixbar::SensorFrame"))]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(iceoryx2_bb_derive_macros::ZeroCopySend),
+    type_name("sixbar::SensorFrame")
+)]
 #[repr(C)]
 pub struct SensorFrame {
     /// Kind [`FrameKind::Sensor`]; `session` changes when the plant restarts.
@@ -70,7 +78,12 @@ assert_layout!(SensorFrame, size = 136, align = 8, {
 
 impl SensorFrame {
     /// A frame carrying `readings`, answering command `answers_sequence`.
-    pub fn new(session: u32, sequence: u64, answers_sequence: u64, readings: &BankReadings) -> Self {
+    pub fn new(
+        session: u32,
+        sequence: u64,
+        answers_sequence: u64,
+        readings: &BankReadings,
+    ) -> Self {
         Self {
             header: Header::new(FrameKind::Sensor, session, sequence),
             answers_sequence,
@@ -96,7 +109,11 @@ impl SensorFrame {
     pub fn readings(&self) -> BankReadings {
         let mut actuators = [ActuatorReading::default(); BAR_COUNT];
         for (i, a) in actuators.iter_mut().enumerate() {
-            *a = ActuatorReading { length_m: self.length_m[i], force_n: self.force_n[i], status: Status(self.status[i]) };
+            *a = ActuatorReading {
+                length_m: self.length_m[i],
+                force_n: self.force_n[i],
+                status: Status(self.status[i]),
+            };
         }
         BankReadings {
             time_us: self.time_us,
@@ -130,7 +147,11 @@ mod tests {
     use super::*;
 
     fn sample() -> BankReadings {
-        let mut r = BankReadings { time_us: 123_456, ground_contact: 0b1000_0010_0001, ..Default::default() };
+        let mut r = BankReadings {
+            time_us: 123_456,
+            ground_contact: 0b1000_0010_0001,
+            ..Default::default()
+        };
         for (i, a) in r.actuators.iter_mut().enumerate() {
             a.length_m = 0.18 + 0.01 * i as f32;
             a.force_n = -3.5 + i as f32;
@@ -158,6 +179,9 @@ mod tests {
         let f = PlantFlags::default().with(PlantFlags::BRAKED | PlantFlags::COMMAND_TIMEOUT, true);
         assert!(f.has(PlantFlags::BRAKED) && f.has(PlantFlags::COMMAND_TIMEOUT));
         assert!(!f.has(PlantFlags::LOCKSTEP));
-        assert_eq!(f.with(PlantFlags::BRAKED, false), PlantFlags(PlantFlags::COMMAND_TIMEOUT));
+        assert_eq!(
+            f.with(PlantFlags::BRAKED, false),
+            PlantFlags(PlantFlags::COMMAND_TIMEOUT)
+        );
     }
 }

@@ -1,6 +1,9 @@
 //! The telemetry frame: plant -> observers, the simulator's ground truth.
 
-use crate::{BAR_COUNT, Frame, FrameKind, Header, NODE_COUNT, PlantFlags, RejectionCounters, STRING_COUNT, assert_layout};
+use crate::{
+    BAR_COUNT, Frame, FrameKind, Header, NODE_COUNT, PlantFlags, RejectionCounters, STRING_COUNT,
+    assert_layout,
+};
 
 #[cfg(feature = "iceoryx2")]
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
@@ -10,7 +13,11 @@ use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 /// Values are `f64` as the simulator computes them, so an observer sees exactly what the
 /// in-process run sees. Positions are world coordinates (metres), z up, ground at z = 0.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[cfg_attr(feature = "iceoryx2", derive(iceoryx2_bb_derive_macros::ZeroCopySend), type_name("sixbar::TelemetryFrame"))]
+#[cfg_attr(
+    feature = "iceoryx2",
+    derive(iceoryx2_bb_derive_macros::ZeroCopySend),
+    type_name("sixbar::TelemetryFrame")
+)]
 #[repr(C)]
 pub struct TelemetryFrame {
     /// Kind [`FrameKind::Telemetry`]; `session` is the plant's.

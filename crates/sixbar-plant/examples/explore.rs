@@ -24,6 +24,7 @@ fn main() {
     if args.get(1).map(|s| s == "md").unwrap_or(false) { mirror_detail(); return; }
     if args.get(1).map(|s| s == "sym").unwrap_or(false) { sym(args[2].parse().unwrap()); return; }
     if args.get(1).map(|s| s == "glide").unwrap_or(false) { dbg_glide(); return; }
+    if args.get(1).map(|s| s == "incline").unwrap_or(false) { incline(); return; }
     if args.get(1).map(|s| s == "perf").unwrap_or(false) { physics_only(args[2].parse().unwrap(), args[3].parse().unwrap()); return; }
     let dt: f64 = args.get(1).map(|s| s.parse().unwrap()).unwrap_or(5e-4);
     let iters: u32 = args.get(2).map(|s| s.parse().unwrap()).unwrap_or(4);
@@ -206,5 +207,23 @@ pub fn dbg_glide() {
                 println!("  n{} v={:.5?} anchor={:?} N={:.3} F={:.4?}", n+1, w.velocities()[n], c.anchor, c.normal_n, c.friction_n);
             }
         }
+    }
+}
+
+#[allow(dead_code)]
+pub fn incline() {
+    use sixbar_plant::world::*;
+    use sixbar_plant::*;
+    let theta: f64 = 41f64.to_radians();
+    let g = 9.81;
+    let bar = BarSpec { mass_kg: 0.15, min_length_m: 0.18, max_length_m: 0.26, radius_m: 0.01, fixed: false };
+    let cfg = WorldConfig { gravity_m_s2: V3::new(g * theta.sin(), 0.0, -g * theta.cos()), string_law: StringLaw::Bidirectional, actuator: ActuatorParams::default(), ground: Some(ContactParams::GROUND), bar_contact: None, friction: FrictionParams::default(), static_mu: 0.9, dynamic_mu: 0.7, solver_iterations: 8, dt_s: 1e-3 };
+    let load = 0.5 * 0.15 * g * theta.cos();
+    let z = 0.01 - (load / ContactParams::GROUND.stiffness).powf(1.0 / 1.5);
+    let mut w = World::new(vec![bar], vec![], vec![V3::new(0.0, -0.09, z), V3::new(0.0, 0.09, z)], cfg).unwrap();
+    for i in 0..30 {
+        w.step_period(1e-3, 1);
+        let c = w.node_contacts()[0];
+        println!("{i} x={:.3e} vx={:.3e} vz={:.3e} anchor={:?} N={:.4} F={:.4}", w.positions()[0].x, w.velocities()[0].x, w.velocities()[0].z, c.anchor.map(|a| a[0]), c.normal_n, c.friction_n.x);
     }
 }

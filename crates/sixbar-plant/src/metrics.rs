@@ -238,3 +238,107 @@ impl MetricsRecorder {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn snap(t_us: u64, com: [f64; 3], lowest: [usize; 3], lengths: [f64; BAR_COUNT]) -> Snapshot {
+        let mut nodes = [[0.0, 0.0, 0.1]; NODE_COUNT];
+        for &i in &lowest {
+            nodes[i][2] = 0.01;
+        }
+        Snapshot {
+            time_us: t_us,
+            nodes_m: nodes,
+            velocities_m_s: [[0.0; 3]; NODE_COUNT],
+            bar_lengths_m: lengths,
+            bar_length_error_m: 0.0,
+            actuator_targets_m: lengths,
+            actuator_forces_n: [1.0, -7.0, 0.0, 0.0, 0.0, 0.0],
+            actuator_status: [0; BAR_COUNT],
+            string_tensions_n: [3.0; 24],
+            string_slack: [false; 24],
+            contact_normal_n: [2.0; NODE_COUNT],
+            contact_friction_n: [[0.0; 3]; NODE_COUNT],
+            bar_contacts: (0, 0.0),
+            com_m: com,
+            com_velocity_m_s: [0.0; 3],
+            ground_contact: 0,
+            kinetic_energy_j: 0.0,
+            potential_energy_j: 0.0,
+        }
+    }
+
+    #[test]
+    fn straight_motion_gives_distance_speed_and_spd() {
+        let p = RobotParams::default();
+        let mut r = MetricsRecorder::new(&p);
+        // 1 m along +y in 10 s, bar L1 stroking 0.18 -> 0.26 -> 0.18
+        for i in 0..=10_000u64 {
+            let t = i as f64 * 1e-3;
+            let l1 = 0.18 + 0.08 * (1.0 - (t / 5.0 - 1.0).abs());
+            r.record(&snap(i * 1000, [0.0, t / 10.0, 0.1], [4, 10, 11], [l1, 0.18, 0.18, 0.18, 0.18, 0.18]));
+        }
+        let m = r.finish();
+        assert!((m.duration_s - 10.0).abs() < 1e-12);
+        assert!((m.distance_m - 1.0).abs() < 1e-12);
+        assert!((m.direction_deg - 90.0).abs() < 1e-9);
+        assert!((m.path_length_m - 1.0).abs() < 1e-9);
+        assert!((m.mean_speed_m_s - 0.1).abs() < 1e-12);
+        assert!((m.body_lengths_per_s - 0.1 / (2.0 * p.node_radius_m())).abs() < 1e-12);
+        assert!((m.bar_lengths_per_s - 0.1 / 0.18).abs() < 1e-12);
+        assert!((m.total_stroke_m - 0.16).abs() < 1e-9, "{}", m.total_stroke_m);
+        assert!((m.stroke_per_distance - 0.16).abs() < 1e-9);
+        assert_eq!(m.tip_overs, 0);
+        assert!(m.lateral_drift_max_m < 1e-12);
+        assert_eq!(m.peak_actuator_force_n, 7.0);
+        assert_eq!(m.peak_string_tension_n, 3.0);
+        assert_eq!(m.peak_contact_force_n, 2.0);
+    }
+
+    #[test]
+    fn drift_is_measured_against_the_heading_and_tips_need_to_hold() {
+        let p = RobotParams::default();
+        let mut r = MetricsRecorder::new(&p).with_heading(0.0);
+        let l = [0.18; BAR_COUNT];
+        // along +x with a 5 cm bulge in y; a 50 ms flicker to another face, then a real tip
+        for i in 0..=1000u64 {
+            let t = i as f64 / 1000.0;
+            let y = 0.05 * (core::f64::consts::PI * t).sin();
+            let face = match i {
+                300..=349 => [4, 6, 10],
+                600.. => [4, 6, 11],
+                _ => [4, 10, 11],
+            };
+            r.record(&snap(i * 1000, [t, y, 0.1], face, l));
+        }
+        let m = r.finish();
+        assert_eq!(m.tip_overs, 1, "the 50 ms flicker does not count");
+        assert_eq!(m.faces_visited, vec![[4, 10, 11], [4, 6, 11]]);
+        assert!((m.lateral_drift_max_m - 0.05).abs() < 1e-3);
+        assert!(m.lateral_drift_final_m.abs() < 1e-9);
+        assert!((m.along_heading_m - 1.0).abs() < 1e-12);
+        assert!(m.path_length_m > 1.0);
+    }
+
+    #[test]
+    fn a_robot_that_does_not_move_has_infinite_spd() {
+        let mut r = MetricsRecorder::new(&RobotParams::default());
+        r.record(&snap(0, [0.0; 3], [4, 10, 11], [0.18; 6]));
+        r.record(&snap(1000, [0.0; 3], [4, 10, 11], [0.19; 6]));
+        let m = r.finish();
+        assert_eq!(m.distance_m, 0.0);
+        assert!(m.stroke_per_distance.is_infinite());
+    }
+
+    #[test]
+    fn paper_claims_are_eq_25_to_33() {
+        let p = RobotParams::default();
+        let r = p.node_radius_m();
+        assert!((PAPER_CLAIMS.rolling_radius_m - r).abs() < 1e-5);
+        assert!((PAPER_CLAIMS.distance_m - 12.0 * core::f64::consts::PI * r).abs() < 1e-3);
+        assert!((PAPER_CLAIMS.mean_speed_m_s - PAPER_CLAIMS.distance_m / 60.0).abs() < 1e-4);
+        assert!((PAPER_CLAIMS.stroke_per_distance - 1.44 / PAPER_CLAIMS.distance_m).abs() < 1e-3);
+    }
+}

@@ -92,3 +92,50 @@ impl<W: Write> TrajectoryWriter<W> {
         Ok(self.out)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Plant;
+
+    #[test]
+    fn header_has_the_required_columns_in_order() {
+        let h = header();
+        let cols: Vec<&str> = h.split(',').collect();
+        assert_eq!(cols.len(), 4 + 36 + 6 + 6 + 12 + 12);
+        assert_eq!(&cols[..5], &["t", "com_x", "com_y", "com_z", "n1_x"]);
+        assert_eq!(cols[39], "n12_z");
+        assert_eq!(cols[40], "len_L1");
+        assert_eq!(cols[46], "force_L1");
+        assert_eq!(cols[52], "fn_n1");
+        assert_eq!(*cols.last().unwrap(), "ft_n12");
+    }
+
+    #[test]
+    fn rows_are_sampled_and_carry_exact_values() {
+        let mut p = Plant::paper();
+        p.settle();
+        let mut w = TrajectoryWriter::new(Vec::new(), 10_000).unwrap();
+        let mut snaps = vec![p.snapshot()];
+        w.record(&p.snapshot()).unwrap();
+        for _ in 0..35 {
+            p.advance(1000);
+            let s = p.snapshot();
+            w.record(&s).unwrap();
+            snaps.push(s);
+        }
+        assert_eq!(w.rows(), 4, "t = 0, 10, 20, 30 ms");
+        let text = String::from_utf8(w.finish().unwrap()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 5);
+        let fields: Vec<f64> = lines[2].split(',').map(|f| f.parse().unwrap()).collect();
+        assert_eq!(fields.len(), header().split(',').count());
+        assert_eq!(fields[0], 0.01);
+        // round-trip formatting: the numbers are the snapshot's bits
+        let s = &snaps[10];
+        assert_eq!(fields[1], s.com_m[0]);
+        assert_eq!(fields[4], s.nodes_m[0][0]);
+        assert_eq!(fields[40], s.bar_lengths_m[0]);
+        assert_eq!(fields[52 + 4], s.contact_normal_n[4]);
+    }
+}

@@ -13,8 +13,8 @@
 //!   actuator's joint coordinate; its Lagrange multiplier is the actuator force. While the
 //!   servo holds (force below its limit) the length is kinematic; when the force limit is
 //!   exceeded the length becomes a free coordinate loaded by the limit force ("saturated").
-//! * Integrator (per substep `h`): symplectic Euler for the conservative forces (string
-//!   elasticity, gravity) with SHAKE/RATTLE projection of the bar lengths (exact, closed form per
+//! * Integrator (per substep `h`): symplectic Euler (kick, implicit solve, drift) for the
+//!   conservative forces (string elasticity, gravity) with SHAKE/RATTLE projection of the bar lengths (exact, closed form per
 //!   bar since bars share no node); string damping, contact normal forces (IMPACT law with its
 //!   stiffness linearised), the stiction springs of sticking contacts and the Coulomb friction
 //!   of sliding ones are solved implicitly at velocity level in one dense direct solve with the
@@ -581,6 +581,23 @@ impl World {
             .sum()
     }
 
+    /// Kinetic energy at the synchronized velocity `v + h/2 W f(x)` (J). Symplectic Euler's
+    /// velocities lag the positions by half a step (they are the leapfrog's half-step
+    /// velocities); with this one, the total energy of a conservative system is conserved to
+    /// `O(h^2)` instead of `O(h)`. A diagnostic for energy checks.
+    pub fn synchronized_kinetic_energy(&self) -> f64 {
+        let mut w = self.clone();
+        for k in 0..w.bars.len() {
+            let d = w.x[2 * k + 1] - w.x[2 * k];
+            w.u[k] = d / d.norm();
+            w.im[k] = if w.bars[k].fixed { 0.0 } else { 2.0 / w.bars[k].mass_kg };
+            w.locked[k] = w.act[k].mode == ServoMode::Locked;
+        }
+        w.compute_forces();
+        w.apply_forces(0.5 * w.cfg.dt_s);
+        w.kinetic_energy()
+    }
+
     /// Gravitational potential energy relative to the origin (J).
     pub fn gravity_energy(&self) -> f64 {
         -self.total_mass() * self.cfg.gravity_m_s2.dot(&self.com())
@@ -715,8 +732,9 @@ impl World {
             self.act[k].impulse_step = 0.0;
         }
 
-        // 1. explicit conservative forces -> kick
-        self.kick(h);
+        // 1. conservative forces at x_n: kick (symplectic Euler)
+        self.compute_forces();
+        self.apply_forces(h);
 
         // 2. the servo imposes the bar length rate of this period
         for k in 0..nb {
@@ -735,7 +753,7 @@ impl World {
         self.solve_rows();
         self.store_contact_forces(h);
 
-        // 4. drift and length projection
+        // 4. drift and length projection (SHAKE, RATTLE)
         self.drift_and_project(h);
 
         // 5. actuator forces and mode changes, friction stick/slip
@@ -746,7 +764,9 @@ impl World {
         self.time_s += h;
     }
 
-    fn kick(&mut self, h: f64) {
+    /// Node forces of gravity, string elasticity and saturated actuators at the current
+    /// positions (also caches each string's direction and elastic force).
+    fn compute_forces(&mut self) {
         let g = self.cfg.gravity_m_s2;
         let law = self.cfg.string_law;
         let mut forces = core::mem::take(&mut self.forces);
@@ -767,7 +787,7 @@ impl World {
                 StringLaw::TensionOnly if ext > 0.0 => (true, s.stiffness_n_per_m * ext),
                 StringLaw::TensionOnly => (false, 0.0),
             };
-            *c = StringCache { e, elastic: el, active, damping_impulse: 0.0 };
+            *c = StringCache { e, elastic: el, active, damping_impulse: c.damping_impulse };
             let fe = e * el;
             forces[i] += fe;
             forces[j] -= fe;
@@ -775,18 +795,25 @@ impl World {
         let fmax = self.cfg.actuator.max_force_n;
         for k in 0..self.bars.len() {
             if let ServoMode::Saturated { pushing } = self.act[k].mode {
-                let f = if pushing { fmax } else { -fmax };
-                let fa = self.u[k] * f;
+                let d = self.x[2 * k + 1] - self.x[2 * k];
+                let fa = d / d.norm() * if pushing { fmax } else { -fmax };
                 forces[2 * k] -= fa;
                 forces[2 * k + 1] += fa;
-                self.act[k].impulse_step += f * h;
             }
         }
-        for k in 0..self.bars.len() {
-            let (fa, fb) = (forces[2 * k] * h, forces[2 * k + 1] * h);
-            self.apply_bar(k, fa, fb);
-        }
         self.forces = forces;
+    }
+
+    /// Applies the forces of [`World::compute_forces`] over `dt` with the rods' mobility.
+    fn apply_forces(&mut self, dt: f64) {
+        let fmax = self.cfg.actuator.max_force_n;
+        for k in 0..self.bars.len() {
+            let (fa, fb) = (self.forces[2 * k] * dt, self.forces[2 * k + 1] * dt);
+            self.apply_bar(k, fa, fb);
+            if let ServoMode::Saturated { pushing } = self.act[k].mode {
+                self.act[k].impulse_step += if pushing { fmax * dt } else { -fmax * dt };
+            }
+        }
     }
 
     fn build_rows(&mut self, h: f64) {
@@ -1295,6 +1322,7 @@ impl World {
                 self.v[b] += un * (0.5 * dl);
                 self.act[k].impulse_step += m12 * dl;
                 self.act[k].length_m = target;
+                self.u[k] = un;
             } else {
                 let d = self.x[b] - self.x[a];
                 let l = d.norm();
@@ -1310,10 +1338,13 @@ impl World {
                     self.v[b] -= un * (0.5 * rel);
                     self.act[k].impulse_step -= m12 * rel;
                     self.act[k].mode = ServoMode::Locked;
+                    self.locked[k] = true;
                     self.act[k].fault = Some(ErrorKind::EndStop);
                     self.act[k].rate_m_s = 0.0;
                 }
                 self.act[k].length_m = clamped;
+                let d = self.x[b] - self.x[a];
+                self.u[k] = d / d.norm();
             }
         }
     }

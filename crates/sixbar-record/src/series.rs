@@ -28,9 +28,12 @@ pub struct RunSeries {
     /// Start of the gait on the controller clock (microseconds): the first command sent while
     /// the controller was running, or the first command at all.
     pub gait_start_controller_us: u64,
-    /// Start of the gait on the plant clock (microseconds): the first sensor or telemetry frame
-    /// answering that command, or the first plant frame at all.
+    /// Start of the gait on the plant clock (microseconds): the sample that first command was
+    /// computed from, or the first plant frame at all.
     pub gait_start_plant_us: u64,
+    /// End of the gait on the controller clock (microseconds): one control period after the
+    /// last command sent while running (the end of the log if it never ran).
+    pub gait_end_controller_us: u64,
 }
 
 impl RunSeries {
@@ -85,7 +88,35 @@ impl RunSeries {
             .or_else(|| s.sensors.first().map(|f| f.time_us))
             .or_else(|| s.telemetry.first().map(|f| f.time_us))
             .unwrap_or(0);
+        let end = s
+            .commands
+            .iter()
+            .rev()
+            .find(|c| c.controller_state() == ControllerStateCode::Running)
+            .or(s.commands.last());
+        s.gait_end_controller_us = end.map_or(u64::MAX, |c| {
+            c.time_us.saturating_add(u64::from(c.period_us))
+        });
         s
+    }
+
+    /// End of the gait on the plant clock (both clocks advance alike from the start on).
+    pub fn gait_end_plant_us(&self) -> u64 {
+        let span = self
+            .gait_end_controller_us
+            .saturating_sub(self.gait_start_controller_us);
+        self.gait_start_plant_us.saturating_add(span)
+    }
+
+    /// Duration of the gait (s), `None` if the log has no commands.
+    pub fn gait_duration_s(&self) -> Option<f64> {
+        (self.gait_end_controller_us != u64::MAX).then(|| {
+            (self.gait_end_controller_us
+                - self
+                    .gait_start_controller_us
+                    .min(self.gait_end_controller_us)) as f64
+                * 1e-6
+        })
     }
 
     /// Seconds from the start of the gait of a plant-clock time (negative before it).
@@ -98,33 +129,78 @@ impl RunSeries {
         (time_us as i128 - self.gait_start_controller_us as i128) as f64 * 1e-6
     }
 
-    /// Telemetry frames from the start of the gait on.
+    /// Telemetry frames from the start to the end of the gait.
     pub fn gait_telemetry(&self) -> &[TelemetryFrame] {
-        let i = self
-            .telemetry
-            .iter()
-            .position(|f| f.time_us >= self.gait_start_plant_us)
-            .unwrap_or(self.telemetry.len());
-        &self.telemetry[i..]
+        within(
+            &self.telemetry,
+            |f| f.time_us,
+            self.gait_start_plant_us,
+            self.gait_end_plant_us(),
+        )
     }
 
-    /// Sensor frames from the start of the gait on.
+    /// Sensor frames from the start to the end of the gait.
     pub fn gait_sensors(&self) -> &[SensorFrame] {
-        let i = self
-            .sensors
-            .iter()
-            .position(|f| f.time_us >= self.gait_start_plant_us)
-            .unwrap_or(self.sensors.len());
-        &self.sensors[i..]
+        within(
+            &self.sensors,
+            |f| f.time_us,
+            self.gait_start_plant_us,
+            self.gait_end_plant_us(),
+        )
     }
 
-    /// Commands from the start of the gait on.
+    /// Commands from the start to the end of the gait.
     pub fn gait_commands(&self) -> &[ActuatorCommandFrame] {
-        let i = self
-            .commands
-            .iter()
-            .position(|f| f.time_us >= self.gait_start_controller_us)
-            .unwrap_or(self.commands.len());
-        &self.commands[i..]
+        within(
+            &self.commands,
+            |f| f.time_us,
+            self.gait_start_controller_us,
+            self.gait_end_controller_us,
+        )
+    }
+}
+
+/// The frames from the first at or after `start` to the last at or before `end` (log order;
+/// times need not be sorted elsewhere, e.g. across a plant restart).
+fn within<T>(frames: &[T], time: impl Fn(&T) -> u64, start: u64, end: u64) -> &[T] {
+    let Some(i) = frames.iter().position(|f| time(f) >= start) else {
+        return &[];
+    };
+    let j = frames
+        .iter()
+        .rposition(|f| time(f) <= end)
+        .map_or(i, |j| (j + 1).max(i));
+    &frames[i..j]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sixbar_msgs::ControllerFault;
+
+    #[test]
+    fn the_gait_window_spans_the_running_commands() {
+        let (header, mut records) = crate::synthetic::rolling_run(3.0, 10_000, 1);
+        // Mark the first 0.5 s as homing and the last 0.5 s as stopping.
+        for r in &mut records {
+            if let Record::Command(c) = r {
+                let state = match c.time_us {
+                    t if t < 500_000 => ControllerStateCode::Homing,
+                    t if t > 2_500_000 => ControllerStateCode::Stopping,
+                    _ => ControllerStateCode::Running,
+                };
+                *c = c.with_state(state, ControllerFault::None);
+            }
+        }
+        let s = RunSeries::from_records(header, &records);
+        assert_eq!(s.gait_start_controller_us, 500_000);
+        assert_eq!(s.gait_start_plant_us, 500_000, "the sample the first running command used");
+        assert_eq!(s.gait_end_controller_us, 2_510_000);
+        assert_eq!(s.gait_duration_s(), Some(2.01));
+        let tel = s.gait_telemetry();
+        assert_eq!((tel[0].time_us, tel[tel.len() - 1].time_us), (500_000, 2_510_000));
+        assert_eq!(s.gait_commands().len(), 202);
+        assert!((s.plant_s(0) + 0.5).abs() < 1e-12);
+        assert!(RunSeries::default().gait_telemetry().is_empty());
     }
 }

@@ -8,7 +8,10 @@
 
 use anyhow::bail;
 use sixbar_ipc::cleanup::{cleanup_dead_nodes, leftover_files, remove_domain_if_idle};
-use sixbar_ipc::{ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, SensorFrame, TelemetryFrame, count_nodes};
+use sixbar_ipc::{
+    ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, SensorFrame, TelemetryFrame,
+    count_nodes,
+};
 use sixbar_msgs::{ControllerStateCode, OperatorCode, PlantFlags};
 use std::time::{Duration, Instant};
 
@@ -82,7 +85,11 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
     let tx = node.tx::<OperatorFrame>()?;
     let delivered = tx.send(&OperatorFrame::new(sixbar_ipc::new_session_id(), 1, code))?;
     if delivered == 0 {
-        bail!("no firmware is listening on instance {:?} (prefix {:?})", args.instance, ipc.prefix());
+        bail!(
+            "no firmware is listening on instance {:?} (prefix {:?})",
+            args.instance,
+            ipc.prefix()
+        );
     }
     // the firmware applies it at its next tick and reports the result in the command after
     let deadline = Instant::now() + timeout;
@@ -100,12 +107,20 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
     let state = last.map(|f| (f.controller_state(), f.controller_fault()));
     if args.json {
         let (s, f) = state.map_or(("unknown", "none"), |(s, f)| (s.name(), f.name()));
-        println!("{}", serde_json::json!({"sent": code.name(), "instance": args.instance, "state": s, "fault": f}));
+        println!(
+            "{}",
+            serde_json::json!({"sent": code.name(), "instance": args.instance, "state": s, "fault": f})
+        );
     } else {
         match state {
-            Some((s, f)) if s == ControllerStateCode::Fault => println!("{}: sent; controller: fault ({})", code.name(), f.name()),
+            Some((ControllerStateCode::Fault, f)) => {
+                println!("{}: sent; controller: fault ({})", code.name(), f.name())
+            }
             Some((s, _)) => println!("{}: sent; controller: {}", code.name(), s.name()),
-            None => println!("{}: sent; the firmware sent no command within {timeout:?}", code.name()),
+            None => println!(
+                "{}: sent; the firmware sent no command within {timeout:?}",
+                code.name()
+            ),
         }
     }
     Ok(())
@@ -113,8 +128,11 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
 
 fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()> {
     let node = Endpoint::open(ipc, "sixbar-ctl")?;
-    let (commands, state, telemetry) =
-        (node.rx::<ActuatorCommandFrame>()?, node.rx::<SensorFrame>()?, node.rx::<TelemetryFrame>()?);
+    let (commands, state, telemetry) = (
+        node.rx::<ActuatorCommandFrame>()?,
+        node.rx::<SensorFrame>()?,
+        node.rx::<TelemetryFrame>()?,
+    );
     let deadline = Instant::now() + timeout;
     let (mut c, mut s, mut t) = (None, None, None);
     while Instant::now() < deadline && (c.is_none() || s.is_none() || t.is_none()) {
@@ -141,7 +159,10 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
         println!("{j}");
         return Ok(());
     }
-    println!("instance {:?}: {alive} node(s) alive, {dead} dead", args.instance);
+    println!(
+        "instance {:?}: {alive} node(s) alive, {dead} dead",
+        args.instance
+    );
     match c {
         Some(f) => println!(
             "  firmware  {} (fault {}), command #{} tick {} t={:.3}s targets {:?}",
@@ -159,8 +180,16 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
             "  plant     t={:.3}s answers #{}, {}{}, {} command(s) rejected, lengths {:?}",
             f.time_us as f64 * 1e-6,
             f.answers_sequence,
-            if f.flags().has(PlantFlags::BRAKED) { "braked" } else { "tracking" },
-            if f.flags().has(PlantFlags::COMMAND_TIMEOUT) { " (no commands)" } else { "" },
+            if f.flags().has(PlantFlags::BRAKED) {
+                "braked"
+            } else {
+                "tracking"
+            },
+            if f.flags().has(PlantFlags::COMMAND_TIMEOUT) {
+                " (no commands)"
+            } else {
+                ""
+            },
             f.rejected_commands,
             f.length_m
         ),
@@ -168,7 +197,10 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
     }
     if let Some(f) = t {
         let [x, y, z] = f.center_of_mass_m;
-        println!("  telemetry t={:.3}s centre of mass ({x:.4}, {y:.4}, {z:.4}) m", f.time_us as f64 * 1e-6);
+        println!(
+            "  telemetry t={:.3}s centre of mass ({x:.4}, {y:.4}, {z:.4}) m",
+            f.time_us as f64 * 1e-6
+        );
     }
     Ok(())
 }
@@ -192,12 +224,19 @@ fn cleanup(args: &Args, ipc: &IpcConfig) -> anyhow::Result<()> {
         report.removed,
         report.alive,
         report.failed,
-        if domain_removed { "; no node left, domain segment removed" } else { "" }
+        if domain_removed {
+            "; no node left, domain segment removed"
+        } else {
+            ""
+        }
     );
     if left.is_empty() {
         println!("no files left under /dev/shm or the iceoryx2 root for this prefix");
     } else {
-        println!("files still present ({} belong to live processes if any are alive):", left.len());
+        println!(
+            "files still present ({} belong to live processes if any are alive):",
+            left.len()
+        );
         for p in left {
             println!("  {}", p.display());
         }

@@ -56,6 +56,12 @@ pub struct Args {
     /// Waiting side: `event` (WaitSet) or `busy-poll`.
     #[arg(long, default_value = "event")]
     wait: String,
+    /// Silence of the plant after which the controller faults (milliseconds).
+    #[arg(long, default_value_t = 10, value_name = "MS")]
+    sensor_timeout_ms: u64,
+    /// Real time: run both processes under SCHED_FIFO at this priority (needs root).
+    #[arg(long, value_name = "PRIO")]
+    rt_priority: Option<i32>,
     /// Instance name (default: `demo-<pid>`, so that demos side by side never meet).
     #[arg(long)]
     instance: Option<String>,
@@ -86,11 +92,21 @@ struct Children {
 impl Drop for Children {
     /// On any early return: ask both to stop, then make sure.
     fn drop(&mut self) {
-        for c in [self.firmware.as_mut(), self.plant.as_mut()].into_iter().flatten() {
+        for c in [self.firmware.as_mut(), self.plant.as_mut()]
+            .into_iter()
+            .flatten()
+        {
             let _ = terminate(c.id());
         }
-        for c in [self.firmware.as_mut(), self.plant.as_mut()].into_iter().flatten() {
-            if wait_timeout(c, Duration::from_secs(5)).ok().flatten().is_none() {
+        for c in [self.firmware.as_mut(), self.plant.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            if wait_timeout(c, Duration::from_secs(5))
+                .ok()
+                .flatten()
+                .is_none()
+            {
                 let _ = c.kill();
                 let _ = c.wait();
             }
@@ -114,10 +130,15 @@ fn wait_timeout(c: &mut Child, timeout: Duration) -> std::io::Result<Option<Exit
 /// Runs `sixbar demo`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let stop = termination_flag()?;
-    let instance = args.instance.clone().unwrap_or_else(|| format!("demo-{}", std::process::id()));
+    let instance = args
+        .instance
+        .clone()
+        .unwrap_or_else(|| format!("demo-{}", std::process::id()));
     let ipc = IpcConfig::from_args(&instance, args.prefix.as_deref())?;
     // check the plant options here, with a clear message, before any process starts
-    args.plant.build(u64::from(args.period_us)).context("plant options")?;
+    args.plant
+        .build(u64::from(args.period_us))
+        .context("plant options")?;
     let exe = std::env::current_exe().context("locating the sixbar executable")?;
     let work = std::env::temp_dir().join(format!("sixbar-demo-{}", std::process::id()));
     std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
@@ -127,34 +148,63 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     remove_domain_if_idle(&ipc)?;
     let left = leftover_files(&ipc)?;
     if !left.is_empty() && !args.json {
-        eprintln!("note: {} iceoryx2 file(s) of prefix {:?} remain (other processes use it?)", left.len(), ipc.prefix());
+        eprintln!(
+            "note: {} iceoryx2 file(s) of prefix {:?} remain (other processes use it?)",
+            left.len(),
+            ipc.prefix()
+        );
     }
     result
 }
 
 fn common(cmd: &mut Command, args: &Args, instance: &str, ipc: &IpcConfig) {
-    cmd.arg("--instance").arg(instance).arg("--prefix").arg(ipc.prefix());
-    cmd.arg("--clock").arg(if args.realtime { "realtime" } else { "lockstep" });
+    cmd.arg("--instance")
+        .arg(instance)
+        .arg("--prefix")
+        .arg(ipc.prefix());
+    cmd.arg("--clock").arg(if args.realtime {
+        "realtime"
+    } else {
+        "lockstep"
+    });
     cmd.arg("--period-us").arg(args.period_us.to_string());
     cmd.arg("--wait").arg(&args.wait);
+    if let Some(p) = args.rt_priority {
+        cmd.arg("--rt-priority").arg(p.to_string());
+    }
     if !args.verbose {
         cmd.arg("--quiet");
     }
 }
 
-fn run_in(args: &Args, instance: &str, ipc: &IpcConfig, exe: &Path, work: &Path, stop: &AtomicBool) -> anyhow::Result<()> {
+fn run_in(
+    args: &Args,
+    instance: &str,
+    ipc: &IpcConfig,
+    exe: &Path,
+    work: &Path,
+    stop: &AtomicBool,
+) -> anyhow::Result<()> {
     let report_path = work.join("plant.json");
     let mut plant = Command::new(exe);
     plant.arg("plant");
     common(&mut plant, args, instance, ipc);
-    plant.arg("--report").arg(&report_path).args(args.plant.to_args());
+    plant
+        .arg("--report")
+        .arg(&report_path)
+        .args(args.plant.to_args());
     if let Some(out) = &args.out {
         plant.arg("--out").arg(out);
     }
     let mut firmware = Command::new(exe);
     firmware.arg("firmware");
     common(&mut firmware, args, instance, ipc);
-    firmware.arg("--json").arg("--profile").arg(&args.profile).arg("--window").arg(args.window.to_string());
+    firmware
+        .arg("--json")
+        .arg("--profile")
+        .arg(&args.profile)
+        .arg("--window")
+        .arg(args.window.to_string());
     if let Some(d) = args.duration {
         firmware.arg("--duration").arg(d.to_string());
     }
@@ -166,16 +216,31 @@ fn run_in(args: &Args, instance: &str, ipc: &IpcConfig, exe: &Path, work: &Path,
     }
     firmware.stdout(Stdio::piped());
 
-    let mut children = Children { plant: Some(plant.spawn().context("starting the plant process")?), firmware: None };
+    let mut children = Children {
+        plant: Some(plant.spawn().context("starting the plant process")?),
+        firmware: None,
+    };
     children.firmware = Some(firmware.spawn().context("starting the firmware process")?);
     let started = Instant::now();
 
     // the firmware ends by itself (tick limit or end of the gait); Ctrl-C stops both
     let fw_status = loop {
-        if let Some(s) = children.firmware.as_mut().map(Child::try_wait).transpose()?.flatten() {
+        if let Some(s) = children
+            .firmware
+            .as_mut()
+            .map(Child::try_wait)
+            .transpose()?
+            .flatten()
+        {
             break s;
         }
-        if let Some(s) = children.plant.as_mut().map(Child::try_wait).transpose()?.flatten() {
+        if let Some(s) = children
+            .plant
+            .as_mut()
+            .map(Child::try_wait)
+            .transpose()?
+            .flatten()
+        {
             bail!("the plant process exited early ({s})");
         }
         if stop.load(Ordering::Relaxed) {
@@ -190,32 +255,35 @@ fn run_in(args: &Args, instance: &str, ipc: &IpcConfig, exe: &Path, work: &Path,
     if !fw_status.success() {
         bail!("the firmware process failed ({fw_status})");
     }
-    let mut plant = children.plant.take().expect("spawned above");
+    // the plant stays in `children` until it is reaped, so that any early return stops it
+    let plant = children.plant.as_mut().expect("spawned above");
     terminate(plant.id()).context("stopping the plant")?;
-    let plant_status = match wait_timeout(&mut plant, Duration::from_secs(10))? {
-        Some(s) => s,
-        None => {
-            let _ = plant.kill();
-            bail!("the plant did not stop within 10 s of SIGTERM");
-        }
+    let Some(plant_status) = wait_timeout(plant, Duration::from_secs(10))? else {
+        bail!("the plant did not stop within 10 s of SIGTERM");
     };
+    children.plant = None;
     if !plant_status.success() {
         bail!("the plant process failed ({plant_status})");
     }
     let wall = started.elapsed();
     let plant_report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&report_path).with_context(|| format!("reading {}", report_path.display()))?,
+        &std::fs::read_to_string(&report_path)
+            .with_context(|| format!("reading {}", report_path.display()))?,
     )
     .context("parsing the plant report")?;
     let firmware_report: serde_json::Value =
         serde_json::from_str(fw_out.trim()).context("parsing the firmware summary")?;
-    let metrics: LocomotionMetrics =
-        serde_json::from_value(plant_report["metrics"].clone()).context("reading the metrics of the plant report")?;
+    let metrics: LocomotionMetrics = serde_json::from_value(plant_report["metrics"].clone())
+        .context("reading the metrics of the plant report")?;
 
     if args.json {
         let out = DemoOut {
             instance: instance.to_string(),
-            clock: if args.realtime { "realtime" } else { "lockstep" },
+            clock: if args.realtime {
+                "realtime"
+            } else {
+                "lockstep"
+            },
             metrics,
             plant: plant_report,
             firmware: firmware_report,
@@ -225,7 +293,11 @@ fn run_in(args: &Args, instance: &str, ipc: &IpcConfig, exe: &Path, work: &Path,
     }
     println!(
         "sixbar demo: plant and firmware processes over iceoryx2 ({}, instance {instance:?})",
-        if args.realtime { "real time" } else { "lockstep" }
+        if args.realtime {
+            "real time"
+        } else {
+            "lockstep"
+        }
     );
     print_metrics(&metrics);
     let f = &firmware_report;
@@ -234,14 +306,28 @@ fn run_in(args: &Args, instance: &str, ipc: &IpcConfig, exe: &Path, work: &Path,
         f["bank"]["commands_sent"],
         f["bank"]["readings"],
         f["bank"]["timeouts"],
-        plant_report["commands"]["rejected"]["unknown_version"].as_u64().unwrap_or(0)
-            + plant_report["commands"]["rejected"]["malformed"].as_u64().unwrap_or(0)
-            + plant_report["commands"]["rejected"]["non_finite"].as_u64().unwrap_or(0)
-            + plant_report["commands"]["rejected"]["out_of_stroke"].as_u64().unwrap_or(0)
-            + plant_report["commands"]["rejected"]["stale_sequence"].as_u64().unwrap_or(0),
+        plant_report["commands"]["rejected"]["unknown_version"]
+            .as_u64()
+            .unwrap_or(0)
+            + plant_report["commands"]["rejected"]["malformed"]
+                .as_u64()
+                .unwrap_or(0)
+            + plant_report["commands"]["rejected"]["non_finite"]
+                .as_u64()
+                .unwrap_or(0)
+            + plant_report["commands"]["rejected"]["out_of_stroke"]
+                .as_u64()
+                .unwrap_or(0)
+            + plant_report["commands"]["rejected"]["stale_sequence"]
+                .as_u64()
+                .unwrap_or(0),
         wall.as_secs_f64()
     );
-    println!("Firmware: final state {}, gait digest fnv1a64={}", f["final_state"], f["gait_digest"].as_str().unwrap_or("?"));
+    println!(
+        "Firmware: final state {}, gait digest fnv1a64={}",
+        f["final_state"],
+        f["gait_digest"].as_str().unwrap_or("?")
+    );
     if let Some(rt) = f.get("realtime").filter(|v| !v.is_null()) {
         println!(
             "Real time: {} deadline misses in {} periods; wake-up latency p50 {} us, p99 {} us, max {} us; sensor data age p99 {} us",
@@ -254,7 +340,11 @@ fn run_in(args: &Args, instance: &str, ipc: &IpcConfig, exe: &Path, work: &Path,
         );
     }
     if let Some(out) = &args.out {
-        println!("Trajectory: {} ({} rows)", out.display(), plant_report["trajectory_rows"]);
+        println!(
+            "Trajectory: {} ({} rows)",
+            out.display(),
+            plant_report["trajectory_rows"]
+        );
     }
     Ok(())
 }
@@ -263,14 +353,41 @@ fn run_in(args: &Args, instance: &str, ipc: &IpcConfig, exe: &Path, work: &Path,
 fn print_metrics(m: &LocomotionMetrics) {
     let c = PAPER_CLAIMS;
     println!("\nLocomotion metrics (section 3.2)      measured      paper");
-    println!("  duration (s)                     {:>12.3} {:>10.3}", m.duration_s, c.duration_s);
-    println!("  distance (m)                     {:>12.4} {:>10.4}", m.distance_m, c.distance_m);
-    println!("  mean speed (m/s)                 {:>12.5} {:>10.4}", m.mean_speed_m_s, c.mean_speed_m_s);
-    println!("  body lengths per second          {:>12.4} {:>10.3}", m.body_lengths_per_s, c.body_lengths_per_s);
-    println!("  bar lengths per second           {:>12.4} {:>10.4}", m.bar_lengths_per_s, c.bar_lengths_per_s);
-    println!("  total stroke (m)                 {:>12.4} {:>10.3}", m.total_stroke_m, c.total_stroke_m);
-    println!("  stroke per distance (m/m)        {:>12.4} {:>10.3}", m.stroke_per_distance, c.stroke_per_distance);
-    println!("  direction (deg)                  {:>12.2}", m.direction_deg);
+    println!(
+        "  duration (s)                     {:>12.3} {:>10.3}",
+        m.duration_s, c.duration_s
+    );
+    println!(
+        "  distance (m)                     {:>12.4} {:>10.4}",
+        m.distance_m, c.distance_m
+    );
+    println!(
+        "  mean speed (m/s)                 {:>12.5} {:>10.4}",
+        m.mean_speed_m_s, c.mean_speed_m_s
+    );
+    println!(
+        "  body lengths per second          {:>12.4} {:>10.3}",
+        m.body_lengths_per_s, c.body_lengths_per_s
+    );
+    println!(
+        "  bar lengths per second           {:>12.4} {:>10.4}",
+        m.bar_lengths_per_s, c.bar_lengths_per_s
+    );
+    println!(
+        "  total stroke (m)                 {:>12.4} {:>10.3}",
+        m.total_stroke_m, c.total_stroke_m
+    );
+    println!(
+        "  stroke per distance (m/m)        {:>12.4} {:>10.3}",
+        m.stroke_per_distance, c.stroke_per_distance
+    );
+    println!(
+        "  direction (deg)                  {:>12.2}",
+        m.direction_deg
+    );
     println!("  tip-overs                        {:>12}", m.tip_overs);
-    println!("  lateral drift max / final (m)    {:>12.4} / {:.4}", m.lateral_drift_max_m, m.lateral_drift_final_m);
+    println!(
+        "  lateral drift max / final (m)    {:>12.4} / {:.4}",
+        m.lateral_drift_max_m, m.lateral_drift_final_m
+    );
 }

@@ -23,9 +23,11 @@
 use anyhow::{Context, bail};
 use sixbar_hal::{BankCommand, BankReadings};
 use sixbar_ipc::gate::CommandGate;
-use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, tighten_timer_slack};
+use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack};
 use sixbar_ipc::{IpcConfig, IpcError, PlantPorts, WaitMode, cleanup::termination_flag};
-use sixbar_msgs::{CommandLimits, CommandMode, PlantFlags, RejectionCounters, SensorFrame, TelemetryFrame};
+use sixbar_msgs::{
+    CommandLimits, CommandMode, PlantFlags, RejectionCounters, SensorFrame, TelemetryFrame,
+};
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::trajectory::TrajectoryWriter;
 use sixbar_plant::{Plant, PlantConfig, Snapshot, StringLaw, run_lockstep};
@@ -72,7 +74,11 @@ pub fn parse_face(s: &str) -> anyhow::Result<[usize; 3]> {
         .split(',')
         .map(|t| {
             let t = t.trim();
-            let n: usize = t.strip_prefix('n').unwrap_or(t).parse().with_context(|| format!("bad node {t:?} in {s:?}"))?;
+            let n: usize = t
+                .strip_prefix('n')
+                .unwrap_or(t)
+                .parse()
+                .with_context(|| format!("bad node {t:?} in {s:?}"))?;
             if !(1..=12).contains(&n) {
                 bail!("node {t:?} in {s:?} is not one of n1..n12");
             }
@@ -89,7 +95,8 @@ impl PlantOptions {
         let mut config = match &self.plant_config {
             None => PlantConfig::default(),
             Some(p) => {
-                let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading {}", p.display()))?;
                 toml::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
             }
         };
@@ -162,6 +169,9 @@ pub struct Args {
     /// Real time: busy-wait the last microseconds before each deadline instead of sleeping.
     #[arg(long, default_value_t = 0, value_name = "US")]
     pub spin_us: u64,
+    /// Real time: run under SCHED_FIFO at this priority (1-99) with locked memory.
+    #[arg(long, value_name = "PRIO")]
+    pub rt_priority: Option<i32>,
     /// Stop after this much plant time (seconds); default: run until SIGINT/SIGTERM.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
@@ -269,19 +279,31 @@ struct Link<'a> {
 impl Link<'_> {
     fn log(&self, t_us: u64, msg: std::fmt::Arguments<'_>) {
         if !self.args.quiet {
-            eprintln!("sixbar-plant[{}] t={:.3}s: {msg}", self.args.instance, t_us as f64 * 1e-6);
+            eprintln!(
+                "sixbar-plant[{}] t={:.3}s: {msg}",
+                self.args.instance,
+                t_us as f64 * 1e-6
+            );
         }
     }
 
     fn rejected_total(&self) -> u32 {
-        self.gate.counters().total().saturating_add(self.report.refused_by_plant.min(u64::from(u32::MAX)) as u32)
+        self.gate
+            .counters()
+            .total()
+            .saturating_add(self.report.refused_by_plant.min(u64::from(u32::MAX)) as u32)
     }
 
     /// Publishes the readings as a sensor frame answering the last admitted command.
     fn publish_state(&mut self, r: &BankReadings) -> Result<(), IpcError> {
         self.last_readings = *r;
         self.state_seq += 1;
-        let mut f = SensorFrame::new(self.ports.session(), self.state_seq, self.gate.last_sequence(), r);
+        let mut f = SensorFrame::new(
+            self.ports.session(),
+            self.state_seq,
+            self.gate.last_sequence(),
+            r,
+        );
         f.flags = self.flags.0;
         f.rejected_commands = self.rejected_total();
         self.ports.state.send(&f)?;
@@ -307,7 +329,13 @@ impl Link<'_> {
                     if self.last_firmware != Some(f.header.session) {
                         self.last_firmware = Some(f.header.session);
                         self.report.firmware_sessions += 1;
-                        self.log(t_us, format_args!("firmware session {:08x} from command #{}", f.header.session, a.sequence));
+                        self.log(
+                            t_us,
+                            format_args!(
+                                "firmware session {:08x} from command #{}",
+                                f.header.session, a.sequence
+                            ),
+                        );
                     }
                     self.report.accepted += 1;
                     self.flags = self.flags.with(PlantFlags::LAST_COMMAND_REJECTED, false);
@@ -316,9 +344,19 @@ impl Link<'_> {
                 Err(r) => {
                     self.flags = self.flags.with(PlantFlags::LAST_COMMAND_REJECTED, true);
                     // one line per second at most: a flood of bad frames must not flood stderr
-                    if self.last_rejection_log.is_none_or(|t| t.elapsed() >= Duration::from_secs(1)) {
+                    if self
+                        .last_rejection_log
+                        .is_none_or(|t| t.elapsed() >= Duration::from_secs(1))
+                    {
                         self.last_rejection_log = Some(Instant::now());
-                        self.log(t_us, format_args!("rejected command #{}: {r} ({} rejected so far)", f.header.sequence, self.gate.counters().total()));
+                        self.log(
+                            t_us,
+                            format_args!(
+                                "rejected command #{}: {r} ({} rejected so far)",
+                                f.header.sequence,
+                                self.gate.counters().total()
+                            ),
+                        );
                     }
                 }
             }
@@ -338,7 +376,10 @@ impl Link<'_> {
         } else if !on && self.flags.has(PlantFlags::BRAKED) {
             self.log(t_us, format_args!("brakes off"));
         }
-        self.flags = self.flags.with(PlantFlags::BRAKED, on).with(PlantFlags::COMMAND_TIMEOUT, on && timeout);
+        self.flags = self
+            .flags
+            .with(PlantFlags::BRAKED, on)
+            .with(PlantFlags::COMMAND_TIMEOUT, on && timeout);
     }
 
     /// Records a snapshot (metrics, CSV) and publishes telemetry every `telemetry_every`
@@ -356,11 +397,21 @@ impl Link<'_> {
         {
             self.io_error = Some(e);
         }
-        if self.observed % self.args.telemetry_every.max(1) == 0 {
+        if self.observed.is_multiple_of(self.args.telemetry_every.max(1)) {
             self.telemetry_seq += 1;
-            let t = telemetry_frame(&snap, self.ports.session(), self.telemetry_seq, &self.gate, self.report.accepted, self.flags);
+            let t = telemetry_frame(
+                &snap,
+                self.ports.session(),
+                self.telemetry_seq,
+                &self.gate,
+                self.report.accepted,
+                self.flags,
+            );
             if let Err(e) = self.ports.telemetry.send(&t) {
-                self.log(snap.time_us, format_args!("publishing telemetry failed: {e}"));
+                self.log(
+                    snap.time_us,
+                    format_args!("publishing telemetry failed: {e}"),
+                );
             }
         }
         self.observed += 1;
@@ -373,7 +424,10 @@ impl Link<'_> {
             *last_cleanup = Some(Instant::now());
             let n = self.ports.endpoint().cleanup_dead_nodes();
             if n > 0 {
-                self.log(t_us, format_args!("removed the stale resources of {n} dead node(s)"));
+                self.log(
+                    t_us,
+                    format_args!("removed the stale resources of {n} dead node(s)"),
+                );
             }
         }
     }
@@ -413,7 +467,10 @@ pub fn telemetry_frame(
 fn limits(plant: &Plant) -> CommandLimits {
     let p = plant.robot().params();
     let tol = plant.config().actuator.command_tolerance_m;
-    CommandLimits { min_length_m: (p.bar_length_m - tol) as f32, max_length_m: (p.bar_max_length_m + tol) as f32 }
+    CommandLimits {
+        min_length_m: (p.bar_length_m - tol) as f32,
+        max_length_m: (p.bar_max_length_m + tol) as f32,
+    }
 }
 
 /// Runs `sixbar plant`.
@@ -434,7 +491,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => None,
         Some(p) => {
             let f = File::create(p).with_context(|| format!("creating {}", p.display()))?;
-            Some(TrajectoryWriter::new(BufWriter::new(f), 10_000).with_context(|| format!("writing {}", p.display()))?)
+            Some(
+                TrajectoryWriter::new(BufWriter::new(f), 10_000)
+                    .with_context(|| format!("writing {}", p.display()))?,
+            )
         }
     };
     let settle = plant.settle();
@@ -461,7 +521,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "session {:08x}, settled on {} ({}), {} clock, period {} us",
             ports.session(),
             sixbar_plant::face_name(&settle.rest_face),
-            if settle.converged { "converged" } else { "NOT converged" },
+            if settle.converged {
+                "converged"
+            } else {
+                "NOT converged"
+            },
             match args.clock {
                 PlantClock::Lockstep => "lockstep",
                 PlantClock::Realtime => "real-time",
@@ -470,8 +534,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
     );
 
+    if args.clock == PlantClock::Realtime
+        && let Some(p) = args.rt_priority
+    {
+        set_realtime_priority(p).with_context(|| format!("SCHED_FIFO priority {p}"))?;
+    }
     let (halt, realtime) = match args.clock {
-        PlantClock::Lockstep => (serve_lockstep(&mut plant, &RefCell::new(&mut link), duration_us, &stop), None),
+        PlantClock::Lockstep => (
+            serve_lockstep(&mut plant, &RefCell::new(&mut link), duration_us, &stop),
+            None,
+        ),
         PlantClock::Realtime => {
             let (h, rt) = serve_realtime(&mut plant, &mut link, duration_us, &stop);
             (h, Some(rt))
@@ -527,7 +599,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 fn write_report(path: &Path, report: &PlantReport) -> anyhow::Result<()> {
     let tmp = path.with_extension("partial");
-    let mut f = BufWriter::new(File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?);
+    let mut f =
+        BufWriter::new(File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?);
     serde_json::to_writer_pretty(&mut f, report)?;
     writeln!(f)?;
     f.flush()?;
@@ -537,7 +610,12 @@ fn write_report(path: &Path, report: &PlantReport) -> anyhow::Result<()> {
 
 /// Lockstep: runs of [`run_lockstep`] until SIGINT/SIGTERM; each run ends with a Hold command
 /// (the firmware finished), and the next one continues from the same plant state.
-fn serve_lockstep(plant: &mut Plant, link: &RefCell<&mut Link<'_>>, duration_us: Option<u64>, stop: &AtomicBool) -> Option<Halt> {
+fn serve_lockstep(
+    plant: &mut Plant,
+    link: &RefCell<&mut Link<'_>>,
+    duration_us: Option<u64>,
+    stop: &AtomicBool,
+) -> Option<Halt> {
     let args = link.borrow().args;
     let waiter = match link.borrow().ports.command_waiter(args.wait) {
         Ok(w) => w,
@@ -588,7 +666,11 @@ fn serve_lockstep(plant: &mut Plant, link: &RefCell<&mut Link<'_>>, duration_us:
                     } else {
                         let _ = l.ports.serve_late_joiners();
                     }
-                    let budget = if silent >= command_timeout { Duration::from_millis(10) } else { command_timeout - silent };
+                    let budget = if silent >= command_timeout {
+                        Duration::from_millis(10)
+                    } else {
+                        command_timeout - silent
+                    };
                     waiter.wait(budget.min(Duration::from_millis(10)))?;
                 }
             },
@@ -602,12 +684,21 @@ fn serve_lockstep(plant: &mut Plant, link: &RefCell<&mut Link<'_>>, duration_us:
 }
 
 /// Real time: one period of physics per deadline with the newest admitted command.
-fn serve_realtime(plant: &mut Plant, link: &mut Link<'_>, duration_us: Option<u64>, stop: &AtomicBool) -> (Option<Halt>, RealtimeReport) {
+fn serve_realtime(
+    plant: &mut Plant,
+    link: &mut Link<'_>,
+    duration_us: Option<u64>,
+    stop: &AtomicBool,
+) -> (Option<Halt>, RealtimeReport) {
     tighten_timer_slack();
     let args = link.args;
+
     let period = args.period_us;
     let command_timeout = Duration::from_millis(args.command_timeout_ms);
-    let mut pacer = Pacer::new(Duration::from_micros(period), Duration::from_micros(args.spin_us));
+    let mut pacer = Pacer::new(
+        Duration::from_micros(period),
+        Duration::from_micros(args.spin_us),
+    );
     let mut step_cost = Latency::default();
     // no firmware yet: the bars are held until the first command
     plant.set_brakes(true);
@@ -643,7 +734,8 @@ fn serve_realtime(plant: &mut Plant, link: &mut Link<'_>, duration_us: Option<u6
                 link.set_braked(t, true, false, "Hold command");
             }
             None => {
-                let silent = last_command.is_none_or(|at| woke.duration_since(at) >= command_timeout);
+                let silent =
+                    last_command.is_none_or(|at| woke.duration_since(at) >= command_timeout);
                 if silent {
                     if last_command.is_some() && !link.flags.has(PlantFlags::COMMAND_TIMEOUT) {
                         plant.set_brakes(true);
@@ -661,7 +753,13 @@ fn serve_realtime(plant: &mut Plant, link: &mut Link<'_>, duration_us: Option<u6
         step_cost.record(woke.elapsed());
         link.observe(plant);
     };
-    (halt, RealtimeReport { pacer: pacer.report(), step_cost: step_cost.percentiles() })
+    (
+        halt,
+        RealtimeReport {
+            pacer: pacer.report(),
+            step_cost: step_cost.percentiles(),
+        },
+    )
 }
 
 #[cfg(test)]
@@ -689,7 +787,16 @@ mod tests {
         };
         assert_eq!(
             o.to_args(),
-            ["--robot", "r.toml", "--dt", "0.00025", "--string-law", "tension-only", "--rest-face", "n5,n11,n12"]
+            [
+                "--robot",
+                "r.toml",
+                "--dt",
+                "0.00025",
+                "--string-law",
+                "tension-only",
+                "--rest-face",
+                "n5,n11,n12"
+            ]
         );
     }
 
@@ -704,7 +811,15 @@ mod tests {
         assert_eq!(t.node_position_m, s.nodes_m);
         assert_eq!(t.string_tension_n, s.string_tensions_n);
         assert_eq!(t.center_of_mass_m, s.com_m);
-        assert_eq!((t.time_us, t.header.session, t.header.sequence, t.commands_applied), (3000, 7, 3, 2));
+        assert_eq!(
+            (
+                t.time_us,
+                t.header.session,
+                t.header.sequence,
+                t.commands_applied
+            ),
+            (3000, 7, 3, 2)
+        );
         assert!(t.flags().has(PlantFlags::LOCKSTEP));
         let l = limits(&plant);
         assert!(l.min_length_m <= 0.18 && l.max_length_m >= 0.26);

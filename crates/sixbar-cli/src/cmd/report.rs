@@ -93,6 +93,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let options = AnimationOptions {
         speedup: args.speedup,
         fps: args.fps,
+        size: args.gif_size,
         ..AnimationOptions::default()
     };
     if !series.telemetry.is_empty() {

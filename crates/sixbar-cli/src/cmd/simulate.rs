@@ -1,10 +1,466 @@
-//! Placeholder: this subcommand is being written (see the open issues).
+//! `sixbar simulate`: the gait controller and the plant in one process, in lockstep.
+//!
+//! `settle()`, `Start` at plant time 0, then every control period, in the pinned order,
+//! `readings -> Controller::tick -> apply_command -> advance` ([`sixbar_plant::run_lockstep`],
+//! the same loop the two-process demo runs). The trajectory CSV and the metrics cover
+//! `--duration` seconds from the first gait tick (the controller homes first; the settled bars
+//! are already retracted, so homing takes a few periods).
 
-/// Arguments (none yet).
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::{Context, bail};
+use serde::Serialize;
+use sixbar_control::{Controller, ControllerConfig, Profile, Schedule, ScheduleParams, State, TimetableGait};
+use sixbar_hal::BankReadings;
+use sixbar_model::Robot;
+use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder, PAPER_CLAIMS, PaperClaims};
+use sixbar_plant::trajectory::TrajectoryWriter;
+use sixbar_plant::{LockstepSummary, Plant, PlantConfig, SettleReport, Snapshot, StringLaw, face_name, run_lockstep};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-/// Refuses to run until implemented.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not implemented yet")
+/// Arguments of `sixbar simulate`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct Args {
+    /// Seconds of gait to simulate (from the first gait tick).
+    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    pub duration: f64,
+    /// Write the trajectory CSV here (`t,com_x,...,n12_z`, bar lengths, actuator forces,
+    /// contact forces; see `docs/plant.md`).
+    #[arg(long, value_name = "PATH")]
+    pub out: Option<PathBuf>,
+    /// CSV sample period (seconds, at most 0.01).
+    #[arg(long, default_value_t = 0.01, value_name = "SECONDS")]
+    pub every: f64,
+    /// Print JSON (settle report, metrics, paper claims) instead of the table.
+    #[arg(long)]
+    pub json: bool,
+    /// String law: `bidirectional` (ADAMS spring-damper, the paper's model) or `tension-only`.
+    #[arg(long, default_value = "bidirectional", value_parser = parse_law)]
+    pub string_law: StringLaw,
+    /// Hull face put on the ground first, as the paper's 1-based node numbers, e.g. `5,11,12`.
+    #[arg(long, value_name = "I,J,K", value_parser = parse_face)]
+    pub rest_face: Option<[usize; 3]>,
+    /// Physics step (seconds); must divide the 1 ms control period.
+    #[arg(long, value_name = "SECONDS")]
+    pub dt: Option<f64>,
+    /// Gait table in the paper's `+ - 0` form (rows `L1 + - 0 ...`); default: Table 4.
+    #[arg(long, value_name = "FILE")]
+    pub gait: Option<PathBuf>,
+    /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub robot: Option<PathBuf>,
+    /// Measure physics steps per second and the real-time factor of the run (one core).
+    #[arg(long)]
+    pub bench: bool,
+}
+
+fn parse_law(s: &str) -> Result<StringLaw, String> {
+    s.parse()
+}
+
+/// `I,J,K` (1-based, distinct, 1..=12) to 0-based node indices.
+pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected three node numbers I,J,K, got `{s}`"));
+    }
+    let mut f = [0usize; 3];
+    for (i, p) in parts.iter().enumerate() {
+        let n: usize = p.parse().map_err(|_| format!("`{p}` is not a node number"))?;
+        if !(1..=12).contains(&n) {
+            return Err(format!("node {n} is not in 1..=12"));
+        }
+        f[i] = n - 1;
+    }
+    if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+        return Err(format!("the three nodes of `{s}` must be distinct"));
+    }
+    Ok(f)
+}
+
+/// Seconds to whole microseconds, refusing anything else.
+fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
+    if !(s.is_finite() && s > 0.0) {
+        bail!("--{what} must be a positive number of seconds, got {s}");
+    }
+    let us = (s * 1e6).round();
+    if us < 1.0 || us > 1e12 || (us - s * 1e6).abs() > 1e-6 * us {
+        bail!("--{what} must be a whole number of microseconds, got {s} s");
+    }
+    Ok(us as u64)
+}
+
+/// Everything a run needs, built and validated from the arguments.
+pub struct Setup {
+    /// The robot.
+    pub robot: Robot,
+    /// Plant configuration.
+    pub plant: PlantConfig,
+    /// Controller configuration.
+    pub controller: ControllerConfig,
+    /// The gait.
+    pub gait: TimetableGait,
+    /// Its name for reports (`Table 4` or the file).
+    pub gait_name: String,
+    /// Gait time to simulate (us).
+    pub duration_us: u64,
+    /// CSV sample period (us).
+    pub every_us: u64,
+}
+
+impl Setup {
+    /// Builds the setup from `simulate`'s arguments (also used by `sixbar demo`).
+    pub fn from_args(args: &Args) -> anyhow::Result<Self> {
+        let robot = crate::cmd::model::load_robot(args.robot.as_deref())?;
+        let duration_us = micros("duration", args.duration)?;
+        let every_us = micros("every", args.every)?;
+        if every_us > 10_000 {
+            bail!("--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)");
+        }
+        let mut plant = PlantConfig { string_law: args.string_law, rest_face: args.rest_face, ..PlantConfig::default() };
+        if let Some(dt) = args.dt {
+            plant.dt_s = dt;
+        }
+        plant.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+        let p = robot.params();
+        let sched = ScheduleParams {
+            retracted_length_m: p.bar_length_m as f32,
+            extended_length_m: p.bar_max_length_m as f32,
+            ..ScheduleParams::default()
+        };
+        let (schedule, gait_name) = match &args.gait {
+            None => (Schedule::new(sched, Schedule::paper_table4().windows())?, "Table 4".to_string()),
+            Some(path) => {
+                let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+                let s = Schedule::parse(&text, sched).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                (s, path.display().to_string())
+            }
+        };
+        let controller = ControllerConfig {
+            min_length_m: p.bar_length_m as f32,
+            max_length_m: p.bar_max_length_m as f32,
+            control_period_us: plant.control_period_us,
+            ..ControllerConfig::default()
+        };
+        Ok(Self {
+            robot,
+            plant,
+            controller,
+            gait: TimetableGait::new(schedule, Profile::Step),
+            gait_name,
+            duration_us,
+            every_us,
+        })
+    }
+}
+
+/// Records the run from the first gait tick: metrics every period, CSV every `every_us`, with
+/// times relative to the gait start.
+pub struct Recorder {
+    metrics: MetricsRecorder,
+    csv: Option<TrajectoryWriter<BufWriter<File>>>,
+    gait_start_us: Option<u64>,
+    end_us: Option<u64>,
+}
+
+impl Recorder {
+    /// A recorder for `robot`, writing the CSV to `out` if given.
+    pub fn new(robot: &Robot, out: Option<&Path>, every_us: u64) -> anyhow::Result<Self> {
+        let csv = match out {
+            Some(p) => {
+                let f = File::create(p).with_context(|| format!("creating {}", p.display()))?;
+                Some(TrajectoryWriter::new(BufWriter::new(f), every_us)?)
+            }
+            None => None,
+        };
+        Ok(Self { metrics: MetricsRecorder::new(robot.params()), csv, gait_start_us: None, end_us: None })
+    }
+
+    /// Marks the plant time of the first gait tick and how long to record from it.
+    pub fn start(&mut self, plant_time_us: u64, duration_us: u64) {
+        if self.gait_start_us.is_none() {
+            self.gait_start_us = Some(plant_time_us);
+            self.end_us = Some(plant_time_us + duration_us);
+        }
+    }
+
+    /// Whether the recording window is over.
+    pub fn done(&self, plant_time_us: u64) -> bool {
+        self.end_us.is_some_and(|e| plant_time_us >= e)
+    }
+
+    /// Records the plant's state if it is inside the window.
+    pub fn observe(&mut self, plant: &Plant) -> anyhow::Result<()> {
+        let (Some(start), Some(end)) = (self.gait_start_us, self.end_us) else { return Ok(()) };
+        let t = plant.time_us();
+        if t < start || t > end {
+            return Ok(());
+        }
+        let s = Snapshot { time_us: t - start, ..plant.snapshot() };
+        self.metrics.record(&s);
+        if let Some(w) = &mut self.csv {
+            w.record(&s)?;
+        }
+        Ok(())
+    }
+
+    /// Flushes the CSV and returns the metrics and the number of CSV rows.
+    pub fn finish(self) -> anyhow::Result<(LocomotionMetrics, u64)> {
+        let rows = match self.csv {
+            Some(w) => {
+                let rows = w.rows();
+                w.finish()?;
+                rows
+            }
+            None => 0,
+        };
+        Ok((self.metrics.finish(), rows))
+    }
+}
+
+/// The outcome of a run.
+#[derive(Serialize)]
+pub struct Outcome {
+    /// Gait name.
+    pub gait: String,
+    /// Plant settings.
+    pub plant: PlantConfig,
+    /// What settling found.
+    pub settle: SettleReport,
+    /// Plant time of the first gait tick (us).
+    pub gait_start_us: u64,
+    /// Lockstep summary.
+    pub lockstep: LockstepSummary,
+    /// Controller state at the end.
+    pub controller_state: String,
+    /// Measured metrics.
+    pub metrics: LocomotionMetrics,
+    /// The paper's claims.
+    pub paper: PaperClaims,
+    /// CSV rows written.
+    pub csv_rows: u64,
+    /// Wall time of the lockstep loop (s) and physics steps in it.
+    #[serde(skip)]
+    pub wall_s: f64,
+    #[serde(skip)]
+    /// Physics substeps of the lockstep loop.
+    pub physics_steps: u64,
+}
+
+/// Settles the plant and runs controller and plant in lockstep for the gait duration.
+pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
+    let mut plant = Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let settle = plant.settle();
+    let mut ctrl = Controller::new(setup.controller, setup.gait)
+        .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
+    ctrl.handle(plant.time_us(), sixbar_control::OperatorCommand::Start)
+        .map_err(|e| anyhow::anyhow!("start refused: {e}"))?;
+    let rec = std::cell::RefCell::new(Recorder::new(&setup.robot, out, setup.every_us)?);
+    let period = setup.plant.control_period_us;
+    // homing first: allow up to 10 s of it on top of the gait
+    let max_periods = (setup.duration_us + 10_000_000) / period + 1;
+    let mut fault: Option<String> = None;
+    let mut io_error: Option<anyhow::Error> = None;
+    let duration = setup.duration_us;
+    let t0 = Instant::now();
+    let lockstep = run_lockstep(
+        &mut plant,
+        max_periods,
+        |t, r: &BankReadings| {
+            if rec.borrow().done(t) {
+                return Ok(None);
+            }
+            let out = ctrl.tick(t, Ok(r));
+            if let State::Fault(reason) = out.state {
+                return Err(format!("controller fault at {:.3} s: {reason}", t as f64 * 1e-6));
+            }
+            if out.gait_time_us.is_some() {
+                rec.borrow_mut().start(t, duration);
+            }
+            Ok(Some(out.command))
+        },
+        |p| {
+            if io_error.is_none() {
+                if let Err(e) = rec.borrow_mut().observe(p) {
+                    io_error = Some(e);
+                }
+            }
+        },
+    )
+    .map_err(|e| {
+        fault = Some(e.clone());
+        anyhow::anyhow!(e)
+    })?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    if let Some(e) = io_error {
+        return Err(e);
+    }
+    let rec = rec.into_inner();
+    let Some(gait_start_us) = rec.gait_start_us else {
+        bail!("the controller never started the gait (state {:?})", ctrl.state());
+    };
+    let (metrics, csv_rows) = rec.finish()?;
+    let physics_steps = lockstep.periods * u64::from(plant.substeps_per_period());
+    Ok(Outcome {
+        gait: setup.gait_name.clone(),
+        plant: setup.plant,
+        settle,
+        gait_start_us,
+        lockstep,
+        controller_state: format!("{:?}", ctrl.state()),
+        metrics,
+        paper: PAPER_CLAIMS,
+        csv_rows,
+        wall_s,
+        physics_steps,
+    })
+}
+
+fn mm(m: f64) -> String {
+    format!("{:.1}", m * 1000.0)
+}
+
+/// The plain-words comparison with the paper's claims.
+pub fn verdict(m: &LocomotionMetrics, p: &PaperClaims) -> String {
+    let pct = 100.0 * m.distance_m / p.distance_m;
+    let mut s = format!(
+        "The robot's centre of mass moved {:.3} m in {:.0} s, {:.1}% of the paper's claimed {:.4} m: \
+         {:.4} m/s instead of {:.4} m/s, {:.4} BL/s instead of {:.3}.",
+        m.distance_m, m.duration_s, pct, p.distance_m, m.mean_speed_m_s, p.mean_speed_m_s, m.body_lengths_per_s,
+        p.body_lengths_per_s
+    );
+    s += &format!(
+        " The bars stroked {:.2} m (the paper counts {:.2} m), so the stroke per distance is {:.2} instead of {:.3}.",
+        m.total_stroke_m, p.total_stroke_m, m.stroke_per_distance, p.stroke_per_distance
+    );
+    s += &format!(
+        " The paper's figures assume the robot rolls like a wheel of radius R (six revolutions of 2 pi R); \
+         in this plant the schedule tips the robot {} times between neighbouring faces and mostly back, \
+         a path of {:.2} m for a net {:.3} m, drifting up to {:.3} m sideways from the straight line.",
+        m.tip_overs, m.path_length_m, m.distance_m, m.lateral_drift_max_m
+    );
+    s
+}
+
+fn print_table(o: &Outcome, setup: &Setup) {
+    let s = &o.settle;
+    let m = &o.metrics;
+    let p = &o.paper;
+    println!(
+        "sixbar simulate: {} (STEP), {:.1} s of gait, physics step {} ms, string law {}, rest face {}",
+        o.gait,
+        m.duration_s,
+        setup.plant.dt_s * 1e3,
+        setup.plant.string_law,
+        face_name(&s.rest_face)
+    );
+    println!(
+        "settle: Table 2 is not an equilibrium with Table 3 (2d - l = {:.3} m; unbalanced node force up to {:.1} N).",
+        s.table2_equilibrium_residual_m, s.table2_max_unbalanced_force_n
+    );
+    println!(
+        "        relaxed weightless in {:.2} s to bar spacings {}/{}/{} mm; settled on {} in {:.2} s{}",
+        s.relax_time_s,
+        mm(s.relaxed_bar_pair_spacing_m[0]),
+        mm(s.relaxed_bar_pair_spacing_m[1]),
+        mm(s.relaxed_bar_pair_spacing_m[2]),
+        s.contact_nodes.iter().map(|&i| sixbar_model::node_name(i)).collect::<Vec<_>>().join(","),
+        s.settle_time_s,
+        if s.converged { "" } else { " (not still within the time limit)" }
+    );
+    let (tmin, tmax) = s.string_tensions_n.iter().fold((f64::MAX, f64::MIN), |(a, b), &t| (a.min(t), b.max(t)));
+    println!(
+        "        COM height {} mm, string forces {:.2} .. {:.2} N ({} strings shorter than rest length)",
+        mm(s.com_height_m),
+        tmin,
+        tmax,
+        s.slack_strings
+    );
+    println!();
+    println!("  {:<34} {:>12} {:>12}", "metric (section 3.2)", "measured", "paper");
+    let row = |name: &str, v: String, paper: String| println!("  {name:<34} {v:>12} {paper:>12}");
+    row("net COM displacement (m)", format!("{:.4}", m.distance_m), format!("{:.4}", p.distance_m));
+    row("direction (deg from +x)", format!("{:.1}", m.direction_deg), "-".into());
+    row("path length (m)", format!("{:.3}", m.path_length_m), format!("{:.4}", p.distance_m));
+    row("mean speed (m/s)", format!("{:.5}", m.mean_speed_m_s), format!("{:.4}", p.mean_speed_m_s));
+    row(&format!("speed (BL/s, BL = 2R = {:.4} m)", m.body_length_m), format!("{:.4}", m.body_lengths_per_s), format!("{:.3}", p.body_lengths_per_s));
+    row("speed (bar lengths/s)", format!("{:.4}", m.bar_lengths_per_s), format!("{:.4}", p.bar_lengths_per_s));
+    row("total actuator stroke (m)", format!("{:.3}", m.total_stroke_m), format!("{:.2}", p.total_stroke_m));
+    row("stroke per distance (m/m)", format!("{:.2}", m.stroke_per_distance), format!("{:.3}", p.stroke_per_distance));
+    row("tip-overs (resting-face changes)", m.tip_overs.to_string(), "-".into());
+    row("peak contact force (N)", format!("{:.1}", m.peak_contact_force_n), "-".into());
+    row("peak string tension (N)", format!("{:.1}", m.peak_string_tension_n), "-".into());
+    row("peak actuator force (N)", format!("{:.1}", m.peak_actuator_force_n), "-".into());
+    row("lateral drift, max / final (m)", format!("{:.3}/{:.3}", m.lateral_drift_max_m, m.lateral_drift_final_m), "-".into());
+    println!();
+    println!("{}", verdict(m, p));
+    if o.lockstep.commands_rejected > 0 {
+        println!("note: the plant refused {} commands", o.lockstep.commands_rejected);
+    }
+}
+
+/// Runs `sixbar simulate`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let setup = Setup::from_args(&args)?;
+    let o = simulate(&setup, if args.bench { None } else { args.out.as_deref() })?;
+    if args.bench {
+        let sim_s = o.lockstep.periods as f64 * setup.plant.control_period_us as f64 * 1e-6;
+        let steps_per_s = o.physics_steps as f64 / o.wall_s;
+        let rtf = sim_s / o.wall_s;
+        // the physics alone, same run, no controller, no recording
+        let mut plant = Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
+        plant.settle();
+        let gait = setup.gait;
+        let t0 = Instant::now();
+        let periods = o.lockstep.periods;
+        for i in 0..periods {
+            let t = i * setup.plant.control_period_us;
+            let l = match gait.at(t) {
+                sixbar_control::GaitStep::Continue { target_length_m, .. }
+                | sixbar_control::GaitStep::Finished { target_length_m } => target_length_m,
+                sixbar_control::GaitStep::Fault(_) => break,
+            };
+            let _ = plant.apply_command(&sixbar_hal::BankCommand { target_length_m: l });
+            plant.advance(setup.plant.control_period_us);
+        }
+        let phys_s = t0.elapsed().as_secs_f64();
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&serde_json::json!({
+                    "simulated_s": sim_s,
+                    "physics_steps": o.physics_steps,
+                    "wall_s": o.wall_s,
+                    "steps_per_s": steps_per_s,
+                    "real_time_factor": rtf,
+                    "physics_only_wall_s": phys_s,
+                    "physics_only_real_time_factor": sim_s / phys_s,
+                    "dt_s": setup.plant.dt_s,
+                }))?
+            );
+        } else {
+            println!(
+                "sixbar simulate --bench: {:.1} s of {} in lockstep, physics step {} ms ({} steps)",
+                sim_s,
+                o.gait,
+                setup.plant.dt_s * 1e3,
+                o.physics_steps
+            );
+            println!("  full loop (readings, controller, plant, metrics): {:.3} s wall, {:.0} steps/s, {:.0}x real time", o.wall_s, steps_per_s, rtf);
+            println!("  physics alone (same commands, no sensors, no metrics): {:.3} s wall, {:.0}x real time", phys_s, sim_s / phys_s);
+            println!("  limit: the dense implicit solve of each step (string damping, contacts and friction in one");
+            println!("  ~35 x 35 factorization); one core, deterministic, no threads.");
+        }
+        return Ok(());
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&o)?);
+    } else {
+        print_table(&o, &setup);
+        if let Some(p) = &args.out {
+            println!("trajectory: {} ({} rows, every {} ms)", p.display(), o.csv_rows, setup.every_us as f64 / 1e3);
+        }
+    }
+    Ok(())
 }

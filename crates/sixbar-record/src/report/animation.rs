@@ -606,7 +606,8 @@ pub fn render_snapshots(
     };
     let cols = cols.clamp(1, times_s.len());
     let rows = times_s.len().div_ceil(cols);
-    let root = BitMapBackend::new(path, size).into_drawing_area();
+    let mut rgb = vec![255u8; (size.0 * size.1 * 3) as usize];
+    let root = BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let panels = root.split_evenly((rows, cols));
     let (pw, ph) = (
@@ -670,7 +671,9 @@ pub fn render_snapshots(
             .map_err(|e| err(e.to_string()))?;
     }
     root.present().map_err(|e| err(e.to_string()))?;
-    Ok(())
+    drop(panels);
+    drop(root);
+    super::write_png(path, &rgb, size)
 }
 
 #[cfg(test)]

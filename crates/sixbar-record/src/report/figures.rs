@@ -230,7 +230,7 @@ fn line_chart(
         .y_desc(y_desc)
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
-        .light_line_style(GRID.mix(0.5))
+        .light_line_style(WHITE)
         .bold_line_style(GRID)
         .x_labels(8)
         .y_labels(if small { 4 } else { 6 })
@@ -286,12 +286,15 @@ fn save(
     draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<(), String>,
 ) -> Result<PathBuf, ReportError> {
     let path = dir.join(file);
-    let root = BitMapBackend::new(&path, FIGURE_SIZE).into_drawing_area();
-    root.fill(&WHITE)
-        .map_err(|e| draw_err(file)(e.to_string()))?;
-    draw(&root).map_err(draw_err(file))?;
-    root.present().map_err(|e| draw_err(file)(e.to_string()))?;
-    drop(root);
+    let mut rgb = vec![255u8; (FIGURE_SIZE.0 * FIGURE_SIZE.1 * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut rgb, FIGURE_SIZE).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| draw_err(file)(e.to_string()))?;
+        draw(&root).map_err(draw_err(file))?;
+        root.present().map_err(|e| draw_err(file)(e.to_string()))?;
+    }
+    super::write_png(&path, &rgb, FIGURE_SIZE)?;
     Ok(path)
 }
 
@@ -640,7 +643,7 @@ fn com_path(root: &DrawingArea<BitMapBackend<'_>, Shift>, s: &RunSeries) -> Resu
         .y_label_formatter(&|v| tick_label(*v, yd))
         .label_style((FONT, 12))
         .axis_desc_style((FONT, 13))
-        .light_line_style(GRID.mix(0.5))
+        .light_line_style(WHITE)
         .bold_line_style(GRID)
         .draw()
         .map_err(e)?;

@@ -72,6 +72,24 @@ pub(crate) fn register_font() {
     });
 }
 
+/// Writes an RGB buffer as PNG with the strongest deflate and adaptive row filters (figures
+/// of thin lines on white compress about 2x better than with the defaults).
+pub(crate) fn write_png(path: &Path, rgb: &[u8], (w, h): (u32, u32)) -> Result<(), ReportError> {
+    use image::ImageEncoder as _;
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
+    let io = |source: std::io::Error| ReportError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let file = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
+    PngEncoder::new_with_quality(file, CompressionType::Best, FilterType::Adaptive)
+        .write_image(rgb, w, h, image::ColorType::Rgb8)
+        .map_err(|e| ReportError::Draw {
+            file: path.display().to_string(),
+            message: e.to_string(),
+        })
+}
+
 /// Size of the PNG figures (pixels).
 pub const FIGURE_SIZE: (u32, u32) = (800, 500);
 
