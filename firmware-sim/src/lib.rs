@@ -28,11 +28,14 @@ pub use clap::Parser;
 use clap::ValueEnum;
 use sixbar_control::{
     CommandDigest, Controller, ControllerConfig, OperatorCommand, Profile, Schedule,
-    ScheduleParams, State, StateKind, TickOutput, TimetableGait, drive,
+    ScheduleParams, State, StateKind, TickOutput, TimetableGait,
 };
+use sixbar_hal::{ActuatorBank, Error as _};
 use sixbar_ipc::bank::{BankOptions, BankStats, FirmwarePorts, IpcBank, Pacing};
 use sixbar_ipc::cleanup::termination_flag;
-use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack};
+use sixbar_ipc::rt::{
+    Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack,
+};
 use sixbar_ipc::{IpcConfig, IpcError, WaitMode};
 use sixbar_msgs::CommandLimits;
 use std::path::PathBuf;
@@ -66,13 +69,20 @@ pub struct Args {
     /// Control period (microseconds); must equal the plant's.
     #[arg(long, default_value_t = 1000, value_name = "US")]
     period_us: u32,
-    /// Run this many control ticks, then stop. Default: lockstep runs until the gait is over
-    /// and the bars are retracted again; real time runs until SIGINT/SIGTERM.
+    /// Run this many control ticks, then stop (overrides `--duration`).
     #[arg(long, conflicts_with = "duration")]
     ticks: Option<u64>,
-    /// Run this long (seconds of controller time), then stop.
+    /// Seconds of gait to run, counted from the first gait tick (as `sixbar simulate
+    /// --duration`), then stop; if the gait never starts, stop `--duration` + 10 s after the
+    /// start. Default: until the gait is over and the bars are retracted again.
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
+    /// Retracted end of the stroke, also the homing length and the gait's `-` length (m).
+    #[arg(long, default_value_t = 0.18, value_name = "M")]
+    min_length_m: f32,
+    /// Extended end of the stroke, the gait's `+` length (m).
+    #[arg(long, default_value_t = 0.26, value_name = "M")]
+    max_length_m: f32,
     /// Silence of the plant after which the controller faults (milliseconds). In real time
     /// this is also how old the newest sensor frame may be.
     #[arg(long, default_value_t = 10, value_name = "MS")]
@@ -153,6 +163,8 @@ fn controller(args: &Args) -> anyhow::Result<Controller<TimetableGait>> {
     };
     let defaults = ControllerConfig::default();
     let config = ControllerConfig {
+        min_length_m: args.min_length_m,
+        max_length_m: args.max_length_m,
         control_period_us: u64::from(args.period_us),
         sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
         max_rate_m_per_s: args.max_rate.unwrap_or(defaults.max_rate_m_per_s),
@@ -186,6 +198,8 @@ struct Summary {
     ticks: u64,
     end_time_us: u64,
     final_state: String,
+    /// The state as `sixbar simulate` prints it (`Debug`).
+    final_state_debug: String,
     final_state_kind: &'static str,
     gait_ticks: u64,
     gait_digest: String,
@@ -196,6 +210,19 @@ struct Summary {
     bank: BankStats,
     terminated_by_signal: bool,
     realtime: Option<RealtimeReport>,
+}
+
+/// When a run ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Limit {
+    /// After this many ticks.
+    Ticks(u64),
+    /// This long after the first gait tick (microseconds).
+    GaitUs(u64),
+    /// When the gait is over and the bars are retracted.
+    GaitEnd,
+    /// Only on SIGINT/SIGTERM.
+    Signal,
 }
 
 /// The loop's state besides the controller.
@@ -209,6 +236,7 @@ struct Firmware<'a> {
     faults: u64,
     last_state: State,
     ticks: u64,
+    gait_start_us: Option<u64>,
 }
 
 impl Firmware<'_> {
@@ -256,10 +284,24 @@ impl Firmware<'_> {
             }
         }
         bank.set_stamp(self.ticks, now_us);
-        let out = drive(&mut self.ctrl, bank, now_us);
+        // `sixbar_control::drive`, with this tick's state and gait flag put into its frame
+        let readings = bank.read().map_err(|e| e.kind());
+        let mut out = self.ctrl.tick(now_us, readings.as_ref().map_err(|k| *k));
+        bank.set_controller_state(
+            map::state_code(&out.state),
+            map::fault_code(&out.state),
+            out.gait_time_us.is_some(),
+        );
+        if out.command_valid
+            && let Err(e) = bank.command(&out.command)
+        {
+            self.ctrl.command_failed(now_us, e.kind());
+            out.state = self.ctrl.state();
+        }
         self.ticks += 1;
         if out.gait_time_us.is_some() {
             self.digest.push(&out.command);
+            self.gait_start_us.get_or_insert(now_us);
         }
         if bank.take_plant_restart() {
             self.plant_restarts += 1;
@@ -279,7 +321,6 @@ impl Firmware<'_> {
             );
             self.last_state = state;
         }
-        bank.set_controller_state(map::state_code(&state), map::fault_code(&state));
         Ok(out)
     }
 
@@ -297,9 +338,22 @@ impl Firmware<'_> {
         self.recoveries += 1;
     }
 
-    /// Whether a run without a tick limit is over: the gait ran and the bars are back.
-    fn gait_done(&self) -> bool {
-        self.digest.count() > 0 && self.ctrl.state().kind() == StateKind::Ready
+    /// Whether the run is over before a tick at controller time `now_us` (started at
+    /// `t0_us`): the tick limit, `--duration` of gait since the first gait tick (as `sixbar
+    /// simulate`; `+ 10 s` from the start if the gait never starts), or without either the end
+    /// of the gait with the bars retracted again.
+    fn done(&self, now_us: u64, t0_us: u64, limit: &Limit) -> bool {
+        match *limit {
+            Limit::Ticks(n) => self.ticks >= n,
+            Limit::GaitUs(d) => match self.gait_start_us {
+                Some(g) => now_us >= g.saturating_add(d),
+                None => now_us >= t0_us.saturating_add(d).saturating_add(10_000_000),
+            },
+            Limit::GaitEnd => {
+                self.digest.count() > 0 && self.ctrl.state().kind() == StateKind::Ready
+            }
+            Limit::Signal => false,
+        }
     }
 }
 
@@ -310,13 +364,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.period_us == 0 {
         bail!("--period-us must be > 0");
     }
-    let tick_limit = match (args.ticks, args.duration) {
-        (Some(n), _) => Some(n),
-        (None, Some(s)) if s.is_finite() && s >= 0.0 => {
-            Some((s * 1e6 / f64::from(args.period_us)).round() as u64)
-        }
+    let limit = match (args.ticks, args.duration) {
+        (Some(n), _) => Limit::Ticks(n),
+        (None, Some(s)) if s.is_finite() && s >= 0.0 => Limit::GaitUs((s * 1e6).round() as u64),
         (None, Some(s)) => bail!("--duration must be a non-negative number of seconds, got {s}"),
-        (None, None) => None,
+        (None, None) if args.clock == Clock::Lockstep => Limit::GaitEnd,
+        (None, None) => Limit::Signal,
     };
     let ctrl = controller(&args)?;
     let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
@@ -349,6 +402,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         plant_restarts: 0,
         faults: 0,
         ticks: 0,
+        gait_start_us: None,
     };
 
     let first = match bank.connect(Duration::from_millis(args.connect_timeout_ms), &stop) {
@@ -377,11 +431,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let (end_us, realtime) = match args.clock {
         Clock::Lockstep => (
-            run_lockstep(&mut fw, &ports, &mut bank, first.time_us, tick_limit, &stop)?,
+            run_lockstep(&mut fw, &ports, &mut bank, first.time_us, limit, &stop)?,
             None,
         ),
         Clock::Realtime => {
-            let (end, rt) = run_realtime(&mut fw, &ports, &mut bank, tick_limit, &stop)?;
+            let (end, rt) = run_realtime(&mut fw, &ports, &mut bank, limit, &stop)?;
             (end, Some(rt))
         }
     };
@@ -397,6 +451,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ticks: fw.ticks,
         end_time_us: end_us,
         final_state: state.to_string(),
+        final_state_debug: format!("{state:?}"),
         final_state_kind: state.kind().name(),
         gait_ticks: fw.digest.count(),
         gait_digest: format!("{:#018x}", fw.digest.digest()),
@@ -431,7 +486,7 @@ fn run_lockstep(
     ports: &FirmwarePorts,
     bank: &mut IpcBank<'_>,
     t0_us: u64,
-    tick_limit: Option<u64>,
+    limit: Limit,
     stop: &AtomicBool,
 ) -> anyhow::Result<u64> {
     let period = u64::from(fw.args.period_us);
@@ -440,12 +495,13 @@ fn run_lockstep(
     }
     let mut now = t0_us;
     for k in 0.. {
-        if stop.load(Ordering::Relaxed) || tick_limit.is_some_and(|n| k >= n) {
+        let t = t0_us + k * period;
+        if stop.load(Ordering::Relaxed) || fw.done(t, t0_us, &limit) {
             break;
         }
-        now = t0_us + k * period;
+        now = t;
         fw.step(ports, bank, now)?;
-        if tick_limit.is_none() && fw.gait_done() {
+        if limit == Limit::GaitEnd && fw.done(now, t0_us, &limit) {
             break;
         }
     }
@@ -457,7 +513,7 @@ fn run_realtime(
     fw: &mut Firmware<'_>,
     ports: &FirmwarePorts,
     bank: &mut IpcBank<'_>,
-    tick_limit: Option<u64>,
+    limit: Limit,
     stop: &AtomicBool,
 ) -> anyhow::Result<(u64, RealtimeReport)> {
     tighten_timer_slack();
@@ -473,7 +529,7 @@ fn run_realtime(
     }
     let (mut data_age, mut tick_cost) = (Latency::default(), Latency::default());
     let mut now = 0;
-    while !stop.load(Ordering::Relaxed) && tick_limit.is_none_or(|n| fw.ticks < n) {
+    while !stop.load(Ordering::Relaxed) && !fw.done(pacer.deadline_us(), 0, &limit) {
         now = pacer.wait();
         let woke = Instant::now();
         fw.step(ports, bank, now)?;

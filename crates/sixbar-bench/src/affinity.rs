@@ -15,11 +15,15 @@ pub fn cpus_of(pid: libc::pid_t) -> io::Result<Vec<usize>> {
     // SAFETY: an all-zero cpu_set_t is a valid empty set.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     // SAFETY: `set` is valid for writes of size_of::<cpu_set_t>() bytes.
-    if unsafe { libc::sched_getaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) } != 0 {
+    if unsafe { libc::sched_getaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &mut set) }
+        != 0
+    {
         return Err(io::Error::last_os_error());
     }
     // SAFETY: CPU_ISSET only reads the set; the index is below CPU_SETSIZE.
-    Ok((0..SET_CAPACITY).filter(|&c| unsafe { libc::CPU_ISSET(c, &set) }).collect())
+    Ok((0..SET_CAPACITY)
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect())
 }
 
 /// Restricts thread/process `pid` (0: the calling thread) to `cpus`. Threads it creates later
@@ -27,13 +31,19 @@ pub fn cpus_of(pid: libc::pid_t) -> io::Result<Vec<usize>> {
 /// that does not exist or is not allowed (EINVAL from the kernel).
 pub fn pin(pid: libc::pid_t, cpus: &[usize]) -> io::Result<()> {
     if cpus.is_empty() {
-        return Err(io::Error::new(io::ErrorKind::InvalidInput, "no CPU to pin to"));
+        return Err(io::Error::new(
+            io::ErrorKind::InvalidInput,
+            "no CPU to pin to",
+        ));
     }
     // SAFETY: an all-zero cpu_set_t is a valid empty set.
     let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
     for &c in cpus {
         if c >= SET_CAPACITY {
-            return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("CPU {c} is beyond {SET_CAPACITY}")));
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidInput,
+                format!("CPU {c} is beyond {SET_CAPACITY}"),
+            ));
         }
         // SAFETY: the index is below CPU_SETSIZE.
         unsafe { libc::CPU_SET(c, &mut set) };
@@ -41,7 +51,10 @@ pub fn pin(pid: libc::pid_t, cpus: &[usize]) -> io::Result<()> {
     // SAFETY: `set` is a valid cpu_set_t of the size passed.
     if unsafe { libc::sched_setaffinity(pid, std::mem::size_of::<libc::cpu_set_t>(), &set) } != 0 {
         let e = io::Error::last_os_error();
-        return Err(io::Error::new(e.kind(), format!("pinning to CPU(s) {cpus:?}: {e}")));
+        return Err(io::Error::new(
+            e.kind(),
+            format!("pinning to CPU(s) {cpus:?}: {e}"),
+        ));
     }
     Ok(())
 }

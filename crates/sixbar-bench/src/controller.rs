@@ -10,7 +10,8 @@
 use crate::stats::{Entry, Kind, latency_histogram, record};
 use hdrhistogram::Histogram;
 use sixbar_control::{
-    Controller, ControllerConfig, OperatorCommand, Profile, Schedule, State, TimetableGait, drive, step, step5,
+    Controller, ControllerConfig, OperatorCommand, Profile, Schedule, State, TimetableGait, drive,
+    step, step5,
 };
 use sixbar_hal::ActuatorBank;
 use sixbar_hal::mock::MockBank;
@@ -30,9 +31,17 @@ pub struct ControllerBench {
 
 impl ControllerBench {
     /// A full measurement: the whole 60 s gait per profile, 20 000 batches of 256.
-    pub const FULL: Self = Self { running_ticks: 60_000, batches: 20_000, batch_len: 256 };
+    pub const FULL: Self = Self {
+        running_ticks: 60_000,
+        batches: 20_000,
+        batch_len: 256,
+    };
     /// A smoke run.
-    pub const QUICK: Self = Self { running_ticks: 5_000, batches: 2_000, batch_len: 64 };
+    pub const QUICK: Self = Self {
+        running_ticks: 5_000,
+        batches: 2_000,
+        batch_len: 64,
+    };
 }
 
 /// Control period of the measured runs (the paper's 1 kHz).
@@ -78,32 +87,42 @@ struct TickCosts {
 /// gait ticks, timing every `tick`; afterwards times `drive` (read, tick, command on the mock)
 /// for as many gait ticks.
 fn tick_costs(profile: Profile, running_ticks: u64) -> Result<TickCosts, ControllerBenchError> {
-    let config = ControllerConfig { control_period_us: PERIOD_US, ..ControllerConfig::default() };
+    let config = ControllerConfig {
+        control_period_us: PERIOD_US,
+        ..ControllerConfig::default()
+    };
     let gait = TimetableGait::new(Schedule::paper_table4(), profile);
     let mut ctrl = Controller::new(config, gait).map_err(ControllerBenchError::Config)?;
     let mut bank = MockBank::default();
     // start at mid stroke so that homing has a real ramp to run
-    let mid = sixbar_hal::BankCommand { target_length_m: [0.22; sixbar_hal::BAR_COUNT] };
-    bank.command(&mid).map_err(|_| ControllerBenchError::State(ctrl.state()))?;
+    let mid = sixbar_hal::BankCommand {
+        target_length_m: [0.22; sixbar_hal::BAR_COUNT],
+    };
+    bank.command(&mid)
+        .map_err(|_| ControllerBenchError::State(ctrl.state()))?;
     let mut costs = TickCosts {
         homing: latency_histogram(),
         running: latency_histogram(),
         drive: latency_histogram(),
     };
     let mut t = 0u64;
-    ctrl.handle(t, OperatorCommand::Start).map_err(ControllerBenchError::Refused)?;
+    ctrl.handle(t, OperatorCommand::Start)
+        .map_err(ControllerBenchError::Refused)?;
     let mut running = 0u64;
     // homing takes ~3.8 s: bounded by the gait ticks plus 20 s
     let limit = running_ticks + 20_000_000 / PERIOD_US;
     for _ in 0..limit {
         bank.now_us = t;
-        let r = bank.read().map_err(|_| ControllerBenchError::State(ctrl.state()))?;
+        let r = bank
+            .read()
+            .map_err(|_| ControllerBenchError::State(ctrl.state()))?;
         let before = ctrl.state();
         let t0 = Instant::now();
         let out = ctrl.tick(t, Ok(black_box(&r)));
         let ns = elapsed_ns(t0);
         if out.command_valid {
-            bank.command(&out.command).map_err(|_| ControllerBenchError::State(out.state))?;
+            bank.command(&out.command)
+                .map_err(|_| ControllerBenchError::State(out.state))?;
         }
         match (before, out.state) {
             (_, State::Fault(_)) => return Err(ControllerBenchError::State(out.state)),
@@ -116,7 +135,8 @@ fn tick_costs(profile: Profile, running_ticks: u64) -> Result<TickCosts, Control
         }
         t += PERIOD_US;
         // homing flows into the gait; stop when enough was timed or the gait (60 000 ticks) ended
-        if running >= running_ticks || (running > 0 && !matches!(out.state, State::Running { .. })) {
+        if running >= running_ticks || (running > 0 && !matches!(out.state, State::Running { .. }))
+        {
             break;
         }
     }
@@ -127,7 +147,8 @@ fn tick_costs(profile: Profile, running_ticks: u64) -> Result<TickCosts, Control
     // the imperative shell: read + tick + command on the mock, as the firmware loop runs it
     let mut ctrl = Controller::new(config, gait).map_err(ControllerBenchError::Config)?;
     let mut bank = MockBank::default();
-    ctrl.handle(0, OperatorCommand::Start).map_err(ControllerBenchError::Refused)?;
+    ctrl.handle(0, OperatorCommand::Start)
+        .map_err(ControllerBenchError::Refused)?;
     let mut t = 0u64;
     let mut timed = 0u64;
     while timed < running_ticks {
@@ -142,7 +163,9 @@ fn tick_costs(profile: Profile, running_ticks: u64) -> Result<TickCosts, Control
         }
         t += PERIOD_US;
         match out.state {
-            State::Ready => ctrl.handle(t, OperatorCommand::Start).map_err(ControllerBenchError::Refused)?,
+            State::Ready => ctrl
+                .handle(t, OperatorCommand::Start)
+                .map_err(ControllerBenchError::Refused)?,
             State::Fault(_) => return Err(ControllerBenchError::State(out.state)),
             _ => {}
         }
@@ -168,7 +191,8 @@ fn handle_cost(bench: &ControllerBench) -> Result<Histogram<u64>, ControllerBenc
     let mut ctrl = Controller::new(ControllerConfig::default(), TimetableGait::paper())
         .map_err(ControllerBenchError::Config)?;
     let mut bank = MockBank::default();
-    ctrl.handle(0, OperatorCommand::Start).map_err(ControllerBenchError::Refused)?;
+    ctrl.handle(0, OperatorCommand::Start)
+        .map_err(ControllerBenchError::Refused)?;
     let mut t = 0;
     // homing ends in Running
     while !matches!(ctrl.state(), State::Running { .. }) {
@@ -180,7 +204,11 @@ fn handle_cost(bench: &ControllerBench) -> Result<Histogram<u64>, ControllerBenc
     }
     let mut refused = None;
     let h = batched(bench.batches, bench.batch_len, |i| {
-        let cmd = if i % 2 == 0 { OperatorCommand::Pause } else { OperatorCommand::Resume };
+        let cmd = if i % 2 == 0 {
+            OperatorCommand::Pause
+        } else {
+            OperatorCommand::Resume
+        };
         if let Err(r) = ctrl.handle(black_box(t), black_box(cmd)) {
             refused = Some(r);
         }
@@ -201,11 +229,31 @@ pub fn measure(bench: &ControllerBench) -> Result<Vec<Entry>, ControllerBenchErr
     let mut out = Vec::new();
     let step_costs = tick_costs(Profile::Step, bench.running_ticks)?;
     let step5_costs = tick_costs(Profile::Step5, bench.running_ticks)?;
-    out.push(Entry::from_histogram("controller-tick-step", Kind::Controller, &step_costs.running));
-    out.push(Entry::from_histogram("controller-tick-step5", Kind::Controller, &step5_costs.running));
-    out.push(Entry::from_histogram("controller-tick-homing", Kind::Controller, &step_costs.homing));
-    out.push(Entry::from_histogram("controller-drive-mock", Kind::Controller, &step_costs.drive));
-    out.push(Entry::from_histogram("controller-handle", Kind::Controller, &handle_cost(bench)?));
+    out.push(Entry::from_histogram(
+        "controller-tick-step",
+        Kind::Controller,
+        &step_costs.running,
+    ));
+    out.push(Entry::from_histogram(
+        "controller-tick-step5",
+        Kind::Controller,
+        &step5_costs.running,
+    ));
+    out.push(Entry::from_histogram(
+        "controller-tick-homing",
+        Kind::Controller,
+        &step_costs.homing,
+    ));
+    out.push(Entry::from_histogram(
+        "controller-drive-mock",
+        Kind::Controller,
+        &step_costs.drive,
+    ));
+    out.push(Entry::from_histogram(
+        "controller-handle",
+        Kind::Controller,
+        &handle_cost(bench)?,
+    ));
 
     // STEP over one 5 s window, from h0 = 0.18 m to h1 = 0.26 m (Table 3 stroke), at
     // microsecond-spaced points spread over the window
@@ -219,9 +267,21 @@ pub fn measure(bench: &ControllerBench) -> Result<Vec<Entry>, ControllerBenchErr
         sink += step5(black_box(x(i)), 0.0, 0.18, window_us, 0.26).unwrap_or(0.0);
     });
     black_box(sink);
-    out.push(Entry::from_histogram("step-eval", Kind::Controller, &step_h));
-    out.push(Entry::from_histogram("step5-eval", Kind::Controller, &step5_h));
-    out.push(Entry::from_histogram("timer-overhead", Kind::Overhead, &timer_overhead(bench.running_ticks)));
+    out.push(Entry::from_histogram(
+        "step-eval",
+        Kind::Controller,
+        &step_h,
+    ));
+    out.push(Entry::from_histogram(
+        "step5-eval",
+        Kind::Controller,
+        &step5_h,
+    ));
+    out.push(Entry::from_histogram(
+        "timer-overhead",
+        Kind::Overhead,
+        &timer_overhead(bench.running_ticks),
+    ));
     Ok(out)
 }
 
@@ -231,7 +291,11 @@ mod tests {
 
     #[test]
     fn every_controller_figure_is_measured() {
-        let bench = ControllerBench { running_ticks: 300, batches: 50, batch_len: 16 };
+        let bench = ControllerBench {
+            running_ticks: 300,
+            batches: 50,
+            batch_len: 16,
+        };
         let entries = measure(&bench).unwrap();
         let names: Vec<_> = entries.iter().map(|e| e.name.as_str()).collect();
         assert_eq!(
@@ -252,7 +316,11 @@ mod tests {
         assert_eq!(get("controller-drive-mock").samples, 300);
         assert_eq!(get("step-eval").samples, 50);
         // homing from 0.22 m at the 16 mm/s ramp takes seconds, i.e. thousands of ticks
-        assert!(get("controller-tick-homing").samples > 1_000, "{:?}", get("controller-tick-homing"));
+        assert!(
+            get("controller-tick-homing").samples > 1_000,
+            "{:?}",
+            get("controller-tick-homing")
+        );
         for e in &entries {
             assert!(e.p50_ns <= e.p99_ns && e.p99_ns <= e.max_ns, "{e:?}");
         }

@@ -110,7 +110,12 @@ pub struct Sections {
 
 impl Sections {
     /// Everything.
-    pub const ALL: Self = Self { controller: true, roundtrip: true, realtime: true, serialization: true };
+    pub const ALL: Self = Self {
+        controller: true,
+        roundtrip: true,
+        realtime: true,
+        serialization: true,
+    };
 }
 
 /// Everything a run needs.
@@ -160,10 +165,18 @@ pub struct BenchRun {
 /// Runs the selected sections; `progress` is told what starts next.
 pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<BenchRun, BenchError> {
     let stop = sixbar_ipc::cleanup::termination_flag()?;
-    let check = || if stop.load(std::sync::atomic::Ordering::Relaxed) { Err(BenchError::Terminated) } else { Ok(()) };
+    let check = || {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            Err(BenchError::Terminated)
+        } else {
+            Ok(())
+        }
+    };
     let machine = machine::MachineInfo::collect();
-    let started_unix_s =
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
+    let started_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
     let mut entries = Vec::new();
     let mut histograms = Vec::new();
     let mut leftover = Vec::new();
@@ -172,13 +185,21 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
 
     if config.sections.controller {
         progress("controller cost");
-        let bench = if config.quick { controller::ControllerBench::QUICK } else { controller::ControllerBench::FULL };
+        let bench = if config.quick {
+            controller::ControllerBench::QUICK
+        } else {
+            controller::ControllerBench::FULL
+        };
         entries.extend(controller::measure(&bench)?);
         check()?;
     }
     if config.sections.serialization {
         progress("postcard");
-        let (batches, len) = if config.quick { (2_000, 16) } else { (20_000, 64) };
+        let (batches, len) = if config.quick {
+            (2_000, 16)
+        } else {
+            (20_000, 64)
+        };
         let (e, sizes) = serialization::measure(batches, len)?;
         entries.extend(e);
         frame_sizes = sizes;
@@ -198,7 +219,11 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
             progress(&format!("round trip {}", case.name()));
             let index = Case::ALL.iter().position(|c| c == case).unwrap_or(0);
             let r = roundtrip::run_case(*case, index, &rt, &config.launcher)?;
-            entries.push(Entry::from_histogram(case.name(), Kind::RoundTrip, &r.histogram));
+            entries.push(Entry::from_histogram(
+                case.name(),
+                Kind::RoundTrip,
+                &r.histogram,
+            ));
             leftover.extend(r.leftover_files.iter().map(|p| p.display().to_string()));
             histograms.push((case.name(), r.histogram));
             check()?;
@@ -206,7 +231,10 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
     }
     if config.sections.realtime {
         for &period_us in &config.realtime_periods_us {
-            progress(&format!("closed loop in real time, {}", realtime::rate_name(period_us)));
+            progress(&format!(
+                "closed loop in real time, {}",
+                realtime::rate_name(period_us)
+            ));
             let r = realtime::run(&realtime::RealtimeConfig {
                 sixbar_exe: config.sixbar_exe.clone(),
                 period_us,

@@ -27,19 +27,32 @@ impl MachineInfo {
     /// reported as "unknown" / zero rather than failing the benchmark.
     pub fn collect() -> Self {
         let read = |p: &str| std::fs::read_to_string(p).unwrap_or_default();
-        let cpu_model = parse_cpu_model(&read("/proc/cpuinfo")).unwrap_or_else(|| "unknown".to_owned());
+        let cpu_model =
+            parse_cpu_model(&read("/proc/cpuinfo")).unwrap_or_else(|| "unknown".to_owned());
         // SAFETY: sysconf has no memory-safety preconditions.
         let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
         let load_average = parse_loadavg(&read("/proc/loadavg")).unwrap_or([0.0; 3]);
         let kernel = read("/proc/sys/kernel/osrelease").trim().to_owned();
-        let clocksource = read("/sys/devices/system/clocksource/clocksource0/current_clocksource").trim().to_owned();
+        let clocksource = read("/sys/devices/system/clocksource/clocksource0/current_clocksource")
+            .trim()
+            .to_owned();
         Self {
             cpu_model,
             cores_online: usize::try_from(online).unwrap_or(0),
-            cores_allowed: crate::affinity::allowed_cpus().map(|c| c.len()).unwrap_or(0),
+            cores_allowed: crate::affinity::allowed_cpus()
+                .map(|c| c.len())
+                .unwrap_or(0),
             load_average,
-            kernel: if kernel.is_empty() { "unknown".to_owned() } else { kernel },
-            clocksource: if clocksource.is_empty() { "unknown".to_owned() } else { clocksource },
+            kernel: if kernel.is_empty() {
+                "unknown".to_owned()
+            } else {
+                kernel
+            },
+            clocksource: if clocksource.is_empty() {
+                "unknown".to_owned()
+            } else {
+                clocksource
+            },
             realtime_scheduling_allowed: rt_allowed(),
         }
     }
@@ -78,7 +91,10 @@ fn parse_loadavg(s: &str) -> Option<[f64; 3]> {
 }
 
 fn rt_allowed() -> bool {
-    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
     // SAFETY: `lim` is a valid, writable rlimit.
     let ok = unsafe { libc::getrlimit(libc::RLIMIT_RTPRIO, &mut lim) } == 0;
     // SAFETY: geteuid has no preconditions.
@@ -92,9 +108,15 @@ mod tests {
     #[test]
     fn parses_proc_files() {
         let info = "processor\t: 0\nvendor_id\t: GenuineIntel\nmodel name\t: Intel(R) Xeon(R) CPU @ 2.20GHz\n\nprocessor\t: 1\nmodel name\t: other\n";
-        assert_eq!(parse_cpu_model(info).as_deref(), Some("Intel(R) Xeon(R) CPU @ 2.20GHz"));
+        assert_eq!(
+            parse_cpu_model(info).as_deref(),
+            Some("Intel(R) Xeon(R) CPU @ 2.20GHz")
+        );
         assert_eq!(parse_cpu_model("flags : fpu\n"), None);
-        assert_eq!(parse_loadavg("1.99 2.69 2.72 3/412 12345\n"), Some([1.99, 2.69, 2.72]));
+        assert_eq!(
+            parse_loadavg("1.99 2.69 2.72 3/412 12345\n"),
+            Some([1.99, 2.69, 2.72])
+        );
         assert_eq!(parse_loadavg("1.0 x"), None);
         assert_eq!(parse_loadavg(""), None);
     }

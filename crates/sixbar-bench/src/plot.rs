@@ -4,6 +4,7 @@
 use crate::BenchError;
 use crate::stats::cdf_points;
 use hdrhistogram::Histogram;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use std::path::Path;
 use std::sync::Once;
@@ -22,21 +23,28 @@ fn register_font() {
     });
 }
 
-/// A colour per curve, the same transport in the same hue (busy-poll solid, blocking lighter).
+/// A colour per transport; the sleeping variant (WaitSet, blocking) of each is dashed.
 fn colour(name: &str) -> RGBColor {
-    let base = match name.split('-').next().unwrap_or("") {
-        "sixbar" => RGBColor(200, 30, 30),
-        "iceoryx2" => RGBColor(230, 130, 0),
-        "uds" => RGBColor(30, 90, 200),
+    match name.split('-').next().unwrap_or("") {
+        "sixbar" => RGBColor(210, 25, 25),
+        "iceoryx2" => RGBColor(235, 140, 0),
+        "uds" => RGBColor(30, 90, 210),
         "udp" => RGBColor(20, 150, 60),
-        "crossbeam" => RGBColor(120, 60, 170),
+        "crossbeam" => RGBColor(130, 60, 180),
         _ => RGBColor(80, 80, 80),
-    };
-    if name.ends_with("busy-poll") {
-        base
+    }
+}
+
+fn dashed(name: &str) -> bool {
+    !name.ends_with("busy-poll")
+}
+
+/// Latency axis labels: `0.5`, `1`, `10`, `1000` microseconds.
+fn us_label(v: &f64) -> String {
+    if *v >= 1.0 {
+        format!("{v:.0}")
     } else {
-        // mix with white for the sleeping variants
-        RGBColor(base.0 / 2 + 100, base.1 / 2 + 100, base.2 / 2 + 100)
+        format!("{v}")
     }
 }
 
@@ -45,25 +53,43 @@ fn plot_err(e: impl std::fmt::Display) -> BenchError {
 }
 
 /// Writes the PNG of `curves` (name, round-trip histogram in ns) to `path`, with `title`.
-pub fn latency_cdf(path: &Path, title: &str, curves: &[(String, &Histogram<u64>)]) -> Result<(), BenchError> {
+pub fn latency_cdf(
+    path: &Path,
+    title: &str,
+    curves: &[(String, &Histogram<u64>)],
+) -> Result<(), BenchError> {
     register_font();
     let series: Vec<(String, Vec<(f64, f64)>)> = curves
         .iter()
         .filter(|(_, h)| !h.is_empty())
-        .map(|(n, h)| (n.clone(), cdf_points(h).into_iter().map(|(ns, f)| (ns / 1000.0, f)).collect()))
+        .map(|(n, h)| {
+            (
+                n.clone(),
+                cdf_points(h)
+                    .into_iter()
+                    .map(|(ns, f)| (ns / 1000.0, f))
+                    .collect(),
+            )
+        })
         .collect();
     if series.is_empty() {
         return Err(BenchError::Plot("no round-trip samples to plot".into()));
     }
-    let (lo, hi) = series.iter().flat_map(|(_, pts)| pts.iter().map(|p| p.0)).fold((f64::MAX, 0.0f64), |(lo, hi), x| {
-        (lo.min(x), hi.max(x))
-    });
+    let (lo, hi) = series
+        .iter()
+        .flat_map(|(_, pts)| pts.iter().map(|p| p.0))
+        .fold((f64::MAX, 0.0f64), |(lo, hi), x| (lo.min(x), hi.max(x)));
     // whole decades around the data
-    let x_range = 10f64.powf(lo.max(1e-3).log10().floor())..10f64.powf(hi.max(lo * 10.0).log10().ceil());
-    let tail_floor = series.iter().map(|(_, pts)| pts.len()).max().map_or(1e-6, |_| {
-        let n = curves.iter().map(|(_, h)| h.len()).max().unwrap_or(1).max(1) as f64;
-        10f64.powf((1.0 / n).log10().floor())
-    });
+    let x_range =
+        10f64.powf(lo.max(1e-3).log10().floor())..10f64.powf(hi.max(lo * 10.0).log10().ceil());
+    // the tail axis reaches down to one sample of the largest curve
+    let n = curves
+        .iter()
+        .map(|(_, h)| h.len())
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
+    let tail_floor = 10f64.powf((1.0 / n).log10().floor());
 
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
@@ -80,6 +106,7 @@ pub fn latency_cdf(path: &Path, title: &str, curves: &[(String, &Histogram<u64>)
     cdf.configure_mesh()
         .x_desc("round trip (us, log scale)")
         .y_desc("fraction of round trips <= x")
+        .x_label_formatter(&us_label)
         .label_style((FONT, 13))
         .axis_desc_style((FONT, 14))
         .draw()
@@ -95,6 +122,7 @@ pub fn latency_cdf(path: &Path, title: &str, curves: &[(String, &Histogram<u64>)
     tail.configure_mesh()
         .x_desc("round trip (us, log scale)")
         .y_desc("fraction of round trips > x")
+        .x_label_formatter(&us_label)
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .label_style((FONT, 13))
         .axis_desc_style((FONT, 14))
@@ -103,14 +131,35 @@ pub fn latency_cdf(path: &Path, title: &str, curves: &[(String, &Histogram<u64>)
 
     for (name, pts) in &series {
         let c = colour(name);
-        let style = ShapeStyle { color: c.to_rgba(), filled: false, stroke_width: if name.starts_with("sixbar") { 3 } else { 2 } };
-        cdf.draw_series(LineSeries::new(pts.iter().copied(), style))
-            .map_err(plot_err)?
-            .label(name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+        let width = if name.starts_with("sixbar") { 3 } else { 2 };
+        let style = ShapeStyle {
+            color: c.to_rgba(),
+            filled: false,
+            stroke_width: width,
+        };
         // the step function's upper edge: P(X > x) just after each recorded value
-        let tail_pts = pts.iter().filter(|p| p.1 < 1.0).map(|&(x, f)| (x, (1.0 - f).max(tail_floor)));
-        tail.draw_series(LineSeries::new(tail_pts, style)).map_err(plot_err)?;
+        let tail_pts: Vec<_> = pts
+            .iter()
+            .filter(|p| p.1 < 1.0)
+            .map(|&(x, f)| (x, (1.0 - f).max(tail_floor)))
+            .collect();
+        if dashed(name) {
+            cdf.draw_series(DashedLineSeries::new(pts.iter().copied(), 7, 4, style))
+                .map_err(plot_err)?
+                .label(name.as_str())
+                .legend(move |(x, y)| {
+                    DashedPathElement::new(vec![(x, y), (x + 24, y)], 5, 3, style)
+                });
+            tail.draw_series(DashedLineSeries::new(tail_pts, 7, 4, style))
+                .map_err(plot_err)?;
+        } else {
+            cdf.draw_series(LineSeries::new(pts.iter().copied(), style))
+                .map_err(plot_err)?
+                .label(name.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+            tail.draw_series(LineSeries::new(tail_pts, style))
+                .map_err(plot_err)?;
+        }
     }
     cdf.configure_series_labels()
         .position(SeriesLabelPosition::LowerRight)
@@ -136,9 +185,17 @@ mod tests {
         let mut b = latency_histogram();
         for i in 0..5_000u64 {
             record(&mut a, 1_000 + (i * 37) % 800);
-            record(&mut b, 4_000 + (i * 91) % 9_000 + if i % 1000 == 0 { 200_000 } else { 0 });
+            record(
+                &mut b,
+                4_000 + (i * 91) % 9_000 + if i % 1000 == 0 { 200_000 } else { 0 },
+            );
         }
-        latency_cdf(&path, "test", &[("sixbar-busy-poll".into(), &a), ("udp-blocking".into(), &b)]).unwrap();
+        latency_cdf(
+            &path,
+            "test",
+            &[("sixbar-busy-poll".into(), &a), ("udp-blocking".into(), &b)],
+        )
+        .unwrap();
         let bytes = std::fs::read(&path).unwrap();
         assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
         assert!(bytes.len() > 10_000, "{} bytes", bytes.len());
@@ -153,9 +210,13 @@ mod tests {
     }
 
     #[test]
-    fn colours_pair_the_modes() {
-        assert_ne!(colour("uds-busy-poll"), colour("uds-blocking"));
-        assert_eq!(colour("sixbar-busy-poll"), RGBColor(200, 30, 30));
+    fn styles_pair_the_modes() {
+        assert_eq!(colour("uds-busy-poll"), colour("uds-blocking"));
+        assert!(!dashed("uds-busy-poll") && dashed("uds-blocking") && dashed("sixbar-waitset"));
         assert_ne!(colour("sixbar-waitset"), colour("iceoryx2-raw-waitset"));
+        assert_eq!(
+            (us_label(&10.0), us_label(&0.5)),
+            ("10".to_string(), "0.5".to_string())
+        );
     }
 }

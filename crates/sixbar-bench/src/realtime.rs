@@ -78,7 +78,7 @@ pub struct RealtimeResult {
 
 /// The rate as it appears in entry names: `1khz`, `5khz`, else `<period>us`.
 pub fn rate_name(period_us: u32) -> String {
-    if period_us > 0 && 1_000_000 % period_us == 0 && (1_000_000 / period_us) % 1000 == 0 {
+    if period_us > 0 && 1000u32.is_multiple_of(period_us) {
         format!("{}khz", 1_000 / period_us)
     } else {
         format!("{period_us}us")
@@ -122,20 +122,33 @@ impl Drop for Managed {
 }
 
 fn spawn(cmd: &mut Command, what: &str, cpu: Option<usize>) -> Result<Managed, BenchError> {
-    let child = cmd.spawn().map_err(|e| BenchError::Io { what: format!("starting the {what} process"), source: e })?;
+    let child = cmd.spawn().map_err(|e| BenchError::Io {
+        what: format!("starting the {what} process"),
+        source: e,
+    })?;
     let managed = Managed(Some(child));
     if let (Some(cpu), Some(c)) = (cpu, managed.0.as_ref()) {
-        let pid = libc::pid_t::try_from(c.id()).map_err(|_| BenchError::Realtime("pid out of range".into()))?;
+        let pid = libc::pid_t::try_from(c.id())
+            .map_err(|_| BenchError::Realtime("pid out of range".into()))?;
         // the main thread, right after exec; threads it creates later inherit the mask
-        pin(pid, &[cpu]).map_err(|e| BenchError::Io { what: format!("pinning the {what} process"), source: e })?;
+        pin(pid, &[cpu]).map_err(|e| BenchError::Io {
+            what: format!("pinning the {what} process"),
+            source: e,
+        })?;
     }
     Ok(managed)
 }
 
-fn wait_exit(child: &mut Child, timeout: Duration) -> Result<Option<std::process::ExitStatus>, BenchError> {
+fn wait_exit(
+    child: &mut Child,
+    timeout: Duration,
+) -> Result<Option<std::process::ExitStatus>, BenchError> {
     let end = Instant::now() + timeout;
     loop {
-        if let Some(s) = child.try_wait().map_err(|e| BenchError::Io { what: "waiting for a child".into(), source: e })? {
+        if let Some(s) = child.try_wait().map_err(|e| BenchError::Io {
+            what: "waiting for a child".into(),
+            source: e,
+        })? {
             return Ok(Some(s));
         }
         if Instant::now() >= end {
@@ -147,14 +160,16 @@ fn wait_exit(child: &mut Child, timeout: Duration) -> Result<Option<std::process
 
 /// The plant's time step: its default 1 ms when it divides the period, else the period itself.
 fn plant_dt_s(period_us: u32) -> Option<f64> {
-    (period_us % 1000 != 0).then(|| f64::from(period_us) * 1e-6)
+    (!period_us.is_multiple_of(1000)).then(|| f64::from(period_us) / 1e6)
 }
 
 /// Runs the plant and the firmware in real time for `config.duration_s` and collects their
 /// reports.
 pub fn run(config: &RealtimeConfig) -> Result<RealtimeResult, BenchError> {
     if config.period_us == 0 || !(config.duration_s.is_finite() && config.duration_s > 0.0) {
-        return Err(BenchError::Invalid("the real-time loop needs a period > 0 and a duration > 0".into()));
+        return Err(BenchError::Invalid(
+            "the real-time loop needs a period > 0 and a duration > 0".into(),
+        ));
     }
     let instance = format!("bench-rt-{}", config.period_us);
     let ipc = IpcConfig::with_prefix(&instance, &config.prefix)?;
@@ -164,67 +179,116 @@ pub fn run(config: &RealtimeConfig) -> Result<RealtimeResult, BenchError> {
 }
 
 fn run_in(config: &RealtimeConfig, instance: &str) -> Result<RealtimeResult, BenchError> {
-    std::fs::create_dir_all(&config.work_dir)
-        .map_err(|e| BenchError::Io { what: format!("creating {}", config.work_dir.display()), source: e })?;
-    let report_path = config.work_dir.join(format!("plant-{}.json", config.period_us));
+    std::fs::create_dir_all(&config.work_dir).map_err(|e| BenchError::Io {
+        what: format!("creating {}", config.work_dir.display()),
+        source: e,
+    })?;
+    let report_path = config
+        .work_dir
+        .join(format!("plant-{}.json", config.period_us));
     let period = config.period_us.to_string();
     let common = |cmd: &mut Command| {
-        cmd.args(["--instance", instance, "--prefix", &config.prefix, "--clock", "realtime"])
-            .args(["--period-us", &period, "--quiet"])
-            .stdin(Stdio::null());
+        cmd.args([
+            "--instance",
+            instance,
+            "--prefix",
+            &config.prefix,
+            "--clock",
+            "realtime",
+        ])
+        .args(["--period-us", &period, "--quiet"])
+        .stdin(Stdio::null());
     };
     let mut plant_cmd = Command::new(&config.sixbar_exe);
     plant_cmd.arg("plant");
     common(&mut plant_cmd);
-    plant_cmd.arg("--report").arg(&report_path).stdout(Stdio::null());
+    plant_cmd
+        .arg("--report")
+        .arg(&report_path)
+        .stdout(Stdio::null());
     if let Some(dt) = plant_dt_s(config.period_us) {
         plant_cmd.arg("--dt").arg(dt.to_string());
     }
     let mut fw_cmd = Command::new(&config.sixbar_exe);
     fw_cmd.arg("firmware");
     common(&mut fw_cmd);
-    fw_cmd.args(["--json", "--duration", &config.duration_s.to_string()]).stdout(Stdio::piped());
+    fw_cmd
+        .args(["--json", "--duration", &config.duration_s.to_string()])
+        .stdout(Stdio::piped());
 
     let mut plant = spawn(&mut plant_cmd, "plant", config.cpu_plant)?;
     let mut firmware = spawn(&mut fw_cmd, "firmware", config.cpu_firmware)?;
-    let fw_child = firmware.0.as_mut().ok_or_else(|| BenchError::Realtime("firmware not started".into()))?;
+    let fw_child = firmware
+        .0
+        .as_mut()
+        .ok_or_else(|| BenchError::Realtime("firmware not started".into()))?;
     let limit = Duration::from_secs_f64(config.duration_s) + Duration::from_secs(30);
     let Some(status) = wait_exit(fw_child, limit)? else {
-        return Err(BenchError::Realtime(format!("the firmware did not finish within {limit:?}")));
+        return Err(BenchError::Realtime(format!(
+            "the firmware did not finish within {limit:?}"
+        )));
     };
     let mut out = String::new();
     if let Some(mut so) = fw_child.stdout.take() {
-        std::io::Read::read_to_string(&mut so, &mut out)
-            .map_err(|e| BenchError::Io { what: "reading the firmware summary".into(), source: e })?;
+        std::io::Read::read_to_string(&mut so, &mut out).map_err(|e| BenchError::Io {
+            what: "reading the firmware summary".into(),
+            source: e,
+        })?;
     }
     firmware.0 = None;
     if !status.success() {
-        return Err(BenchError::Realtime(format!("the firmware failed ({status})")));
+        return Err(BenchError::Realtime(format!(
+            "the firmware failed ({status})"
+        )));
     }
-    let plant_child = plant.0.as_mut().ok_or_else(|| BenchError::Realtime("plant not started".into()))?;
-    terminate(plant_child.id()).map_err(|e| BenchError::Io { what: "stopping the plant".into(), source: e })?;
+    let plant_child = plant
+        .0
+        .as_mut()
+        .ok_or_else(|| BenchError::Realtime("plant not started".into()))?;
+    terminate(plant_child.id()).map_err(|e| BenchError::Io {
+        what: "stopping the plant".into(),
+        source: e,
+    })?;
     match wait_exit(plant_child, Duration::from_secs(10))? {
         Some(s) if s.success() => plant.0 = None,
         Some(s) => return Err(BenchError::Realtime(format!("the plant failed ({s})"))),
-        None => return Err(BenchError::Realtime("the plant did not stop within 10 s of SIGTERM".into())),
+        None => {
+            return Err(BenchError::Realtime(
+                "the plant did not stop within 10 s of SIGTERM".into(),
+            ));
+        }
     }
-    let fw: Value = serde_json::from_str(out.trim())
-        .map_err(|e| BenchError::Realtime(format!("the firmware summary is not JSON ({e}): {out:?}")))?;
+    let fw: Value = serde_json::from_str(out.trim()).map_err(|e| {
+        BenchError::Realtime(format!("the firmware summary is not JSON ({e}): {out:?}"))
+    })?;
     let plant_report = read_json(&report_path)?;
     parse_reports(config, &fw, &plant_report)
 }
 
 fn read_json(path: &Path) -> Result<Value, BenchError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| BenchError::Io { what: format!("reading {}", path.display()), source: e })?;
-    serde_json::from_str(&text).map_err(|e| BenchError::Realtime(format!("{} is not JSON: {e}", path.display())))
+    let text = std::fs::read_to_string(path).map_err(|e| BenchError::Io {
+        what: format!("reading {}", path.display()),
+        source: e,
+    })?;
+    serde_json::from_str(&text)
+        .map_err(|e| BenchError::Realtime(format!("{} is not JSON: {e}", path.display())))
 }
 
 /// Turns the firmware summary and the plant report into a result.
-fn parse_reports(config: &RealtimeConfig, fw: &Value, plant: &Value) -> Result<RealtimeResult, BenchError> {
+fn parse_reports(
+    config: &RealtimeConfig,
+    fw: &Value,
+    plant: &Value,
+) -> Result<RealtimeResult, BenchError> {
     let missing = |what: &str| BenchError::Realtime(format!("the reports lack {what}"));
-    let rt = fw.get("realtime").filter(|v| !v.is_null()).ok_or_else(|| missing("the firmware's realtime section"))?;
-    let prt = plant.get("realtime").filter(|v| !v.is_null()).ok_or_else(|| missing("the plant's realtime section"))?;
+    let rt = fw
+        .get("realtime")
+        .filter(|v| !v.is_null())
+        .ok_or_else(|| missing("the firmware's realtime section"))?;
+    let prt = plant
+        .get("realtime")
+        .filter(|v| !v.is_null())
+        .ok_or_else(|| missing("the plant's realtime section"))?;
     let rate = rate_name(config.period_us);
     let mut entries = Vec::new();
     for (suffix, v) in [
@@ -236,7 +300,11 @@ fn parse_reports(config: &RealtimeConfig, fw: &Value, plant: &Value) -> Result<R
         ("plant-period-jitter", prt.pointer("/pacer/period_jitter")),
     ] {
         let p = v.and_then(percentiles).ok_or_else(|| missing(suffix))?;
-        entries.push(Entry::from_percentiles_us(format!("realtime-{rate}-{suffix}"), Kind::Realtime, &p));
+        entries.push(Entry::from_percentiles_us(
+            format!("realtime-{rate}-{suffix}"),
+            Kind::Realtime,
+            &p,
+        ));
     }
     let get = |v: &Value, path: &[&str], what: &str| u64_at(v, path).ok_or_else(|| missing(what));
     Ok(RealtimeResult {
@@ -247,10 +315,18 @@ fn parse_reports(config: &RealtimeConfig, fw: &Value, plant: &Value) -> Result<R
         skipped_deadlines: get(rt, &["pacer", "skipped_deadlines"], "skipped deadlines")?,
         sensor_timeouts: get(fw, &["bank", "timeouts"], "bank timeouts")?,
         controller_faults: get(fw, &["faults"], "faults")?,
-        final_state: fw.get("final_state").and_then(Value::as_str).unwrap_or("unknown").to_owned(),
+        final_state: fw
+            .get("final_state")
+            .and_then(Value::as_str)
+            .unwrap_or("unknown")
+            .to_owned(),
         plant_periods: get(prt, &["pacer", "periods"], "plant periods")?,
         plant_deadline_misses: get(prt, &["pacer", "deadline_misses"], "plant deadline misses")?,
-        plant_skipped_deadlines: get(prt, &["pacer", "skipped_deadlines"], "plant skipped deadlines")?,
+        plant_skipped_deadlines: get(
+            prt,
+            &["pacer", "skipped_deadlines"],
+            "plant skipped deadlines",
+        )?,
         entries,
     })
 }
@@ -296,7 +372,15 @@ mod tests {
             work_dir: std::env::temp_dir(),
         };
         let r = parse_reports(&config, &fw, &plant).unwrap();
-        assert_eq!((r.periods, r.deadline_misses, r.skipped_deadlines, r.sensor_timeouts), (1000, 3, 4, 2));
+        assert_eq!(
+            (
+                r.periods,
+                r.deadline_misses,
+                r.skipped_deadlines,
+                r.sensor_timeouts
+            ),
+            (1000, 3, 4, 2)
+        );
         assert_eq!((r.plant_periods, r.plant_deadline_misses), (1010, 1));
         let names: Vec<_> = r.entries.iter().map(|e| e.name.as_str()).collect();
         assert_eq!(
@@ -315,7 +399,10 @@ mod tests {
         assert_eq!(r.entries[4].max_ns, 1_200_000);
 
         let broken = serde_json::json!({"realtime": null});
-        assert!(matches!(parse_reports(&config, &broken, &plant), Err(BenchError::Realtime(_))));
+        assert!(matches!(
+            parse_reports(&config, &broken, &plant),
+            Err(BenchError::Realtime(_))
+        ));
     }
 
     #[test]
@@ -330,7 +417,11 @@ mod tests {
             work_dir: std::env::temp_dir(),
         };
         assert!(matches!(run(&config), Err(BenchError::Invalid(_))));
-        let config = RealtimeConfig { period_us: 1000, duration_s: f64::NAN, ..config };
+        let config = RealtimeConfig {
+            period_us: 1000,
+            duration_s: f64::NAN,
+            ..config
+        };
         assert!(matches!(run(&config), Err(BenchError::Invalid(_))));
     }
 }

@@ -87,12 +87,26 @@ impl BenchReport {
     pub fn compute_ratios(&mut self) {
         let mut out = Vec::new();
         for mode in [Mode::BusyPoll, Mode::Blocking] {
-            let ours = Case { transport: Transport::Sixbar, mode }.name();
+            let ours = Case {
+                transport: Transport::Sixbar,
+                mode,
+            }
+            .name();
             let Some(o) = self.entry(&ours) else { continue };
             for t in &Transport::ALL[1..] {
-                let base = Case { transport: *t, mode }.name();
+                let base = Case {
+                    transport: *t,
+                    mode,
+                }
+                .name();
                 if let Some(b) = self.entry(&base) {
-                    let r = |x: u64, y: u64| if y == 0 { f64::NAN } else { x as f64 / y as f64 };
+                    let r = |x: u64, y: u64| {
+                        if y == 0 {
+                            f64::NAN
+                        } else {
+                            x as f64 / y as f64
+                        }
+                    };
                     out.push(Ratio {
                         path: ours.clone(),
                         baseline: base,
@@ -123,21 +137,33 @@ impl BenchReport {
             cpu(st.cpu_echo)
         );
 
-        let rt: Vec<_> = self.entries.iter().filter(|e| e.kind == Kind::RoundTrip).collect();
+        let rt: Vec<_> = self
+            .entries
+            .iter()
+            .filter(|e| e.kind == Kind::RoundTrip)
+            .collect();
         if !rt.is_empty() {
             let _ = writeln!(
                 s,
                 "### Round trip\n\n{PING_BYTES} bytes out (an actuator command frame), {PONG_BYTES} bytes back (a sensor frame), two processes (crossbeam: two threads); {} round trips recorded per path after {} of warm-up. Microseconds.\n",
                 st.samples, st.warmup
             );
-            let _ = writeln!(s, "| path | samples | p50 | p90 | p99 | p99.9 | max | sixbar / this (p50, p99) |");
-            let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+            let _ = writeln!(
+                s,
+                "| path | samples | p50 | p90 | p99 | p99.9 | max | sixbar / this (p50, p99) |"
+            );
+            let _ = writeln!(
+                s,
+                "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+            );
             for e in &rt {
                 let ratio = self
                     .ratios
                     .iter()
                     .find(|r| r.baseline == e.name)
-                    .map_or_else(String::new, |r| format!("{:.2}x, {:.2}x", r.p50, r.p99));
+                    .map_or_else(String::new, |r| {
+                        format!("{}x, {}x", ratio(r.p50), ratio(r.p99))
+                    });
                 let _ = writeln!(
                     s,
                     "| {} | {} | {} | {} | {} | {} | {} | {ratio} |",
@@ -153,17 +179,32 @@ impl BenchReport {
             s.push('\n');
         }
 
-        let ctl: Vec<_> =
-            self.entries.iter().filter(|e| matches!(e.kind, Kind::Controller | Kind::Overhead)).collect();
+        let ctl: Vec<_> = self
+            .entries
+            .iter()
+            .filter(|e| matches!(e.kind, Kind::Controller | Kind::Overhead))
+            .collect();
         if !ctl.is_empty() {
-            let _ = writeln!(s, "### Controller cost\n\nNanoseconds per operation (ticks timed singly, so they include one `timer-overhead`; `step*-eval` and `controller-handle` are batch means).\n");
+            let _ = writeln!(
+                s,
+                "### Controller cost\n\nNanoseconds per operation (ticks timed singly, so they include one `timer-overhead`; `step*-eval` and `controller-handle` are batch means).\n"
+            );
             table_ns(&mut s, &ctl);
         }
 
         if !self.realtime.is_empty() {
-            let _ = writeln!(s, "### Closed loop in real time\n\nThe firmware and plant processes on their own monotonic-clock deadlines.\n");
-            let _ = writeln!(s, "| rate | duration (s) | periods | deadline misses | skipped | sensor timeouts | faults | plant periods | plant misses | final state |");
-            let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |");
+            let _ = writeln!(
+                s,
+                "### Closed loop in real time\n\nThe firmware and plant processes on their own monotonic-clock deadlines.\n"
+            );
+            let _ = writeln!(
+                s,
+                "| rate | duration (s) | periods | deadline misses | skipped | sensor timeouts | faults | plant periods | plant misses | final state |"
+            );
+            let _ = writeln!(
+                s,
+                "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |"
+            );
             for r in &self.realtime {
                 let _ = writeln!(
                     s,
@@ -182,7 +223,11 @@ impl BenchReport {
             }
             s.push('\n');
             let _ = writeln!(s, "Microseconds:\n");
-            let e: Vec<_> = self.entries.iter().filter(|e| e.kind == Kind::Realtime).collect();
+            let e: Vec<_> = self
+                .entries
+                .iter()
+                .filter(|e| e.kind == Kind::Realtime)
+                .collect();
             let _ = writeln!(s, "| figure | samples | p50 | p90 | p99 | p99.9 | max |");
             let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: |");
             for e in e {
@@ -203,12 +248,21 @@ impl BenchReport {
 
         if !self.frame_sizes.is_empty() {
             let _ = writeln!(s, "### Serialization (postcard)\n");
-            let _ = writeln!(s, "| frame | in memory (B) | postcard (B) | encode p50 (ns) | encode p99 (ns) | decode p50 (ns) | decode p99 (ns) |");
+            let _ = writeln!(
+                s,
+                "| frame | in memory (B) | postcard (B) | encode p50 (ns) | encode p99 (ns) | decode p50 (ns) | decode p99 (ns) |"
+            );
             let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: |");
-            for (f, short) in self.frame_sizes.iter().zip(["command", "sensor", "telemetry", "operator"]) {
+            for (f, short) in
+                self.frame_sizes
+                    .iter()
+                    .zip(["command", "sensor", "telemetry", "operator"])
+            {
                 let enc = self.entry(&format!("postcard-encode-{short}"));
                 let dec = self.entry(&format!("postcard-decode-{short}"));
-                let ns = |e: Option<&Entry>, p: fn(&Entry) -> u64| e.map_or_else(|| "-".into(), |e| p(e).to_string());
+                let ns = |e: Option<&Entry>, p: fn(&Entry) -> u64| {
+                    e.map_or_else(|| "-".into(), |e| p(e).to_string())
+                };
                 let _ = writeln!(
                     s,
                     "| {} | {} | {} | {} | {} | {} | {} |",
@@ -234,14 +288,31 @@ fn cpu(c: Option<usize>) -> String {
     c.map_or_else(|| "unpinned".into(), |c| format!("CPU {c}"))
 }
 
+/// A ratio with two decimals, or two significant digits when it is below 0.01.
+fn ratio(x: f64) -> String {
+    if !x.is_finite() {
+        "-".into()
+    } else if x >= 0.01 {
+        format!("{x:.2}")
+    } else {
+        format!("{x:.1e}")
+    }
+}
+
 /// Nanoseconds as microseconds with two decimals.
 fn us(ns: u64) -> String {
     format!("{:.2}", ns as f64 / 1000.0)
 }
 
 fn table_ns(s: &mut String, entries: &[&Entry]) {
-    let _ = writeln!(s, "| operation | samples | mean | p50 | p90 | p99 | p99.9 | max |");
-    let _ = writeln!(s, "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |");
+    let _ = writeln!(
+        s,
+        "| operation | samples | mean | p50 | p90 | p99 | p99.9 | max |"
+    );
+    let _ = writeln!(
+        s,
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+    );
     for e in entries {
         let _ = writeln!(
             s,
@@ -302,14 +373,25 @@ mod tests {
         ]);
         r.compute_ratios();
         assert_eq!(r.ratios.len(), 2);
-        assert_eq!((r.ratios[0].path.as_str(), r.ratios[0].baseline.as_str()), ("sixbar-busy-poll", "udp-busy-poll"));
-        assert!((r.ratios[0].p50 - 2_050.0 / 4_050.0).abs() < 0.01, "{:?}", r.ratios[0]);
+        assert_eq!(
+            (r.ratios[0].path.as_str(), r.ratios[0].baseline.as_str()),
+            ("sixbar-busy-poll", "udp-busy-poll")
+        );
+        assert!(
+            (r.ratios[0].p50 - 2_050.0 / 4_050.0).abs() < 0.01,
+            "{:?}",
+            r.ratios[0]
+        );
         assert_eq!(r.ratios[1].baseline, "udp-blocking");
         assert!((r.ratios[1].p50 - 2.0).abs() < 0.01);
 
         let md = r.markdown();
         assert!(md.contains("| udp-busy-poll | 100 |"), "{md}");
         assert!(md.contains("0.51x"), "{md}");
+        assert_eq!(
+            (ratio(0.000412), ratio(1.234), ratio(f64::NAN)),
+            ("4.1e-4".into(), "1.23".into(), "-".into())
+        );
         assert!(md.contains("| controller-tick-step | 100 |"), "{md}");
         assert!(md.contains("load average"), "{md}");
         let json = serde_json::to_value(&r).unwrap();

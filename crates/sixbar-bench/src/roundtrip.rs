@@ -34,7 +34,9 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::{CallbackProgression, NodeName, ServiceName, SignalHandlingMode, WaitSet, WaitSetBuilder};
+use iceoryx2::prelude::{
+    CallbackProgression, NodeName, ServiceName, SignalHandlingMode, WaitSet, WaitSetBuilder,
+};
 use serde::{Deserialize, Serialize};
 use sixbar_hal::{ActuatorBank, BankCommand, BankReadings};
 use sixbar_ipc::bank::{BankOptions, FirmwarePorts, Pacing};
@@ -48,7 +50,7 @@ use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, mpsc};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 /// Bytes sent by the ping side: an actuator command frame.
@@ -86,7 +88,13 @@ pub enum Transport {
 
 impl Transport {
     /// Every transport, the real path first.
-    pub const ALL: [Self; 5] = [Self::Sixbar, Self::Iceoryx2Raw, Self::Uds, Self::Udp, Self::Crossbeam];
+    pub const ALL: [Self; 5] = [
+        Self::Sixbar,
+        Self::Iceoryx2Raw,
+        Self::Uds,
+        Self::Udp,
+        Self::Crossbeam,
+    ];
 
     /// The name prefix of its entries.
     pub const fn name(self) -> &'static str {
@@ -126,11 +134,20 @@ pub struct Case {
 impl Case {
     /// The ten cases in the order they run and are reported.
     pub const ALL: [Self; 10] = {
-        let mut out = [Self { transport: Transport::Sixbar, mode: Mode::BusyPoll }; 10];
+        let mut out = [Self {
+            transport: Transport::Sixbar,
+            mode: Mode::BusyPoll,
+        }; 10];
         let mut i = 0;
         while i < 5 {
-            out[2 * i] = Self { transport: Transport::ALL[i], mode: Mode::BusyPoll };
-            out[2 * i + 1] = Self { transport: Transport::ALL[i], mode: Mode::Blocking };
+            out[2 * i] = Self {
+                transport: Transport::ALL[i],
+                mode: Mode::BusyPoll,
+            };
+            out[2 * i + 1] = Self {
+                transport: Transport::ALL[i],
+                mode: Mode::Blocking,
+            };
             i += 1;
         }
         out
@@ -217,7 +234,10 @@ trait Link {
 }
 
 fn link_err(case: &Case, detail: impl std::fmt::Display) -> BenchError {
-    BenchError::Link { case: case.name(), detail: detail.to_string() }
+    BenchError::Link {
+        case: case.name(),
+        detail: detail.to_string(),
+    }
 }
 
 fn seq_of(b: &[u8]) -> u64 {
@@ -237,20 +257,38 @@ fn message<const N: usize>(seq: u64) -> [u8; N] {
 }
 
 /// Retries round trip 0 until the echo answers (it may still be connecting), within `within`.
-fn handshake(link: &mut dyn Link, case: &Case, within: Duration, timeout: Duration) -> Result<(), BenchError> {
+fn handshake(
+    link: &mut dyn Link,
+    case: &Case,
+    within: Duration,
+    timeout: Duration,
+) -> Result<(), BenchError> {
     link.set_timeout(HANDSHAKE_RETRY)?;
     let end = Instant::now() + within;
     // the first round trip whose answer arrives proves both directions are connected
     while !link.round_trip(0)? {
         if Instant::now() >= end {
-            return Err(link_err(case, format!("the echo side did not answer within {within:?}")));
+            return Err(link_err(
+                case,
+                format!("the echo side did not answer within {within:?}"),
+            ));
         }
     }
     link.set_timeout(timeout)
 }
 
-/// Warm-up, then `samples` timed round trips.
-fn measure(link: &mut dyn Link, case: &Case, config: &RoundTripConfig) -> Result<Histogram<u64>, BenchError> {
+/// Pins this thread to the ping CPU (if asked), warms up, then times `samples` round trips.
+fn measure(
+    link: &mut dyn Link,
+    case: &Case,
+    config: &RoundTripConfig,
+) -> Result<Histogram<u64>, BenchError> {
+    if let Some(cpu) = config.cpu_ping {
+        pin_current(cpu).map_err(|e| BenchError::Io {
+            what: "pinning the ping side".into(),
+            source: e,
+        })?;
+    }
     let mut h = latency_histogram();
     for i in 0..config.warmup + config.samples {
         let seq = i + 1;
@@ -258,7 +296,10 @@ fn measure(link: &mut dyn Link, case: &Case, config: &RoundTripConfig) -> Result
         let answered = link.round_trip(seq)?;
         let ns = t0.elapsed().as_nanos().min(u128::from(u64::MAX)) as u64;
         if !answered {
-            return Err(link_err(case, format!("no answer to round trip {seq} within {:?}", config.timeout)));
+            return Err(link_err(
+                case,
+                format!("no answer to round trip {seq} within {:?}", config.timeout),
+            ));
         }
         if i >= config.warmup {
             record(&mut h, ns);
@@ -281,7 +322,9 @@ impl SixbarLink<'_> {
     fn command_for(seq: u64) -> BankCommand {
         // distinct, valid lengths so that an answer can be matched to its command
         let l = 0.18 + (seq % 80) as f32 * 0.001;
-        BankCommand { target_length_m: [l, 0.26 - (l - 0.18), l, 0.18, 0.26, l] }
+        BankCommand {
+            target_length_m: [l, 0.26 - (l - 0.18), l, 0.18, 0.26, l],
+        }
     }
 }
 
@@ -289,12 +332,18 @@ impl Link for SixbarLink<'_> {
     fn round_trip(&mut self, seq: u64) -> Result<bool, BenchError> {
         let cmd = Self::command_for(seq);
         self.bank.set_stamp(seq, seq * 1000);
-        self.bank.command(&cmd).map_err(|e| link_err(&self.case, e))?;
+        self.bank
+            .command(&cmd)
+            .map_err(|e| link_err(&self.case, e))?;
         match self.bank.read() {
             Ok(r) if r.lengths_m() == cmd.target_length_m => Ok(true),
             Ok(r) => Err(link_err(
                 &self.case,
-                format!("answer to command {seq} carries lengths {:?}, sent {:?}", r.lengths_m(), cmd.target_length_m),
+                format!(
+                    "answer to command {seq} carries lengths {:?}, sent {:?}",
+                    r.lengths_m(),
+                    cmd.target_length_m
+                ),
             )),
             Err(sixbar_ipc::bank::BankError::Timeout(_)) => Ok(false),
             Err(e) => Err(link_err(&self.case, e)),
@@ -312,7 +361,11 @@ impl Link for SixbarLink<'_> {
     }
 }
 
-fn ping_sixbar(case: &Case, ipc: &IpcConfig, config: &RoundTripConfig) -> Result<Histogram<u64>, BenchError> {
+fn ping_sixbar(
+    case: &Case,
+    ipc: &IpcConfig,
+    config: &RoundTripConfig,
+) -> Result<Histogram<u64>, BenchError> {
     let ports = FirmwarePorts::open(ipc)?;
     let options = BankOptions {
         answer_timeout: config.timeout,
@@ -324,6 +377,10 @@ fn ping_sixbar(case: &Case, ipc: &IpcConfig, config: &RoundTripConfig) -> Result
     let mut bank = ports.bank(options)?;
     let stop = AtomicBool::new(false);
     bank.connect(Duration::from_secs(10), &stop)?;
+    // lockstep starts with the plant's initial readings (read, tick, command, ...): take them,
+    // so that every later read is the answer to the command just sent
+    bank.read()
+        .map_err(|e| link_err(case, format!("reading the initial frame: {e}")))?;
     let mut link = SixbarLink { bank, case: *case };
     // the plant side published its first frame before announcing itself, so the bank is
     // connected: the first command is answered (no handshake retries needed)
@@ -334,7 +391,11 @@ fn ping_sixbar(case: &Case, ipc: &IpcConfig, config: &RoundTripConfig) -> Result
 
 /// The plant side of the sixbar path: admits every command through the real gate and answers
 /// with a sensor frame whose lengths are the commanded ones; a Hold command ends it.
-fn echo_sixbar(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Result<(), BenchError> {
+fn echo_sixbar(
+    spec: &EchoSpec,
+    ready: &mut dyn Write,
+    stop: &AtomicBool,
+) -> Result<(), BenchError> {
     let ipc = IpcConfig::with_prefix(&spec.instance, &spec.prefix)?;
     let ports = PlantPorts::open(&ipc)?;
     let waiter = ports.command_waiter(spec.case.wait_mode())?;
@@ -342,7 +403,9 @@ fn echo_sixbar(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Res
     let mut r = BankReadings::default();
     r.actuators.iter_mut().for_each(|a| a.length_m = 0.18);
     let mut seq = 1;
-    ports.state.send(&SensorFrame::new(ports.session(), seq, 0, &r))?;
+    ports
+        .state
+        .send(&SensorFrame::new(ports.session(), seq, 0, &r))?;
     announce(ready, "sixbar")?;
     let mut idle = Idle::new();
     let mut connected = false;
@@ -355,9 +418,14 @@ fn echo_sixbar(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Res
                 return Ok(());
             }
             r.time_us += 1000;
-            r.actuators.iter_mut().zip(a.command.target_length_m).for_each(|(x, l)| x.length_m = l);
+            r.actuators
+                .iter_mut()
+                .zip(a.command.target_length_m)
+                .for_each(|(x, l)| x.length_m = l);
             seq += 1;
-            ports.state.send(&SensorFrame::new(ports.session(), seq, a.sequence, &r))?;
+            ports
+                .state
+                .send(&SensorFrame::new(ports.session(), seq, a.sequence, &r))?;
             connected = true;
         }
         if got {
@@ -388,24 +456,42 @@ struct RawPorts {
 }
 
 fn iox<E: std::fmt::Debug>(what: &'static str) -> impl FnOnce(E) -> BenchError {
-    move |e| BenchError::Iceoryx2 { what, detail: format!("{e:?}") }
+    move |e| BenchError::Iceoryx2 {
+        what,
+        detail: format!("{e:?}"),
+    }
 }
 
 impl RawPorts {
     /// `ping_side`: publishes pings and subscribes to pongs (else the mirror).
     fn open(ipc: &IpcConfig, ping_side: bool, events: bool) -> Result<Self, BenchError> {
         let config = ipc.iceoryx2_config()?;
-        let name = if ping_side { "bench-raw-ping" } else { "bench-raw-echo" };
+        let name = if ping_side {
+            "bench-raw-ping"
+        } else {
+            "bench-raw-echo"
+        };
         let node = NodeBuilder::new()
             .name(&NodeName::new(name).map_err(iox("node name"))?)
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Service>()
             .map_err(iox("creating a node"))?;
-        let svc = |dir: &str| ServiceName::new(&format!("sixbar-bench/{}/{dir}", ipc.instance())).map_err(iox("service name"));
+        let svc = |dir: &str| {
+            ServiceName::new(&format!("sixbar-bench/{}/{dir}", ipc.instance()))
+                .map_err(iox("service name"))
+        };
         let (ping_name, pong_name) = (svc("ping")?, svc("pong")?);
-        let ping = node.service_builder(&ping_name).publish_subscribe::<Ping>().open_or_create().map_err(iox("ping service"))?;
-        let pong = node.service_builder(&pong_name).publish_subscribe::<Pong>().open_or_create().map_err(iox("pong service"))?;
+        let ping = node
+            .service_builder(&ping_name)
+            .publish_subscribe::<Ping>()
+            .open_or_create()
+            .map_err(iox("ping service"))?;
+        let pong = node
+            .service_builder(&pong_name)
+            .publish_subscribe::<Pong>()
+            .open_or_create()
+            .map_err(iox("pong service"))?;
         let mut ports = Self {
             publisher_ping: None,
             publisher_pong: None,
@@ -416,17 +502,52 @@ impl RawPorts {
             _node: node,
         };
         if ping_side {
-            ports.publisher_ping = Some(ping.publisher_builder().create().map_err(iox("ping publisher"))?);
-            ports.subscriber_pong = Some(pong.subscriber_builder().create().map_err(iox("pong subscriber"))?);
+            ports.publisher_ping = Some(
+                ping.publisher_builder()
+                    .create()
+                    .map_err(iox("ping publisher"))?,
+            );
+            ports.subscriber_pong = Some(
+                pong.subscriber_builder()
+                    .create()
+                    .map_err(iox("pong subscriber"))?,
+            );
         } else {
-            ports.publisher_pong = Some(pong.publisher_builder().create().map_err(iox("pong publisher"))?);
-            ports.subscriber_ping = Some(ping.subscriber_builder().create().map_err(iox("ping subscriber"))?);
+            ports.publisher_pong = Some(
+                pong.publisher_builder()
+                    .create()
+                    .map_err(iox("pong publisher"))?,
+            );
+            ports.subscriber_ping = Some(
+                ping.subscriber_builder()
+                    .create()
+                    .map_err(iox("ping subscriber"))?,
+            );
         }
         if events {
-            let (out, inp) = if ping_side { (&ping_name, &pong_name) } else { (&pong_name, &ping_name) };
-            let ev_out = ports._node.service_builder(out).event().open_or_create().map_err(iox("event service"))?;
-            let ev_in = ports._node.service_builder(inp).event().open_or_create().map_err(iox("event service"))?;
-            ports.notifier = Some(ev_out.notifier_builder().create().map_err(iox("notifier"))?);
+            let (out, inp) = if ping_side {
+                (&ping_name, &pong_name)
+            } else {
+                (&pong_name, &ping_name)
+            };
+            let ev_out = ports
+                ._node
+                .service_builder(out)
+                .event()
+                .open_or_create()
+                .map_err(iox("event service"))?;
+            let ev_in = ports
+                ._node
+                .service_builder(inp)
+                .event()
+                .open_or_create()
+                .map_err(iox("event service"))?;
+            ports.notifier = Some(
+                ev_out
+                    .notifier_builder()
+                    .create()
+                    .map_err(iox("notifier"))?,
+            );
             ports.listener = Some(ev_in.listener_builder().create().map_err(iox("listener"))?);
         }
         Ok(ports)
@@ -434,12 +555,19 @@ impl RawPorts {
 }
 
 fn raw_waitset() -> Result<WaitSet<Service>, BenchError> {
-    WaitSetBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Service>().map_err(iox("WaitSet"))
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Service>()
+        .map_err(iox("WaitSet"))
 }
 
 /// Waits for the listener's next notification (at most `timeout`) and consumes all pending
 /// ones. Returns whether one came.
-fn wait_event(ws: &WaitSet<Service>, listener: &Listener<Service>, timeout: Duration) -> Result<bool, BenchError> {
+fn wait_event(
+    ws: &WaitSet<Service>,
+    listener: &Listener<Service>,
+    timeout: Duration,
+) -> Result<bool, BenchError> {
     let mut woke = false;
     ws.wait_and_process_once_with_timeout(
         |_| {
@@ -461,10 +589,16 @@ struct RawLink<'a> {
 
 impl Link for RawLink<'_> {
     fn round_trip(&mut self, seq: u64) -> Result<bool, BenchError> {
-        let (Some(publisher), Some(subscriber)) = (&self.ports.publisher_ping, &self.ports.subscriber_pong) else {
-            return Err(BenchError::Invalid("raw iceoryx2 link without ping ports".into()));
+        let (Some(publisher), Some(subscriber)) =
+            (&self.ports.publisher_ping, &self.ports.subscriber_pong)
+        else {
+            return Err(BenchError::Invalid(
+                "raw iceoryx2 link without ping ports".into(),
+            ));
         };
-        publisher.send_copy(message::<PING_BYTES>(seq)).map_err(iox("sending a ping"))?;
+        publisher
+            .send_copy(message::<PING_BYTES>(seq))
+            .map_err(iox("sending a ping"))?;
         if let Some(n) = &self.ports.notifier {
             n.notify().map_err(iox("notifying"))?;
         }
@@ -487,7 +621,8 @@ impl Link for RawLink<'_> {
                 None => {
                     std::hint::spin_loop();
                     spins += 1;
-                    if spins % SPINS_PER_CLOCK_READ == 0 && start.elapsed() >= self.timeout {
+                    if spins.is_multiple_of(SPINS_PER_CLOCK_READ) && start.elapsed() >= self.timeout
+                    {
                         return Ok(false);
                     }
                 }
@@ -502,7 +637,8 @@ impl Link for RawLink<'_> {
 
     fn stop(&mut self) -> Result<(), BenchError> {
         if let Some(p) = &self.ports.publisher_ping {
-            p.send_copy(message::<PING_BYTES>(STOP)).map_err(iox("sending stop"))?;
+            p.send_copy(message::<PING_BYTES>(STOP))
+                .map_err(iox("sending stop"))?;
         }
         if let Some(n) = &self.ports.notifier {
             n.notify().map_err(iox("notifying"))?;
@@ -511,15 +647,26 @@ impl Link for RawLink<'_> {
     }
 }
 
-fn ping_raw(case: &Case, ipc: &IpcConfig, config: &RoundTripConfig) -> Result<Histogram<u64>, BenchError> {
+fn ping_raw(
+    case: &Case,
+    ipc: &IpcConfig,
+    config: &RoundTripConfig,
+) -> Result<Histogram<u64>, BenchError> {
     let events = case.mode == Mode::Blocking;
     let ports = RawPorts::open(ipc, true, events)?;
     let ws = raw_waitset()?;
     let _guard = match &ports.listener {
-        Some(l) => Some(ws.attach_notification(l).map_err(iox("attaching to the WaitSet"))?),
+        Some(l) => Some(
+            ws.attach_notification(l)
+                .map_err(iox("attaching to the WaitSet"))?,
+        ),
         None => None,
     };
-    let mut link = RawLink { ports: &ports, waitset: ports.listener.as_ref().map(|l| (&ws, l)), timeout: config.timeout };
+    let mut link = RawLink {
+        ports: &ports,
+        waitset: ports.listener.as_ref().map(|l| (&ws, l)),
+        timeout: config.timeout,
+    };
     handshake(&mut link, case, Duration::from_secs(10), config.timeout)?;
     let h = measure(&mut link, case, config);
     link.stop()?;
@@ -532,11 +679,17 @@ fn echo_raw(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Result
     let ports = RawPorts::open(&ipc, false, events)?;
     let ws = raw_waitset()?;
     let _guard = match &ports.listener {
-        Some(l) => Some(ws.attach_notification(l).map_err(iox("attaching to the WaitSet"))?),
+        Some(l) => Some(
+            ws.attach_notification(l)
+                .map_err(iox("attaching to the WaitSet"))?,
+        ),
         None => None,
     };
-    let (Some(publisher), Some(subscriber)) = (&ports.publisher_pong, &ports.subscriber_ping) else {
-        return Err(BenchError::Invalid("raw iceoryx2 echo without its ports".into()));
+    let (Some(publisher), Some(subscriber)) = (&ports.publisher_pong, &ports.subscriber_ping)
+    else {
+        return Err(BenchError::Invalid(
+            "raw iceoryx2 echo without its ports".into(),
+        ));
     };
     announce(ready, "iceoryx2-raw")?;
     let mut idle = Idle::new();
@@ -548,7 +701,9 @@ fn echo_raw(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Result
             if seq == STOP {
                 return Ok(());
             }
-            publisher.send_copy(message::<PONG_BYTES>(seq)).map_err(iox("sending a pong"))?;
+            publisher
+                .send_copy(message::<PONG_BYTES>(seq))
+                .map_err(iox("sending a pong"))?;
             if let Some(n) = &ports.notifier {
                 n.notify().map_err(iox("notifying"))?;
             }
@@ -600,12 +755,20 @@ dgram!(UnixDatagram);
 dgram!(UdpSocket);
 
 fn is_timeout(e: &io::Error) -> bool {
-    matches!(e.kind(), io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut)
+    matches!(
+        e.kind(),
+        io::ErrorKind::WouldBlock | io::ErrorKind::TimedOut
+    )
 }
 
 /// Receives one datagram: spinning on a non-blocking socket until `timeout`, or blocking with
 /// the socket's read timeout. `Ok(None)` on timeout.
-fn recv_dgram(sock: &dyn Dgram, buf: &mut [u8], busy: bool, timeout: Duration) -> io::Result<Option<usize>> {
+fn recv_dgram(
+    sock: &dyn Dgram,
+    buf: &mut [u8],
+    busy: bool,
+    timeout: Duration,
+) -> io::Result<Option<usize>> {
     if !busy {
         return match sock.recv(buf) {
             Ok(n) => Ok(Some(n)),
@@ -621,7 +784,7 @@ fn recv_dgram(sock: &dyn Dgram, buf: &mut [u8], busy: bool, timeout: Duration) -
             Err(e) if is_timeout(&e) || e.kind() == io::ErrorKind::Interrupted => {
                 std::hint::spin_loop();
                 spins += 1;
-                if spins % SPINS_PER_CLOCK_READ == 0 && start.elapsed() >= timeout {
+                if spins.is_multiple_of(SPINS_PER_CLOCK_READ) && start.elapsed() >= timeout {
                     return Ok(None);
                 }
             }
@@ -640,7 +803,9 @@ struct SocketLink<'a> {
 impl Link for SocketLink<'_> {
     fn round_trip(&mut self, seq: u64) -> Result<bool, BenchError> {
         let ping: Ping = message(seq);
-        self.sock.send(&ping).map_err(|e| link_err(&self.case, format!("send: {e}")))?;
+        self.sock
+            .send(&ping)
+            .map_err(|e| link_err(&self.case, format!("send: {e}")))?;
         let mut buf = [0u8; PONG_BYTES + 1];
         let start = Instant::now();
         loop {
@@ -649,7 +814,12 @@ impl Link for SocketLink<'_> {
                 Ok(Some(n)) if n == PONG_BYTES && seq_of(&buf) == seq => return Ok(true),
                 // an answer to an earlier handshake retry
                 Ok(Some(n)) if n == PONG_BYTES => {}
-                Ok(Some(n)) => return Err(link_err(&self.case, format!("answer of {n} bytes, expected {PONG_BYTES}"))),
+                Ok(Some(n)) => {
+                    return Err(link_err(
+                        &self.case,
+                        format!("answer of {n} bytes, expected {PONG_BYTES}"),
+                    ));
+                }
                 Ok(None) => return Ok(false),
                 Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => return Ok(false),
                 Err(e) => return Err(link_err(&self.case, format!("recv: {e}"))),
@@ -663,24 +833,33 @@ impl Link for SocketLink<'_> {
     fn set_timeout(&mut self, timeout: Duration) -> Result<(), BenchError> {
         self.timeout = timeout;
         if !self.busy {
-            self.sock.set_read_timeout(Some(timeout)).map_err(|e| link_err(&self.case, e))?;
+            self.sock
+                .set_read_timeout(Some(timeout))
+                .map_err(|e| link_err(&self.case, e))?;
         }
         Ok(())
     }
 
     fn stop(&mut self) -> Result<(), BenchError> {
         let ping: Ping = message(STOP);
-        self.sock.send(&ping).map_err(|e| link_err(&self.case, format!("send: {e}")))?;
+        self.sock
+            .send(&ping)
+            .map_err(|e| link_err(&self.case, format!("send: {e}")))?;
         Ok(())
     }
 }
 
 fn serve_dgram(sock: &dyn Dgram, busy: bool, stop: &AtomicBool) -> Result<(), BenchError> {
-    let io_err = |what: &str, e: io::Error| BenchError::Io { what: format!("echo {what}"), source: e };
+    let io_err = |what: &str, e: io::Error| BenchError::Io {
+        what: format!("echo {what}"),
+        source: e,
+    };
     if busy {
-        sock.set_nonblocking(true).map_err(|e| io_err("set_nonblocking", e))?;
+        sock.set_nonblocking(true)
+            .map_err(|e| io_err("set_nonblocking", e))?;
     } else {
-        sock.set_read_timeout(Some(Duration::from_millis(50))).map_err(|e| io_err("set_read_timeout", e))?;
+        sock.set_read_timeout(Some(Duration::from_millis(50)))
+            .map_err(|e| io_err("set_read_timeout", e))?;
     }
     let mut buf = [0u8; PING_BYTES + 1];
     let mut idle = Idle::new();
@@ -705,11 +884,14 @@ fn serve_dgram(sock: &dyn Dgram, busy: bool, stop: &AtomicBool) -> Result<(), Be
 
 fn echo_uds(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Result<(), BenchError> {
     let (Some(bind), Some(peer)) = (&spec.bind, &spec.peer) else {
-        return Err(BenchError::Invalid("uds echo needs bind and peer paths".into()));
+        return Err(BenchError::Invalid(
+            "uds echo needs bind and peer paths".into(),
+        ));
     };
     let io_err = |what: String, e| BenchError::Io { what, source: e };
     let sock = UnixDatagram::bind(bind).map_err(|e| io_err(format!("binding {bind}"), e))?;
-    sock.connect(peer).map_err(|e| io_err(format!("connecting to {peer}"), e))?;
+    sock.connect(peer)
+        .map_err(|e| io_err(format!("connecting to {peer}"), e))?;
     announce(ready, bind)?;
     let r = serve_dgram(&sock, spec.case.mode == Mode::BusyPoll, stop);
     let _ = std::fs::remove_file(bind);
@@ -718,13 +900,18 @@ fn echo_uds(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Result
 
 fn echo_udp(spec: &EchoSpec, ready: &mut dyn Write, stop: &AtomicBool) -> Result<(), BenchError> {
     let Some(peer) = &spec.peer else {
-        return Err(BenchError::Invalid("udp echo needs the peer's address".into()));
+        return Err(BenchError::Invalid(
+            "udp echo needs the peer's address".into(),
+        ));
     };
     let io_err = |what: String, e| BenchError::Io { what, source: e };
     let bind = spec.bind.as_deref().unwrap_or("127.0.0.1:0");
     let sock = UdpSocket::bind(bind).map_err(|e| io_err(format!("binding {bind}"), e))?;
-    sock.connect(peer).map_err(|e| io_err(format!("connecting to {peer}"), e))?;
-    let local = sock.local_addr().map_err(|e| io_err("local address".into(), e))?;
+    sock.connect(peer)
+        .map_err(|e| io_err(format!("connecting to {peer}"), e))?;
+    let local = sock
+        .local_addr()
+        .map_err(|e| io_err("local address".into(), e))?;
     announce(ready, &local.to_string())?;
     serve_dgram(&sock, spec.case.mode == Mode::BusyPoll, stop)
 }
@@ -736,7 +923,12 @@ fn socket_link_run(
 ) -> Result<Histogram<u64>, BenchError> {
     let busy = case.mode == Mode::BusyPoll;
     sock.set_nonblocking(busy).map_err(|e| link_err(case, e))?;
-    let mut link = SocketLink { sock, busy, timeout: config.timeout, case: *case };
+    let mut link = SocketLink {
+        sock,
+        busy,
+        timeout: config.timeout,
+        case: *case,
+    };
     handshake(&mut link, case, Duration::from_secs(10), config.timeout)?;
     let h = measure(&mut link, case, config);
     link.stop()?;
@@ -780,7 +972,10 @@ fn crossbeam_case(case: &Case, config: &RoundTripConfig) -> Result<Histogram<u64
                 }
             }
         })
-        .map_err(|e| BenchError::Io { what: "spawning the echo thread".into(), source: e })?;
+        .map_err(|e| BenchError::Io {
+            what: "spawning the echo thread".into(),
+            source: e,
+        })?;
 
     struct ChanLink {
         tx: crossbeam_channel::Sender<Ping>,
@@ -791,7 +986,10 @@ fn crossbeam_case(case: &Case, config: &RoundTripConfig) -> Result<Histogram<u64
     impl Link for ChanLink {
         fn round_trip(&mut self, seq: u64) -> Result<bool, BenchError> {
             if self.tx.send(message(seq)).is_err() {
-                return Err(BenchError::Link { case: "crossbeam".into(), detail: "the echo thread is gone".into() });
+                return Err(BenchError::Link {
+                    case: "crossbeam".into(),
+                    detail: "the echo thread is gone".into(),
+                });
             }
             let start = Instant::now();
             let mut spins = 0u32;
@@ -803,9 +1001,14 @@ fn crossbeam_case(case: &Case, config: &RoundTripConfig) -> Result<Histogram<u64
                         Err(TryRecvError::Disconnected) => return Ok(false),
                     }
                 } else {
-                    match self.rx.recv_timeout(self.timeout.saturating_sub(start.elapsed())) {
+                    match self
+                        .rx
+                        .recv_timeout(self.timeout.saturating_sub(start.elapsed()))
+                    {
                         Ok(p) => Some(p),
-                        Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => return Ok(false),
+                        Err(RecvTimeoutError::Timeout | RecvTimeoutError::Disconnected) => {
+                            return Ok(false);
+                        }
                     }
                 };
                 match got {
@@ -814,7 +1017,9 @@ fn crossbeam_case(case: &Case, config: &RoundTripConfig) -> Result<Histogram<u64
                     None => {
                         std::hint::spin_loop();
                         spins += 1;
-                        if spins % SPINS_PER_CLOCK_READ == 0 && start.elapsed() >= self.timeout {
+                        if spins.is_multiple_of(SPINS_PER_CLOCK_READ)
+                            && start.elapsed() >= self.timeout
+                        {
                             return Ok(false);
                         }
                     }
@@ -831,12 +1036,22 @@ fn crossbeam_case(case: &Case, config: &RoundTripConfig) -> Result<Histogram<u64
         }
     }
 
-    let mut link = ChanLink { tx: ping_tx, rx: pong_rx, busy, timeout: config.timeout };
+    let mut link = ChanLink {
+        tx: ping_tx,
+        rx: pong_rx,
+        busy,
+        timeout: config.timeout,
+    };
     let h = measure(&mut link, case, config);
     link.stop()?;
     drop(link);
-    let joined = echo.join().map_err(|_| link_err(case, "the echo thread panicked"))?;
-    joined.map_err(|e| BenchError::Io { what: "pinning the echo thread".into(), source: e })?;
+    let joined = echo
+        .join()
+        .map_err(|_| link_err(case, "the echo thread panicked"))?;
+    joined.map_err(|e| BenchError::Io {
+        what: "pinning the echo thread".into(),
+        source: e,
+    })?;
     h
 }
 
@@ -845,10 +1060,12 @@ fn crossbeam_case(case: &Case, config: &RoundTripConfig) -> Result<Histogram<u64
 
 /// Prints the readiness line the ping side waits for.
 fn announce(out: &mut dyn Write, info: &str) -> Result<(), BenchError> {
-    writeln!(out, "ready {info}").and_then(|()| out.flush()).map_err(|e| BenchError::Io {
-        what: "announcing readiness".into(),
-        source: e,
-    })
+    writeln!(out, "ready {info}")
+        .and_then(|()| out.flush())
+        .map_err(|e| BenchError::Io {
+            what: "announcing readiness".into(),
+            source: e,
+        })
 }
 
 /// Time since the last message; an orphaned echo gives up.
@@ -866,7 +1083,9 @@ impl Idle {
             return Err(BenchError::Terminated);
         }
         if self.0.elapsed() > ECHO_IDLE_TIMEOUT {
-            return Err(BenchError::Invalid(format!("no message for {ECHO_IDLE_TIMEOUT:?}: the ping side is gone")));
+            return Err(BenchError::Invalid(format!(
+                "no message for {ECHO_IDLE_TIMEOUT:?}: the ping side is gone"
+            )));
         }
         Ok(())
     }
@@ -879,16 +1098,29 @@ impl Idle {
 pub fn serve_echo(spec: &EchoSpec, ready: &mut dyn Write) -> Result<(), BenchError> {
     let stop = termination_flag()?;
     // SAFETY: prctl(PR_SET_PDEATHSIG) takes a signal number and nothing else.
-    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) };
+    unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        )
+    };
     if let Some(cpu) = spec.cpu {
-        pin_current(cpu).map_err(|e| BenchError::Io { what: "pinning the echo process".into(), source: e })?;
+        pin_current(cpu).map_err(|e| BenchError::Io {
+            what: "pinning the echo process".into(),
+            source: e,
+        })?;
     }
     match spec.case.transport {
         Transport::Sixbar => echo_sixbar(spec, ready, &stop),
         Transport::Iceoryx2Raw => echo_raw(spec, ready, &stop),
         Transport::Uds => echo_uds(spec, ready, &stop),
         Transport::Udp => echo_udp(spec, ready, &stop),
-        Transport::Crossbeam => Err(BenchError::Invalid("crossbeam runs in threads, not in an echo process".into())),
+        Transport::Crossbeam => Err(BenchError::Invalid(
+            "crossbeam runs in threads, not in an echo process".into(),
+        )),
     }
 }
 
@@ -902,13 +1134,20 @@ impl EchoChild {
     fn spawn(launcher: &Launcher, spec: &EchoSpec) -> Result<(Self, String), BenchError> {
         let json = serde_json::to_string(spec).map_err(|e| BenchError::Invalid(e.to_string()))?;
         let mut cmd = Command::new(&launcher.exe);
-        cmd.args(&launcher.args).arg("--echo-spec").arg(json).stdin(Stdio::null()).stdout(Stdio::piped());
+        cmd.args(&launcher.args)
+            .arg("--echo-spec")
+            .arg(json)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped());
         let mut child = cmd.spawn().map_err(|e| BenchError::Io {
             what: format!("starting the echo process {}", launcher.exe.display()),
             source: e,
         })?;
         let stdout = child.stdout.take();
-        let mut me = Self { child: Some(child), case: spec.case };
+        let mut me = Self {
+            child: Some(child),
+            case: spec.case,
+        };
         let Some(stdout) = stdout else {
             return Err(me.failed("has no stdout"));
         };
@@ -930,7 +1169,10 @@ impl EchoChild {
     }
 
     fn failed(&mut self, what: &str) -> BenchError {
-        let status = self.child.as_mut().and_then(|c| c.try_wait().ok().flatten());
+        let status = self
+            .child
+            .as_mut()
+            .and_then(|c| c.try_wait().ok().flatten());
         BenchError::Echo {
             case: self.case.name(),
             detail: match status {
@@ -942,18 +1184,26 @@ impl EchoChild {
 
     /// Waits for the echo to exit by itself (after stop), then checks its status.
     fn finish(mut self) -> Result<(), BenchError> {
-        let Some(mut child) = self.child.take() else { return Ok(()) };
+        let Some(mut child) = self.child.take() else {
+            return Ok(());
+        };
         let end = Instant::now() + Duration::from_secs(5);
         loop {
             match child.try_wait() {
                 Ok(Some(s)) if s.success() => return Ok(()),
                 Ok(Some(s)) => {
-                    return Err(BenchError::Echo { case: self.case.name(), detail: format!("exited with {s}") });
+                    return Err(BenchError::Echo {
+                        case: self.case.name(),
+                        detail: format!("exited with {s}"),
+                    });
                 }
                 Ok(None) if Instant::now() < end => std::thread::sleep(Duration::from_millis(2)),
                 Ok(None) | Err(_) => {
                     self.child = Some(child);
-                    return Err(BenchError::Echo { case: self.case.name(), detail: "did not exit after stop".into() });
+                    return Err(BenchError::Echo {
+                        case: self.case.name(),
+                        detail: "did not exit after stop".into(),
+                    });
                 }
             }
         }
@@ -962,7 +1212,9 @@ impl EchoChild {
 
 impl Drop for EchoChild {
     fn drop(&mut self) {
-        let Some(mut child) = self.child.take() else { return };
+        let Some(mut child) = self.child.take() else {
+            return;
+        };
         let _ = terminate(child.id());
         let end = Instant::now() + Duration::from_secs(3);
         while Instant::now() < end {
@@ -989,23 +1241,41 @@ pub struct CaseResult {
 
 /// Measures one case: spawns its echo (a process, or a thread for crossbeam), pins both sides
 /// if asked, handshakes, warms up, records `config.samples` round trips, stops the echo and
-/// cleans up.
-pub fn run_case(case: Case, index: usize, config: &RoundTripConfig, launcher: &Launcher) -> Result<CaseResult, BenchError> {
-    let _mask = MaskGuard::save().map_err(|e| BenchError::Io { what: "reading the CPU mask".into(), source: e })?;
-    if let Some(cpu) = config.cpu_ping {
-        pin_current(cpu).map_err(|e| BenchError::Io { what: "pinning the ping side".into(), source: e })?;
-    }
+/// cleans up. The calling thread's CPU mask is restored afterwards.
+pub fn run_case(
+    case: Case,
+    index: usize,
+    config: &RoundTripConfig,
+    launcher: &Launcher,
+) -> Result<CaseResult, BenchError> {
+    let _mask = MaskGuard::save().map_err(|e| BenchError::Io {
+        what: "reading the CPU mask".into(),
+        source: e,
+    })?;
+    // the ping side is pinned in `measure`, after the echo was spawned: a child process or
+    // thread inherits the mask of the thread that creates it
     if case.transport == Transport::Crossbeam {
         let histogram = crossbeam_case(&case, config)?;
-        return Ok(CaseResult { case, histogram, leftover_files: Vec::new() });
+        return Ok(CaseResult {
+            case,
+            histogram,
+            leftover_files: Vec::new(),
+        });
     }
     let prefix = format!("{}c{index}_", config.prefix_base);
     let instance = format!("bench-{index}");
     let ipc = IpcConfig::with_prefix(&instance, &prefix)?;
-    let mut spec = EchoSpec { case, instance, prefix, bind: None, peer: None, cpu: config.cpu_echo };
+    let mut spec = EchoSpec {
+        case,
+        instance,
+        prefix,
+        bind: None,
+        peer: None,
+        cpu: config.cpu_echo,
+    };
     let histogram = match case.transport {
         Transport::Sixbar | Transport::Iceoryx2Raw => {
-            let r = (|| {
+            let r = (|| -> Result<Histogram<u64>, BenchError> {
                 let (child, _) = EchoChild::spawn(launcher, &spec)?;
                 let h = if case.transport == Transport::Sixbar {
                     ping_sixbar(&case, &ipc, config)?
@@ -1021,18 +1291,24 @@ pub fn run_case(case: Case, index: usize, config: &RoundTripConfig, launcher: &L
         }
         Transport::Uds => {
             let dir = config.work_dir.join(format!("uds-{index}"));
-            std::fs::create_dir_all(&dir)
-                .map_err(|e| BenchError::Io { what: format!("creating {}", dir.display()), source: e })?;
+            std::fs::create_dir_all(&dir).map_err(|e| BenchError::Io {
+                what: format!("creating {}", dir.display()),
+                source: e,
+            })?;
             let (ping_path, echo_path) = (dir.join("ping.sock"), dir.join("echo.sock"));
             let _ = std::fs::remove_file(&ping_path);
-            let sock = UnixDatagram::bind(&ping_path)
-                .map_err(|e| BenchError::Io { what: format!("binding {}", ping_path.display()), source: e })?;
+            let sock = UnixDatagram::bind(&ping_path).map_err(|e| BenchError::Io {
+                what: format!("binding {}", ping_path.display()),
+                source: e,
+            })?;
             spec.bind = Some(path_str(&echo_path)?);
             spec.peer = Some(path_str(&ping_path)?);
-            let r = (|| {
+            let r = (|| -> Result<Histogram<u64>, BenchError> {
                 let (child, _) = EchoChild::spawn(launcher, &spec)?;
-                sock.connect(&echo_path)
-                    .map_err(|e| BenchError::Io { what: format!("connecting to {}", echo_path.display()), source: e })?;
+                sock.connect(&echo_path).map_err(|e| BenchError::Io {
+                    what: format!("connecting to {}", echo_path.display()),
+                    source: e,
+                })?;
                 let h = socket_link_run(&case, &sock, config)?;
                 child.finish()?;
                 Ok(h)
@@ -1041,26 +1317,45 @@ pub fn run_case(case: Case, index: usize, config: &RoundTripConfig, launcher: &L
             r?
         }
         Transport::Udp => {
-            let sock = UdpSocket::bind("127.0.0.1:0")
-                .map_err(|e| BenchError::Io { what: "binding a UDP socket on 127.0.0.1".into(), source: e })?;
-            let local = sock.local_addr().map_err(|e| BenchError::Io { what: "local address".into(), source: e })?;
+            let sock = UdpSocket::bind("127.0.0.1:0").map_err(|e| BenchError::Io {
+                what: "binding a UDP socket on 127.0.0.1".into(),
+                source: e,
+            })?;
+            let local = sock.local_addr().map_err(|e| BenchError::Io {
+                what: "local address".into(),
+                source: e,
+            })?;
             spec.bind = Some("127.0.0.1:0".into());
             spec.peer = Some(local.to_string());
             let (child, echo_addr) = EchoChild::spawn(launcher, &spec)?;
-            sock.connect(&echo_addr)
-                .map_err(|e| BenchError::Io { what: format!("connecting to {echo_addr}"), source: e })?;
+            sock.connect(&echo_addr).map_err(|e| BenchError::Io {
+                what: format!("connecting to {echo_addr}"),
+                source: e,
+            })?;
             let h = socket_link_run(&case, &sock, config)?;
             child.finish()?;
             h
         }
-        Transport::Crossbeam => return Err(BenchError::Invalid("crossbeam has no echo process".into())),
+        Transport::Crossbeam => {
+            return Err(BenchError::Invalid("crossbeam has no echo process".into()));
+        }
     };
-    let leftover_files = if case.transport.is_iceoryx2() { leftover_files(&ipc)? } else { Vec::new() };
-    Ok(CaseResult { case, histogram, leftover_files })
+    let leftover_files = if case.transport.is_iceoryx2() {
+        leftover_files(&ipc)?
+    } else {
+        Vec::new()
+    };
+    Ok(CaseResult {
+        case,
+        histogram,
+        leftover_files,
+    })
 }
 
 fn path_str(p: &Path) -> Result<String, BenchError> {
-    p.to_str().map(str::to_owned).ok_or_else(|| BenchError::Invalid(format!("path {} is not UTF-8", p.display())))
+    p.to_str()
+        .map(str::to_owned)
+        .ok_or_else(|| BenchError::Invalid(format!("path {} is not UTF-8", p.display())))
 }
 
 /// Pins process `pid` (all threads it creates later) to `cpu`.
@@ -1072,6 +1367,7 @@ pub fn pin_process(pid: u32, cpu: usize) -> io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::Arc;
 
     #[test]
     fn case_names_are_the_documented_ones() {
@@ -1108,7 +1404,10 @@ mod tests {
     #[test]
     fn spec_round_trips_through_json() {
         let spec = EchoSpec {
-            case: Case { transport: Transport::Udp, mode: Mode::Blocking },
+            case: Case {
+                transport: Transport::Udp,
+                mode: Mode::Blocking,
+            },
             instance: "bench-3".into(),
             prefix: "sxb1c3_".into(),
             bind: Some("127.0.0.1:0".into()),
@@ -1131,7 +1430,14 @@ mod tests {
             work_dir: std::env::temp_dir(),
         };
         for mode in [Mode::BusyPoll, Mode::Blocking] {
-            let h = crossbeam_case(&Case { transport: Transport::Crossbeam, mode }, &config).unwrap();
+            let h = crossbeam_case(
+                &Case {
+                    transport: Transport::Crossbeam,
+                    mode,
+                },
+                &config,
+            )
+            .unwrap();
             assert_eq!(h.len(), 200);
             assert!(h.min() > 0);
         }
@@ -1153,7 +1459,10 @@ mod tests {
             timeout: Duration::from_secs(5),
             work_dir: std::env::temp_dir(),
         };
-        let case = Case { transport: Transport::Uds, mode: Mode::Blocking };
+        let case = Case {
+            transport: Transport::Uds,
+            mode: Mode::Blocking,
+        };
         let h = socket_link_run(&case, &a, &config).unwrap();
         assert_eq!(h.len(), 100);
         echo.join().unwrap().unwrap();
@@ -1167,13 +1476,24 @@ mod tests {
             sock: &a,
             busy: true,
             timeout: Duration::from_millis(30),
-            case: Case { transport: Transport::Uds, mode: Mode::BusyPoll },
+            case: Case {
+                transport: Transport::Uds,
+                mode: Mode::BusyPoll,
+            },
         };
         a.set_nonblocking(true).unwrap();
         let t0 = Instant::now();
         assert!(!link.round_trip(1).unwrap());
         assert!(t0.elapsed() >= Duration::from_millis(30));
-        let err = handshake(&mut link, &Case { transport: Transport::Uds, mode: Mode::BusyPoll }, Duration::from_millis(60), Duration::from_secs(1));
+        let err = handshake(
+            &mut link,
+            &Case {
+                transport: Transport::Uds,
+                mode: Mode::BusyPoll,
+            },
+            Duration::from_millis(60),
+            Duration::from_secs(1),
+        );
         assert!(matches!(err, Err(BenchError::Link { .. })), "{err:?}");
     }
 }

@@ -10,8 +10,8 @@ use serde::Serialize;
 use serde::de::DeserializeOwned;
 use sixbar_hal::{BankCommand, BankReadings};
 use sixbar_msgs::{
-    ActuatorCommandFrame, ControllerFault, ControllerStateCode, Frame, NODE_COUNT, OperatorCode, OperatorFrame,
-    STRING_COUNT, SensorFrame, TelemetryFrame,
+    ActuatorCommandFrame, ControllerFault, ControllerStateCode, Frame, NODE_COUNT, OperatorCode,
+    OperatorFrame, SensorFrame, TelemetryFrame,
 };
 use std::hint::black_box;
 use std::time::Instant;
@@ -48,14 +48,20 @@ const BUFFER: usize = 4096;
 
 /// A command frame in the middle of the gait.
 pub fn sample_command() -> ActuatorCommandFrame {
-    let cmd = BankCommand { target_length_m: [0.18, 0.2112, 0.2599, 0.18, 0.2345, 0.18] };
+    let cmd = BankCommand {
+        target_length_m: [0.18, 0.2112, 0.2599, 0.18, 0.2345, 0.18],
+    };
     ActuatorCommandFrame::track(0x5eed_1234, 12_345, 12_344, 12_344_000, 1_000, &cmd)
         .with_state(ControllerStateCode::Running, ControllerFault::None)
 }
 
 /// A sensor frame answering [`sample_command`].
 pub fn sample_sensor() -> SensorFrame {
-    let mut r = BankReadings { time_us: 12_345_000, ground_contact: 0b0000_1100_0010, ..BankReadings::default() };
+    let mut r = BankReadings {
+        time_us: 12_345_000,
+        ground_contact: 0b0000_1100_0010,
+        ..BankReadings::default()
+    };
     for (i, a) in r.actuators.iter_mut().enumerate() {
         a.length_m = 0.18 + 0.0137 * i as f32;
         a.force_n = -41.5 + 3.25 * i as f32;
@@ -106,7 +112,10 @@ fn measure_frame<T>(
 where
     T: Frame + Serialize + DeserializeOwned + PartialEq,
 {
-    let err = |error| SerializationError::Postcard { frame: T::TYPE_NAME, error };
+    let err = |error| SerializationError::Postcard {
+        frame: T::TYPE_NAME,
+        error,
+    };
     let mut buf = [0u8; BUFFER];
     let used = postcard::to_slice(frame, &mut buf).map_err(err)?.len();
     let back: T = postcard::from_bytes(&buf[..used]).map_err(err)?;
@@ -132,13 +141,20 @@ where
     Ok((
         Entry::from_histogram(format!("postcard-encode-{name}"), Kind::Serialization, &enc),
         Entry::from_histogram(format!("postcard-decode-{name}"), Kind::Serialization, &dec),
-        FrameSize { frame: T::TYPE_NAME.to_owned(), memory_bytes: core::mem::size_of::<T>(), postcard_bytes: used },
+        FrameSize {
+            frame: T::TYPE_NAME.to_owned(),
+            memory_bytes: core::mem::size_of::<T>(),
+            postcard_bytes: used,
+        },
     ))
 }
 
 /// Encode/decode times (batch means, nanoseconds per frame) and sizes of the command, sensor,
 /// telemetry and operator frames.
-pub fn measure(batches: u64, batch_len: u32) -> Result<(Vec<Entry>, Vec<FrameSize>), SerializationError> {
+pub fn measure(
+    batches: u64,
+    batch_len: u32,
+) -> Result<(Vec<Entry>, Vec<FrameSize>), SerializationError> {
     let mut entries = Vec::new();
     let mut sizes = Vec::new();
     let mut push = |(e, d, s): (Entry, Entry, FrameSize)| {
@@ -146,10 +162,30 @@ pub fn measure(batches: u64, batch_len: u32) -> Result<(Vec<Entry>, Vec<FrameSiz
         entries.push(d);
         sizes.push(s);
     };
-    push(measure_frame("command", &sample_command(), batches, batch_len)?);
-    push(measure_frame("sensor", &sample_sensor(), batches, batch_len)?);
-    push(measure_frame("telemetry", &sample_telemetry(), batches, batch_len)?);
-    push(measure_frame("operator", &sample_operator(), batches, batch_len)?);
+    push(measure_frame(
+        "command",
+        &sample_command(),
+        batches,
+        batch_len,
+    )?);
+    push(measure_frame(
+        "sensor",
+        &sample_sensor(),
+        batches,
+        batch_len,
+    )?);
+    push(measure_frame(
+        "telemetry",
+        &sample_telemetry(),
+        batches,
+        batch_len,
+    )?);
+    push(measure_frame(
+        "operator",
+        &sample_operator(),
+        batches,
+        batch_len,
+    )?);
     Ok((entries, sizes))
 }
 
@@ -161,19 +197,33 @@ mod tests {
     fn sizes_and_entries_of_every_frame() {
         let (entries, sizes) = measure(20, 8).unwrap();
         assert_eq!(entries.len(), 8);
-        assert!(entries.iter().all(|e| e.samples == 20 && e.max_ns >= e.p50_ns));
+        assert!(
+            entries
+                .iter()
+                .all(|e| e.samples == 20 && e.max_ns >= e.p50_ns)
+        );
         let frames: Vec<_> = sizes.iter().map(|s| s.frame.as_str()).collect();
         assert_eq!(
             frames,
-            ["sixbar::ActuatorCommandFrame", "sixbar::SensorFrame", "sixbar::TelemetryFrame", "sixbar::OperatorFrame"]
+            [
+                "sixbar::ActuatorCommandFrame",
+                "sixbar::SensorFrame",
+                "sixbar::TelemetryFrame",
+                "sixbar::OperatorFrame"
+            ]
         );
-        assert_eq!(sizes.iter().map(|s| s.memory_bytes).collect::<Vec<_>>(), [64, 136, 1384, 24]);
+        assert_eq!(
+            sizes.iter().map(|s| s.memory_bytes).collect::<Vec<_>>(),
+            [64, 136, 1384, 24]
+        );
         // the command frame's integers are varints: smaller than its 64 bytes with padding
         assert!(sizes[0].postcard_bytes < 64, "{sizes:?}");
         // 6 + 6 + 4 + 3 + 3 f32 = 88 bytes of floats in the sensor frame, plus varints
-        assert!(sizes[1].postcard_bytes >= 88 && sizes[1].postcard_bytes < 136, "{sizes:?}");
-        // floats dominate telemetry: 165 f64 = 1320 bytes
-        assert!(sizes[2].postcard_bytes >= 1320, "{sizes:?}");
-        assert_eq!(STRING_COUNT, 24);
+        assert!(
+            sizes[1].postcard_bytes >= 88 && sizes[1].postcard_bytes < 136,
+            "{sizes:?}"
+        );
+        // floats dominate telemetry: 164 f64 = 1312 bytes
+        assert!(sizes[2].postcard_bytes >= 1312, "{sizes:?}");
     }
 }

@@ -12,7 +12,8 @@ const SIGNIFICANT_DIGITS: u8 = 3;
 /// A histogram of latencies in nanoseconds, 1 ns .. 100 s at 3 significant digits.
 pub fn latency_histogram() -> Histogram<u64> {
     // The bounds are constants that hdrhistogram accepts (low >= 1, high >= 2 low, sigfig <= 5).
-    Histogram::new_with_bounds(LOWEST_NS, HIGHEST_NS, SIGNIFICANT_DIGITS).expect("constant, valid histogram bounds")
+    Histogram::new_with_bounds(LOWEST_NS, HIGHEST_NS, SIGNIFICANT_DIGITS)
+        .expect("constant, valid histogram bounds")
 }
 
 /// Records `ns`, clamped into the histogram's range (0 becomes 1 ns, beyond 100 s becomes 100 s).
@@ -79,7 +80,11 @@ impl Entry {
     }
 
     /// From percentiles given in microseconds (as `sixbar_ipc::rt` reports them).
-    pub fn from_percentiles_us(name: impl Into<String>, kind: Kind, p: &sixbar_ipc::rt::Percentiles) -> Self {
+    pub fn from_percentiles_us(
+        name: impl Into<String>,
+        kind: Kind,
+        p: &sixbar_ipc::rt::Percentiles,
+    ) -> Self {
         let ns = |us: f64| (us * 1000.0).round().max(0.0) as u64;
         Self {
             name: name.into(),
@@ -119,7 +124,10 @@ pub fn cdf_points(h: &Histogram<u64>) -> Vec<(f64, f64)> {
     let mut out = Vec::new();
     for v in h.iter_recorded() {
         seen += v.count_at_value();
-        out.push((h.highest_equivalent(v.value_iterated_to()) as f64, seen as f64 / total as f64));
+        out.push((
+            h.highest_equivalent(v.value_iterated_to()) as f64,
+            seen as f64 / total as f64,
+        ));
     }
     out
 }
@@ -169,7 +177,10 @@ mod tests {
         }
         let pts = cdf_points(&h);
         assert_eq!(pts.len(), 4);
-        assert!(pts.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1), "{pts:?}");
+        assert!(
+            pts.windows(2).all(|w| w[0].0 < w[1].0 && w[0].1 < w[1].1),
+            "{pts:?}"
+        );
         assert_eq!(pts[0].1, 0.4);
         assert_eq!(pts.last().unwrap().1, 1.0);
     }

@@ -14,9 +14,9 @@
 //! `L0 sqrt(8/3)` = 0.217 m) the strings must stretch and the minimiser is the prestressed
 //! tensegrity equilibrium.
 //!
-//! Solved by Newton's method with Levenberg-Marquardt damping (full Hessian including the
-//! geometric stiffness `r/l (I - e e^T)` of every member, a step is accepted only if it lowers
-//! `E`), dense 36 x 36 Cholesky. Only `+ - * / sqrt`: bit-identical on every target.
+//! Solved by Newton's method with Levenberg-Marquardt damping (the Hessian includes the
+//! geometric stiffness `r/l (I - e e^T)` of stretched strings; a step is accepted only if it
+//! lowers `E`), dense 36 x 36 Cholesky. Only `+ - * / sqrt`: bit-identical on every target.
 
 use crate::geom::{V3, dot, norm, scale, sub};
 use sixbar_model::{BAR_COUNT, BARS, CORRECTED_STRINGS, NODE_COUNT, STRING_COUNT};
@@ -28,6 +28,7 @@ const N: usize = 3 * NODE_COUNT;
 const MEMBERS: usize = STRING_COUNT + BAR_COUNT;
 /// Bar penalty relative to the string stiffness.
 const BAR_WEIGHT: f64 = 1.0e6;
+
 
 /// Why no shape was found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -142,7 +143,10 @@ pub fn solve(
             let u = scale(d, 1.0 / l);
             let r = l - l0;
             let w = if m < STRING_COUNT { 1.0 } else { BAR_WEIGHT };
-            let geo = r / l;
+            // geometric stiffness only of stretched strings (positive, stabilising); for the
+            // bars (held by the penalty) and compressed strings it is dropped (Gauss-Newton), which
+            // keeps the matrix positive semi-definite; both terms vanish at a zero-energy shape
+            let geo = if m < STRING_COUNT && r > 0.0 { r / l } else { 0.0 };
             for a in 0..3 {
                 g[3 * i + a] += w * r * u[a];
                 g[3 * j + a] -= w * r * u[a];
@@ -157,7 +161,7 @@ pub fn solve(
             }
         }
         let gmax = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        if gmax < 1e-14 {
+        if gmax < 1e-10 {
             converged = true;
             break;
         }

@@ -240,7 +240,12 @@ impl IpcBank<'_> {
 
     /// Reports the controller's state in the next command frames (for observers), and whether
     /// they are computed in a gait tick ([`CommandFlags::GAIT`](sixbar_msgs::CommandFlags)).
-    pub fn set_controller_state(&mut self, state: ControllerStateCode, fault: ControllerFault, gait: bool) {
+    pub fn set_controller_state(
+        &mut self,
+        state: ControllerStateCode,
+        fault: ControllerFault,
+        gait: bool,
+    ) {
         self.controller = (state, fault);
         self.gait = gait;
     }
@@ -277,7 +282,10 @@ impl IpcBank<'_> {
         let Some(cmd) = self.last_command else {
             return Ok(false);
         };
-        let frame = self.frame(&cmd).with_mode(CommandMode::Hold);
+        let frame = self
+            .frame(&cmd)
+            .with_mode(CommandMode::Hold)
+            .with_gait(false);
         self.ports.commands.send(&frame)?;
         self.next_sequence += 1;
         Ok(true)

@@ -47,7 +47,9 @@ pub fn tighten_timer_slack() {
 /// Runs this thread under `SCHED_FIFO` at `priority` (1-99) and locks the process's memory
 /// (`mlockall`), as a real-time loop on Linux should; needs root or `CAP_SYS_NICE`.
 pub fn set_realtime_priority(priority: i32) -> std::io::Result<()> {
-    let param = libc::sched_param { sched_priority: priority };
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
     // SAFETY: plain syscalls on the calling thread/process with a valid parameter struct.
     unsafe {
         if libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) != 0 {
@@ -238,8 +240,8 @@ mod tests {
 
     #[test]
     fn pacer_keeps_absolute_deadlines() {
-        let mut p = Pacer::new(Duration::from_millis(2), Duration::ZERO);
         let t0 = monotonic_ns();
+        let mut p = Pacer::new(Duration::from_millis(2), Duration::ZERO);
         let mut at = Vec::new();
         for _ in 0..5 {
             at.push(p.wait());
@@ -252,7 +254,7 @@ mod tests {
             "{at:?}"
         );
         assert!(
-            elapsed_ms >= 9.9,
+            elapsed_ms >= 10.0,
             "five 2 ms periods cannot end before 10 ms: {elapsed_ms}"
         );
         let r = p.report();

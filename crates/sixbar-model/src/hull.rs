@@ -57,6 +57,13 @@ impl Hull {
     /// other nodes lie strictly behind its plane. Returns `None` for a degenerate set (four or
     /// more coplanar hull points, or more faces than a general-position hull has).
     pub fn of(nodes: &NodeMatrix) -> Option<Self> {
+        Self::of_any(nodes).filter(|h| h.len == MAX_FACES)
+    }
+
+    /// Like [`Hull::of`], but also for node sets where some nodes lie strictly inside the hull
+    /// (fewer than 20 faces, e.g. a deformed shape whose bar pulls two nodes inwards). Still
+    /// `None` for four or more coplanar hull points.
+    pub fn of_any(nodes: &NodeMatrix) -> Option<Self> {
         let mut faces = [Face([0, 0, 0]); MAX_FACES];
         let mut len = 0;
         let scale = nodes.abs().max().max(f64::MIN_POSITIVE);
@@ -94,8 +101,16 @@ impl Hull {
                 }
             }
         }
-        // Euler: a closed triangulated hull of 12 vertices has exactly 20 faces
-        (len == MAX_FACES).then_some(Self { faces, len })
+        // Euler: a closed triangulated hull of v vertices has exactly 2v - 4 faces (20 for all
+        // 12); fewer means a face was missed (coplanar points)
+        let mut used = 0u32;
+        for f in &faces[..len] {
+            for &n in &f.0 {
+                used |= 1 << n;
+            }
+        }
+        let v = used.count_ones() as usize;
+        (v >= 4 && len == 2 * v - 4).then_some(Self { faces, len })
     }
 
     /// The faces, in a fixed (lexicographic by sorted nodes) order.
@@ -140,5 +155,30 @@ mod tests {
         // the paper's side-lying pose: bar L6 (n11-n12) lies on the face with n5
         assert!(hull.find([4, 10, 11]).is_some());
         assert!(hull.find([0, 1, 2]).is_none());
+    }
+
+    #[test]
+    fn of_any_accepts_nodes_inside_the_hull_but_not_coplanar_ones() {
+        let r = Robot::paper();
+        // Table 2 in general position (a small fixed perturbation), then n9 pulled to the centre:
+        // 11 hull vertices, 18 faces
+        let mut n = *r.nodes();
+        for (k, v) in n.iter_mut().enumerate() {
+            *v += 1e-3 * (((k * 7919) % 13) as f64 / 13.0 - 0.5);
+        }
+        n.set_column(8, &Vec3::new(0.0, 0.0, 0.01));
+        assert!(Hull::of(&n).is_none());
+        let h = Hull::of_any(&n).expect("11 points in general position");
+        assert_eq!(h.faces().len(), 18);
+        assert!(h.faces().iter().all(|f| !f.contains(8)));
+        // a cube has coplanar hull points: refused by both
+        let mut cube = NodeMatrix::zeros();
+        for k in 0..8 {
+            cube.set_column(k, &Vec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, ((k >> 2) & 1) as f64));
+        }
+        for k in 8..NODE_COUNT {
+            cube.set_column(k, &Vec3::new(0.5, 0.5, 0.3 + 0.1 * (k - 8) as f64));
+        }
+        assert!(Hull::of_any(&cube).is_none());
     }
 }

@@ -226,7 +226,11 @@ impl ActuatorCommandFrame {
 
     /// The same frame with the [`CommandFlags::GAIT`] bit set or cleared.
     pub const fn with_gait(mut self, gait: bool) -> Self {
-        self.flags = if gait { self.flags | CommandFlags::GAIT } else { self.flags & !CommandFlags::GAIT };
+        self.flags = if gait {
+            self.flags | CommandFlags::GAIT
+        } else {
+            self.flags & !CommandFlags::GAIT
+        };
         self
     }
 

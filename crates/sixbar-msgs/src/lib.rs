@@ -34,7 +34,9 @@ mod sensor;
 mod telemetry;
 
 pub use check::{CommandLimits, Rejection, RejectionCounters, SequenceGuard};
-pub use command::{ActuatorCommandFrame, CommandFlags, CommandMode, ControllerFault, ControllerStateCode};
+pub use command::{
+    ActuatorCommandFrame, CommandFlags, CommandMode, ControllerFault, ControllerStateCode,
+};
 pub use operator::{OperatorCode, OperatorFrame};
 pub use sensor::{PlantFlags, SensorFrame};
 pub use telemetry::TelemetryFrame;

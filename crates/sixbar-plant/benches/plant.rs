@@ -12,10 +12,15 @@ fn period(c: &mut Criterion) {
     // 1 s into Table 4's first window: L1 and L6 extending, three ground contacts
     for i in 0..1000u64 {
         let l = step(i as f64 * 1e-3, 0.0, 0.18, 5.0, 0.26) as f32;
-        base.apply_command(&BankCommand { target_length_m: [l, 0.18, 0.18, 0.18, 0.18, l] }).unwrap();
+        base.apply_command(&BankCommand {
+            target_length_m: [l, 0.18, 0.18, 0.18, 0.18, l],
+        })
+        .unwrap();
         base.advance(1000);
     }
-    let cmd = BankCommand { target_length_m: [0.2, 0.18, 0.18, 0.18, 0.18, 0.2] };
+    let cmd = BankCommand {
+        target_length_m: [0.2, 0.18, 0.18, 0.18, 0.18, 0.2],
+    };
     c.bench_function("plant_control_period_1ms", |b| {
         let mut p = base.clone();
         b.iter(|| {

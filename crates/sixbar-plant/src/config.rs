@@ -24,7 +24,9 @@ impl core::str::FromStr for StringLaw {
         match s {
             "bidirectional" => Ok(Self::Bidirectional),
             "tension-only" => Ok(Self::TensionOnly),
-            other => Err(format!("unknown string law `{other}` (expected `bidirectional` or `tension-only`)")),
+            other => Err(format!(
+                "unknown string law `{other}` (expected `bidirectional` or `tension-only`)"
+            )),
         }
     }
 }
@@ -89,15 +91,27 @@ pub struct ContactParams {
 impl ContactParams {
     /// The ground under an end cap: 0.07 mm penetration under a typical 3 N node load, 0.5 mm
     /// under 60 N; critically damped-ish at 0.1 mm.
-    pub const GROUND: Self =
-        Self { stiffness: 5.0e6, exponent: 1.5, max_damping_n_s_per_m: 100.0, damping_depth_m: 1e-4 };
+    pub const GROUND: Self = Self {
+        stiffness: 5.0e6,
+        exponent: 1.5,
+        max_damping_n_s_per_m: 100.0,
+        damping_depth_m: 1e-4,
+    };
     /// Bar against bar (capsules): stiffer, 0.1 mm at 100 N.
-    pub const BAR: Self =
-        Self { stiffness: 1.0e8, exponent: 1.5, max_damping_n_s_per_m: 100.0, damping_depth_m: 1e-4 };
+    pub const BAR: Self = Self {
+        stiffness: 1.0e8,
+        exponent: 1.5,
+        max_damping_n_s_per_m: 100.0,
+        damping_depth_m: 1e-4,
+    };
 
     /// Elastic normal force at penetration `d` (m), N.
     pub fn elastic_force_n(&self, d: f64) -> f64 {
-        if d <= 0.0 { 0.0 } else { self.stiffness * d.powf(self.exponent) }
+        if d <= 0.0 {
+            0.0
+        } else {
+            self.stiffness * d.powf(self.exponent)
+        }
     }
 }
 
@@ -126,7 +140,12 @@ pub struct FrictionParams {
 
 impl Default for FrictionParams {
     fn default() -> Self {
-        Self { stiction_velocity_m_s: 1e-3, transition_velocity_m_s: 1e-2, stiction_deformation_m: 5e-5, bar_bar_mu: 0.3 }
+        Self {
+            stiction_velocity_m_s: 1e-3,
+            transition_velocity_m_s: 1e-2,
+            stiction_deformation_m: 5e-5,
+            bar_bar_mu: 0.3,
+        }
     }
 }
 
@@ -182,22 +201,50 @@ impl Default for PlantConfig {
 }
 
 fn finite(name: &'static str, v: f64) -> Result<f64, PlantError> {
-    if v.is_finite() { Ok(v) } else { Err(PlantError::Config { field: name, value: v, reason: "not a finite number" }) }
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(PlantError::Config {
+            field: name,
+            value: v,
+            reason: "not a finite number",
+        })
+    }
 }
 
 fn positive(name: &'static str, v: f64) -> Result<(), PlantError> {
-    if finite(name, v)? > 0.0 { Ok(()) } else { Err(PlantError::Config { field: name, value: v, reason: "must be > 0" }) }
+    if finite(name, v)? > 0.0 {
+        Ok(())
+    } else {
+        Err(PlantError::Config {
+            field: name,
+            value: v,
+            reason: "must be > 0",
+        })
+    }
 }
 
 fn non_negative(name: &'static str, v: f64) -> Result<(), PlantError> {
-    if finite(name, v)? >= 0.0 { Ok(()) } else { Err(PlantError::Config { field: name, value: v, reason: "must be >= 0" }) }
+    if finite(name, v)? >= 0.0 {
+        Ok(())
+    } else {
+        Err(PlantError::Config {
+            field: name,
+            value: v,
+            reason: "must be >= 0",
+        })
+    }
 }
 
 impl ContactParams {
     fn validate(&self, prefix: &'static [&'static str; 4]) -> Result<(), PlantError> {
         positive(prefix[0], self.stiffness)?;
         if !(finite(prefix[1], self.exponent)? >= 1.0 && self.exponent <= 3.0) {
-            return Err(PlantError::Config { field: prefix[1], value: self.exponent, reason: "must be in [1, 3]" });
+            return Err(PlantError::Config {
+                field: prefix[1],
+                value: self.exponent,
+                reason: "must be in [1, 3]",
+            });
         }
         non_negative(prefix[2], self.max_damping_n_s_per_m)?;
         positive(prefix[3], self.damping_depth_m)
@@ -215,7 +262,11 @@ impl PlantConfig {
     pub fn validate(&self) -> Result<(), PlantError> {
         positive("dt_s", self.dt_s)?;
         if self.control_period_us == 0 {
-            return Err(PlantError::Config { field: "control_period_us", value: 0.0, reason: "must be > 0" });
+            return Err(PlantError::Config {
+                field: "control_period_us",
+                value: 0.0,
+                reason: "must be > 0",
+            });
         }
         let period_s = self.control_period_us as f64 * 1e-6;
         let n = (period_s / self.dt_s).round();
@@ -227,11 +278,19 @@ impl PlantConfig {
             });
         }
         if n > 1e6 {
-            return Err(PlantError::Config { field: "dt_s", value: self.dt_s, reason: "more than 1e6 substeps per period" });
+            return Err(PlantError::Config {
+                field: "dt_s",
+                value: self.dt_s,
+                reason: "more than 1e6 substeps per period",
+            });
         }
         // explicit string stiffness: a step above a few ms is unstable whatever the solver
         if self.dt_s > 2e-3 {
-            return Err(PlantError::Config { field: "dt_s", value: self.dt_s, reason: "must be <= 2 ms for stability" });
+            return Err(PlantError::Config {
+                field: "dt_s",
+                value: self.dt_s,
+                reason: "must be <= 2 ms for stability",
+            });
         }
         let a = &self.actuator;
         positive("actuator.max_speed_m_s", a.max_speed_m_s)?;
@@ -241,7 +300,12 @@ impl PlantConfig {
         non_negative("actuator.stop_tolerance_m", a.stop_tolerance_m)?;
         non_negative("actuator.command_tolerance_m", a.command_tolerance_m)?;
         if let Some(g) = &self.ground {
-            g.validate(&["ground.stiffness", "ground.exponent", "ground.max_damping_n_s_per_m", "ground.damping_depth_m"])?;
+            g.validate(&[
+                "ground.stiffness",
+                "ground.exponent",
+                "ground.max_damping_n_s_per_m",
+                "ground.damping_depth_m",
+            ])?;
         }
         if let Some(b) = &self.bar_contact {
             b.validate(&[
@@ -253,7 +317,10 @@ impl PlantConfig {
         }
         let f = &self.friction;
         positive("friction.stiction_velocity_m_s", f.stiction_velocity_m_s)?;
-        positive("friction.transition_velocity_m_s", f.transition_velocity_m_s)?;
+        positive(
+            "friction.transition_velocity_m_s",
+            f.transition_velocity_m_s,
+        )?;
         if f.transition_velocity_m_s <= f.stiction_velocity_m_s {
             return Err(PlantError::Config {
                 field: "friction.transition_velocity_m_s",
@@ -263,7 +330,8 @@ impl PlantConfig {
         }
         positive("friction.stiction_deformation_m", f.stiction_deformation_m)?;
         non_negative("friction.bar_bar_mu", f.bar_bar_mu)?;
-        if !(finite("ground_slope_rad", self.ground_slope_rad)?.abs() < core::f64::consts::FRAC_PI_2) {
+        if finite("ground_slope_rad", self.ground_slope_rad)?.abs() >= core::f64::consts::FRAC_PI_2
+        {
             return Err(PlantError::Config {
                 field: "ground_slope_rad",
                 value: self.ground_slope_rad,
@@ -279,10 +347,14 @@ impl PlantConfig {
         }
         positive("settle_speed_m_s", self.settle_speed_m_s)?;
         positive("settle_max_s", self.settle_max_s)?;
-        if let Some(face) = self.rest_face {
-            if let Some(&bad) = face.iter().find(|&&n| n >= sixbar_model::NODE_COUNT) {
-                return Err(PlantError::Config { field: "rest_face", value: bad as f64, reason: "node index out of range 0..12" });
-            }
+        if let Some(face) = self.rest_face
+            && let Some(&bad) = face.iter().find(|&&n| n >= sixbar_model::NODE_COUNT)
+        {
+            return Err(PlantError::Config {
+                field: "rest_face",
+                value: bad as f64,
+                reason: "node index out of range 0..12",
+            });
         }
         Ok(())
     }

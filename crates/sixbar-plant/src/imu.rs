@@ -71,11 +71,17 @@ pub(crate) fn measure(world: &World, reference: &[V3]) -> Imu {
         let (a, bb) = (x[2 * k] - com, x[2 * k + 1] - com);
         let (va, vb) = (v[2 * k] - vcom, v[2 * k + 1] - vcom);
         l += (a.cross(&va) * 2.0 + a.cross(&vb) + bb.cross(&va) + bb.cross(&vb) * 2.0) * (m / 6.0);
-        let rr = (a * a.transpose() * 2.0 + a * bb.transpose() + bb * a.transpose() + bb * bb.transpose() * 2.0)
+        let rr = (a * a.transpose() * 2.0
+            + a * bb.transpose()
+            + bb * a.transpose()
+            + bb * bb.transpose() * 2.0)
             * (m / 6.0);
         inertia += Matrix3::identity() * rr.trace() - rr;
     }
-    let w = inertia.try_inverse().map(|i| i * l).unwrap_or_else(V3::zeros);
+    let w = inertia
+        .try_inverse()
+        .map(|i| i * l)
+        .unwrap_or_else(V3::zeros);
     let sf = world.com_acceleration() - world.config().gravity_m_s2;
     let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
     let q = q.into_inner();

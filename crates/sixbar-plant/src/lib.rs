@@ -67,7 +67,16 @@ pub enum PlantError {
 pub fn face_name(face: &[usize; 3]) -> String {
     let mut f = *face;
     f.sort_unstable();
-    f.iter().map(|&i| if i < 12 { sixbar_model::node_name(i).to_string() } else { format!("n{}", i + 1) }).collect::<Vec<_>>().join(",")
+    f.iter()
+        .map(|&i| {
+            if i < 12 {
+                sixbar_model::node_name(i).to_string()
+            } else {
+                format!("n{}", i + 1)
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 /// Why a command was refused (nothing of it was applied).

@@ -162,15 +162,19 @@ impl MetricsRecorder {
             self.last_path_sample = Some((s.time_us, xy));
         }
         self.last = Some((s.time_us, xy));
-        if let Some((t, p)) = self.last_path_sample {
-            if s.time_us >= t + PATH_SAMPLE_US {
-                self.path_length_m += ((xy[0] - p[0]).powi(2) + (xy[1] - p[1]).powi(2)).sqrt();
-                self.last_path_sample = Some((s.time_us, xy));
-                self.path.push(xy);
-            }
+        if let Some((t, p)) = self.last_path_sample
+            && s.time_us >= t + PATH_SAMPLE_US
+        {
+            self.path_length_m += ((xy[0] - p[0]).powi(2) + (xy[1] - p[1]).powi(2)).sqrt();
+            self.last_path_sample = Some((s.time_us, xy));
+            self.path.push(xy);
         }
         if let Some(prev) = self.last_lengths {
-            self.stroke_m += prev.iter().zip(&s.bar_lengths_m).map(|(a, b)| (b - a).abs()).sum::<f64>();
+            self.stroke_m += prev
+                .iter()
+                .zip(&s.bar_lengths_m)
+                .map(|(a, b)| (b - a).abs())
+                .sum::<f64>();
         }
         self.last_lengths = Some(s.bar_lengths_m);
         let f = lowest_three(&s.nodes_m);
@@ -190,9 +194,18 @@ impl MetricsRecorder {
             }
             (Some(_), _) => self.candidate = Some((f, s.time_us)),
         }
-        self.peak_contact = s.contact_normal_n.iter().fold(self.peak_contact, |m, &v| m.max(v));
-        self.peak_string = s.string_tensions_n.iter().fold(self.peak_string, |m, &v| m.max(v));
-        self.peak_actuator = s.actuator_forces_n.iter().fold(self.peak_actuator, |m, &v| m.max(v.abs()));
+        self.peak_contact = s
+            .contact_normal_n
+            .iter()
+            .fold(self.peak_contact, |m, &v| m.max(v));
+        self.peak_string = s
+            .string_tensions_n
+            .iter()
+            .fold(self.peak_string, |m, &v| m.max(v));
+        self.peak_actuator = s
+            .actuator_forces_n
+            .iter()
+            .fold(self.peak_actuator, |m, &v| m.max(v.abs()));
     }
 
     /// The metrics of the samples so far.
@@ -206,12 +219,24 @@ impl MetricsRecorder {
         let duration_s = (t1 - t0) as f64 * 1e-6;
         let d = [p1[0] - p0[0], p1[1] - p0[1]];
         let distance = (d[0] * d[0] + d[1] * d[1]).sqrt();
-        let speed = if duration_s > 0.0 { distance / duration_s } else { 0.0 };
-        let heading = self.heading_rad.unwrap_or_else(|| if distance > 0.0 { d[1].atan2(d[0]) } else { 0.0 });
+        let speed = if duration_s > 0.0 {
+            distance / duration_s
+        } else {
+            0.0
+        };
+        let heading = self.heading_rad.unwrap_or_else(|| {
+            if distance > 0.0 {
+                d[1].atan2(d[0])
+            } else {
+                0.0
+            }
+        });
         let (c, s) = (heading.cos(), heading.sin());
         let lateral = |p: &[f64; 2]| -(p[0] - p0[0]) * s + (p[1] - p0[1]) * c;
         let last_path_length = {
-            let tail = self.last_path_sample.map(|(_, q)| ((p1[0] - q[0]).powi(2) + (p1[1] - q[1]).powi(2)).sqrt());
+            let tail = self
+                .last_path_sample
+                .map(|(_, q)| ((p1[0] - q[0]).powi(2) + (p1[1] - q[1]).powi(2)).sqrt());
             tail.unwrap_or(0.0)
         };
         LocomotionMetrics {
@@ -225,7 +250,11 @@ impl MetricsRecorder {
             body_lengths_per_s: speed / self.body_length_m,
             bar_lengths_per_s: speed / self.bar_length_m,
             total_stroke_m: self.stroke_m,
-            stroke_per_distance: if distance > 0.0 { self.stroke_m / distance } else { f64::INFINITY },
+            stroke_per_distance: if distance > 0.0 {
+                self.stroke_m / distance
+            } else {
+                f64::INFINITY
+            },
             tip_overs: self.tip_overs,
             faces_visited: self.faces.clone(),
             peak_contact_force_n: self.peak_contact,
@@ -278,7 +307,12 @@ mod tests {
         for i in 0..=10_000u64 {
             let t = i as f64 * 1e-3;
             let l1 = 0.18 + 0.08 * (1.0 - (t / 5.0 - 1.0).abs());
-            r.record(&snap(i * 1000, [0.0, t / 10.0, 0.1], [4, 10, 11], [l1, 0.18, 0.18, 0.18, 0.18, 0.18]));
+            r.record(&snap(
+                i * 1000,
+                [0.0, t / 10.0, 0.1],
+                [4, 10, 11],
+                [l1, 0.18, 0.18, 0.18, 0.18, 0.18],
+            ));
         }
         let m = r.finish();
         assert!((m.duration_s - 10.0).abs() < 1e-12);
@@ -288,7 +322,11 @@ mod tests {
         assert!((m.mean_speed_m_s - 0.1).abs() < 1e-12);
         assert!((m.body_lengths_per_s - 0.1 / (2.0 * p.node_radius_m())).abs() < 1e-12);
         assert!((m.bar_lengths_per_s - 0.1 / 0.18).abs() < 1e-12);
-        assert!((m.total_stroke_m - 0.16).abs() < 1e-9, "{}", m.total_stroke_m);
+        assert!(
+            (m.total_stroke_m - 0.16).abs() < 1e-9,
+            "{}",
+            m.total_stroke_m
+        );
         assert!((m.stroke_per_distance - 0.16).abs() < 1e-9);
         assert_eq!(m.tip_overs, 0);
         assert!(m.lateral_drift_max_m < 1e-12);

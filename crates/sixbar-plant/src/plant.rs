@@ -102,6 +102,9 @@ pub struct SettleReport {
     pub ground_reaction_n: [f64; 3],
     /// Weight of the robot (N).
     pub weight_n: f64,
+    /// Actuator faults latched while settling (e.g. a collapsing structure back-driving a bar
+    /// into an end stop); they are cleared before the gait starts.
+    pub faults_cleared: usize,
 }
 
 /// The simulated robot.
@@ -120,7 +123,9 @@ pub struct Plant {
 }
 
 fn columns(nodes: &NodeMatrix) -> Vec<V3> {
-    (0..NODE_COUNT).map(|i| nodes.column(i).into_owned()).collect()
+    (0..NODE_COUNT)
+        .map(|i| nodes.column(i).into_owned())
+        .collect()
 }
 
 fn matrix(nodes: &[V3]) -> NodeMatrix {
@@ -141,7 +146,9 @@ fn pair_spacings(x: &[V3]) -> [f64; 3] {
 fn place_on_face(nodes: &[V3], face: [usize; 3], radius: f64) -> Vec<V3> {
     let c = nodes.iter().sum::<V3>() / nodes.len() as f64;
     let [a, b, d] = face;
-    let mut n = (nodes[b] - nodes[a]).cross(&(nodes[d] - nodes[a])).normalize();
+    let mut n = (nodes[b] - nodes[a])
+        .cross(&(nodes[d] - nodes[a]))
+        .normalize();
     if n.dot(&((nodes[a] + nodes[b] + nodes[d]) / 3.0 - c)) < 0.0 {
         n = -n;
     }
@@ -195,7 +202,11 @@ impl Plant {
             })
             .collect();
         let g = p.gravity_m_per_s2;
-        let gravity = V3::new(g * config.ground_slope_rad.sin(), 0.0, -g * config.ground_slope_rad.cos());
+        let gravity = V3::new(
+            g * config.ground_slope_rad.sin(),
+            0.0,
+            -g * config.ground_slope_rad.cos(),
+        );
         let wc = WorldConfig {
             gravity_m_s2: gravity,
             string_law: config.string_law,
@@ -225,7 +236,8 @@ impl Plant {
 
     /// The paper's robot with the default configuration.
     pub fn paper() -> Self {
-        Self::new(Robot::paper(), PlantConfig::default()).expect("the default configuration is valid")
+        Self::new(Robot::paper(), PlantConfig::default())
+            .expect("the default configuration is valid")
     }
 
     /// The robot.
@@ -277,7 +289,11 @@ impl Plant {
     }
 
     fn max_speed(&self) -> f64 {
-        self.world.velocities().iter().map(|v| v.norm()).fold(0.0, f64::max)
+        self.world
+            .velocities()
+            .iter()
+            .map(|v| v.norm())
+            .fold(0.0, f64::max)
     }
 
     /// Runs whole periods until no node is faster than the settle speed (after at least
@@ -301,7 +317,7 @@ impl Plant {
     /// 2. the relaxed shape is placed on the rest face (the hull face of the same three nodes),
     ///    at rest, touching the ground, and settles under gravity until still;
     /// 3. the plant clock restarts at 0 (the gait start) with the setpoints at the settled
-    ///    lengths.
+    ///    lengths and any actuator fault latched while settling cleared (and counted).
     pub fn settle(&mut self) -> SettleReport {
         let residual_force = self.table2_unbalanced_force_n();
         let max_s = self.config.settle_max_s;
@@ -328,6 +344,13 @@ impl Plant {
         self.world.set_state(&placed, &zero);
         let (settle_t, settle_ok) = self.run_until_still(0.2, max_s);
         // 3. gait start
+        let faults_cleared = self
+            .world
+            .actuators()
+            .iter()
+            .filter(|a| a.fault.is_some())
+            .count();
+        self.world.reset_faults();
         self.world.set_time(0.0);
         self.time_us = 0;
         self.pending_us = 0;
@@ -337,16 +360,21 @@ impl Plant {
             self.world.set_target(k, l);
         }
         let snap = self.snapshot();
-        let contact_nodes: Vec<usize> = (0..NODE_COUNT).filter(|&i| snap.ground_contact & (1 << i) != 0).collect();
+        let contact_nodes: Vec<usize> = (0..NODE_COUNT)
+            .filter(|&i| snap.ground_contact & (1 << i) != 0)
+            .collect();
         let mut sorted_face = self.rest_face;
         sorted_face.sort_unstable();
-        let string_lengths_m =
-            core::array::from_fn(|s| (x[CORRECTED_STRINGS[s].1] - x[CORRECTED_STRINGS[s].0]).norm());
+        let string_lengths_m = core::array::from_fn(|s| {
+            (x[CORRECTED_STRINGS[s].1] - x[CORRECTED_STRINGS[s].0]).norm()
+        });
         let reaction = self
             .world
             .node_contacts()
             .iter()
-            .fold(V3::zeros(), |acc, c| acc + V3::z() * c.normal_n + c.friction_n);
+            .fold(V3::zeros(), |acc, c| {
+                acc + V3::z() * c.normal_n + c.friction_n
+            });
         SettleReport {
             table2_equilibrium_residual_m: self.robot.params().symmetric_equilibrium_residual_m(),
             table2_max_unbalanced_force_n: residual_force,
@@ -366,6 +394,7 @@ impl Plant {
             com_height_m: snap.com_m[2],
             ground_reaction_n: [reaction.x, reaction.y, reaction.z],
             weight_n: self.world.total_mass() * self.gravity.norm(),
+            faults_cleared,
         }
     }
 
@@ -386,7 +415,11 @@ impl Plant {
             };
             if let Some(reason) = reason {
                 self.commands_rejected += 1;
-                return Err(CommandRejected { bar, target_m: t, reason });
+                return Err(CommandRejected {
+                    bar,
+                    target_m: t,
+                    reason,
+                });
             }
         }
         for (k, &t) in cmd.target_length_m.iter().enumerate() {
@@ -416,8 +449,15 @@ impl Plant {
         nodes_m: &[[f64; 3]; NODE_COUNT],
         velocities_m_s: &[[f64; 3]; NODE_COUNT],
     ) -> Result<(), PlantError> {
-        if nodes_m.iter().chain(velocities_m_s.iter()).flatten().any(|c| !c.is_finite()) {
-            return Err(PlantError::Topology("node positions and velocities must be finite"));
+        if nodes_m
+            .iter()
+            .chain(velocities_m_s.iter())
+            .flatten()
+            .any(|c| !c.is_finite())
+        {
+            return Err(PlantError::Topology(
+                "node positions and velocities must be finite",
+            ));
         }
         let p = self.robot.params();
         let x: Vec<V3> = nodes_m.iter().map(|n| V3::from(*n)).collect();
@@ -457,8 +497,14 @@ impl Plant {
         let rate = (v[2 * k + 1] - v[2 * k]).dot(&((x[2 * k + 1] - x[2 * k]) / len));
         Status(Status::HOMED)
             .with(Status::MOVING, rate.abs() > ap.moving_threshold_m_s)
-            .with(Status::AT_MIN_STOP, len <= b.min_length_m + ap.stop_tolerance_m)
-            .with(Status::AT_MAX_STOP, len >= b.max_length_m - ap.stop_tolerance_m)
+            .with(
+                Status::AT_MIN_STOP,
+                len <= b.min_length_m + ap.stop_tolerance_m,
+            )
+            .with(
+                Status::AT_MAX_STOP,
+                len >= b.max_length_m - ap.stop_tolerance_m,
+            )
             .with(
                 Status::OVER_FORCE,
                 a.saturated_in_period
@@ -474,7 +520,10 @@ impl Plant {
             .node_contacts()
             .iter()
             .enumerate()
-            .fold(0u16, |bits, (i, c)| if c.touching { bits | (1 << i) } else { bits })
+            .fold(
+                0u16,
+                |bits, (i, c)| if c.touching { bits | (1 << i) } else { bits },
+            )
     }
 
     /// What the robot's sensors report: measured bar lengths and actuator forces (f32), status
@@ -513,9 +562,11 @@ impl Plant {
             tensions[s] = t;
             slack[s] = sl;
         }
-        let bar_lengths_m: [f64; BAR_COUNT] = core::array::from_fn(|k| (x[2 * k + 1] - x[2 * k]).norm());
-        let bar_length_error_m =
-            (0..BAR_COUNT).map(|k| (bar_lengths_m[k] - acts[k].length_m).abs()).fold(0.0, f64::max);
+        let bar_lengths_m: [f64; BAR_COUNT] =
+            core::array::from_fn(|k| (x[2 * k + 1] - x[2 * k]).norm());
+        let bar_length_error_m = (0..BAR_COUNT)
+            .map(|k| (bar_lengths_m[k] - acts[k].length_m).abs())
+            .fold(0.0, f64::max);
         let contacts = w.node_contacts();
         let bc = w.bar_contacts();
         let ke = w.kinetic_energy();

@@ -45,7 +45,12 @@ pub fn row(s: &Snapshot) -> String {
             let _ = write!(r, ",{c}");
         }
     }
-    for v in s.bar_lengths_m.iter().chain(&s.actuator_forces_n).chain(&s.contact_normal_n) {
+    for v in s
+        .bar_lengths_m
+        .iter()
+        .chain(&s.actuator_forces_n)
+        .chain(&s.contact_normal_n)
+    {
         let _ = write!(r, ",{v}");
     }
     for f in &s.contact_friction_n {
@@ -66,7 +71,12 @@ impl<W: Write> TrajectoryWriter<W> {
     /// Writes the header; rows follow every `every_us` (at most 10 ms is what `simulate` uses).
     pub fn new(mut out: W, every_us: u64) -> io::Result<Self> {
         writeln!(out, "{}", header())?;
-        Ok(Self { out, every_us: every_us.max(1), next_us: None, rows: 0 })
+        Ok(Self {
+            out,
+            every_us: every_us.max(1),
+            next_us: None,
+            rows: 0,
+        })
     }
 
     /// Writes a row if the snapshot is due (the first one always is).

@@ -25,8 +25,8 @@
 use nalgebra::{Matrix2, Vector2, Vector3};
 use sixbar_hal::ErrorKind;
 
-use crate::config::{ActuatorParams, ContactParams, FrictionParams, StringLaw};
 use crate::PlantError;
+use crate::config::{ActuatorParams, ContactParams, FrictionParams, StringLaw};
 
 /// 3-vector (m, m/s, N).
 pub type V3 = Vector3<f64>;
@@ -258,6 +258,9 @@ struct FrictionRow {
     lam: Vector2<f64>,
 }
 
+/// A block-row end on a bar: (row, node, J, G, J . axis, G . axis).
+type BarEnd = (usize, usize, V3, V3, f64, f64);
+
 /// Which row a block row stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum BKind {
@@ -286,8 +289,23 @@ struct BRow {
 
 impl BRow {
     fn new(kind: BKind, a: f64, inv_k: f64) -> Self {
-        let z = PointResp { a: 0, s: 0.0, ra: V3::zeros(), rb: V3::zeros(), bar: 0, act: 0.0 };
-        Self { kind, ends: [(0, V3::zeros(), V3::zeros()); 4], nends: 0, resp: [z, z], nresp: 0, a, inv_k }
+        let z = PointResp {
+            a: 0,
+            s: 0.0,
+            ra: V3::zeros(),
+            rb: V3::zeros(),
+            bar: 0,
+            act: 0.0,
+        };
+        Self {
+            kind,
+            ends: [(0, V3::zeros(), V3::zeros()); 4],
+            nends: 0,
+            resp: [z, z],
+            nresp: 0,
+            a,
+            inv_k,
+        }
     }
     /// Adds the point at parameter `s` of a bar with measured direction `j`, applied direction
     /// `g` and the response to `g`.
@@ -303,7 +321,9 @@ impl BRow {
     }
     #[inline]
     fn jv(&self, v: &[V3]) -> f64 {
-        self.ends[..self.nends].iter().fold(0.0, |s, (n, j, _)| s + j.dot(&v[*n]))
+        self.ends[..self.nends]
+            .iter()
+            .fold(0.0, |s, (n, j, _)| s + j.dot(&v[*n]))
     }
     #[inline]
     fn apply(&self, v: &mut [V3], lam: f64) {
@@ -346,7 +366,7 @@ pub struct World {
     /// The block matrix is symmetric (no sliding contact): Cholesky instead of LU.
     bsym: bool,
     /// Per bar: the block-row ends on it (row, node, J, G, J . axis, G . axis).
-    bar_ends: Vec<Vec<(usize, usize, V3, V3, f64, f64)>>,
+    bar_ends: Vec<Vec<BarEnd>>,
     /// Centre-of-mass acceleration over the last substep (m/s^2).
     com_accel: V3,
 }
@@ -372,27 +392,46 @@ impl World {
                 return Err(PlantError::Topology("string node out of range"));
             }
             if i / 2 == j / 2 {
-                return Err(PlantError::Topology("a string must join two different bars"));
+                return Err(PlantError::Topology(
+                    "a string must join two different bars",
+                ));
             }
-            if !(s.stiffness_n_per_m.is_finite() && s.stiffness_n_per_m >= 0.0)
-                || !(s.damping_n_s_per_m.is_finite() && s.damping_n_s_per_m >= 0.0)
-                || !(s.rest_length_m.is_finite() && s.rest_length_m > 0.0)
+            let ok = |v: f64| v.is_finite() && v >= 0.0;
+            if !(ok(s.stiffness_n_per_m)
+                && ok(s.damping_n_s_per_m)
+                && s.rest_length_m.is_finite()
+                && s.rest_length_m > 0.0)
             {
-                return Err(PlantError::Topology("string parameters must be finite, >= 0, rest length > 0"));
+                return Err(PlantError::Topology(
+                    "string parameters must be finite, >= 0, rest length > 0",
+                ));
             }
         }
         let mut act = Vec::with_capacity(bars.len());
         for (k, b) in bars.iter().enumerate() {
-            if !(b.mass_kg.is_finite() && b.mass_kg > 0.0 && b.radius_m.is_finite() && b.radius_m > 0.0) {
-                return Err(PlantError::Topology("bar mass and radius must be finite and > 0"));
+            if !(b.mass_kg.is_finite()
+                && b.mass_kg > 0.0
+                && b.radius_m.is_finite()
+                && b.radius_m > 0.0)
+            {
+                return Err(PlantError::Topology(
+                    "bar mass and radius must be finite and > 0",
+                ));
             }
-            if !(b.min_length_m > 0.0 && b.max_length_m >= b.min_length_m && b.max_length_m.is_finite()) {
-                return Err(PlantError::Topology("bar stroke must satisfy 0 < min <= max"));
+            if !(b.min_length_m > 0.0
+                && b.max_length_m >= b.min_length_m
+                && b.max_length_m.is_finite())
+            {
+                return Err(PlantError::Topology(
+                    "bar stroke must satisfy 0 < min <= max",
+                ));
             }
             let l = (positions[2 * k + 1] - positions[2 * k]).norm();
             let tol = 1e-9;
             if l < b.min_length_m - tol || l > b.max_length_m + tol {
-                return Err(PlantError::Topology("initial bar length outside its stroke"));
+                return Err(PlantError::Topology(
+                    "initial bar length outside its stroke",
+                ));
             }
             act.push(Actuator {
                 target_m: l,
@@ -524,10 +563,10 @@ impl World {
 
     /// Sets bar `k`'s servo setpoint (clamped to the stroke; non-finite ignored).
     pub fn set_target(&mut self, k: usize, length_m: f64) {
-        if let (Some(a), Some(b)) = (self.act.get_mut(k), self.bars.get(k)) {
-            if length_m.is_finite() {
-                a.target_m = length_m.clamp(b.min_length_m, b.max_length_m);
-            }
+        if let (Some(a), Some(b)) = (self.act.get_mut(k), self.bars.get(k))
+            && length_m.is_finite()
+        {
+            a.target_m = length_m.clamp(b.min_length_m, b.max_length_m);
         }
     }
 
@@ -590,7 +629,11 @@ impl World {
         for k in 0..w.bars.len() {
             let d = w.x[2 * k + 1] - w.x[2 * k];
             w.u[k] = d / d.norm();
-            w.im[k] = if w.bars[k].fixed { 0.0 } else { 2.0 / w.bars[k].mass_kg };
+            w.im[k] = if w.bars[k].fixed {
+                0.0
+            } else {
+                2.0 / w.bars[k].mass_kg
+            };
             w.locked[k] = w.act[k].mode == ServoMode::Locked;
         }
         w.compute_forces();
@@ -613,7 +656,8 @@ impl World {
                 e += 0.5 * s.stiffness_n_per_m * ext * ext;
             }
         }
-        let cp = |p: &ContactParams, d: f64| p.stiffness * d.powf(p.exponent + 1.0) / (p.exponent + 1.0);
+        let cp =
+            |p: &ContactParams, d: f64| p.stiffness * d.powf(p.exponent + 1.0) / (p.exponent + 1.0);
         if let Some(g) = &self.cfg.ground {
             for (i, p) in self.x.iter().enumerate() {
                 let d = self.bars[i / 2].radius_m - p.z;
@@ -636,20 +680,31 @@ impl World {
     /// Tension of every string in the current state (N): elastic force at the current length
     /// plus the damping force of the last substep.
     pub fn string_tensions(&self) -> impl Iterator<Item = (f64, bool)> + '_ {
-        self.strings.iter().zip(self.scache.iter()).map(move |(s, c)| {
-            let l = (self.x[s.nodes.1] - self.x[s.nodes.0]).norm();
-            let ext = l - s.rest_length_m;
-            let slack = ext <= 0.0;
-            let elastic = match self.cfg.string_law {
-                StringLaw::Bidirectional => s.stiffness_n_per_m * ext,
-                StringLaw::TensionOnly if slack => 0.0,
-                StringLaw::TensionOnly => s.stiffness_n_per_m * ext,
-            };
-            let damping = if c.active { c.damping_impulse / self.cfg.dt_s } else { 0.0 };
-            let t = elastic + damping;
-            let t = if self.cfg.string_law == StringLaw::TensionOnly { t.max(0.0) } else { t };
-            (t, slack)
-        })
+        self.strings
+            .iter()
+            .zip(self.scache.iter())
+            .map(move |(s, c)| {
+                let l = (self.x[s.nodes.1] - self.x[s.nodes.0]).norm();
+                let ext = l - s.rest_length_m;
+                let slack = ext <= 0.0;
+                let elastic = match self.cfg.string_law {
+                    StringLaw::Bidirectional => s.stiffness_n_per_m * ext,
+                    StringLaw::TensionOnly if slack => 0.0,
+                    StringLaw::TensionOnly => s.stiffness_n_per_m * ext,
+                };
+                let damping = if c.active {
+                    c.damping_impulse / self.cfg.dt_s
+                } else {
+                    0.0
+                };
+                let t = elastic + damping;
+                let t = if self.cfg.string_law == StringLaw::TensionOnly {
+                    t.max(0.0)
+                } else {
+                    t
+                };
+                (t, slack)
+            })
     }
 
     // ---- mobility of the rods -------------------------------------------------------------
@@ -688,7 +743,14 @@ impl World {
     #[inline]
     fn point_resp(&self, k: usize, s: f64, dir: V3) -> PointResp {
         let (ra, rb, act) = self.response(k, dir * (1.0 - s), dir * s);
-        PointResp { a: 2 * k, s, ra, rb, bar: k, act }
+        PointResp {
+            a: 2 * k,
+            s,
+            ra,
+            rb,
+            bar: k,
+            act,
+        }
     }
 
     #[inline]
@@ -707,7 +769,11 @@ impl World {
             a.impulse_period = 0.0;
             a.saturated_in_period = false;
             let hold = a.braked || a.fault.is_some() || self.bars[k].fixed;
-            a.rate_m_s = if hold { 0.0 } else { ((a.target_m - a.length_m) / period_s).clamp(-vmax, vmax) };
+            a.rate_m_s = if hold {
+                0.0
+            } else {
+                ((a.target_m - a.length_m) / period_s).clamp(-vmax, vmax)
+            };
         }
         for _ in 0..substeps {
             self.substep();
@@ -787,7 +853,12 @@ impl World {
                 StringLaw::TensionOnly if ext > 0.0 => (true, s.stiffness_n_per_m * ext),
                 StringLaw::TensionOnly => (false, 0.0),
             };
-            *c = StringCache { e, elastic: el, active, damping_impulse: c.damping_impulse };
+            *c = StringCache {
+                e,
+                elastic: el,
+                active,
+                damping_impulse: c.damping_impulse,
+            };
             let fe = e * el;
             forces[i] += fe;
             forces[j] -= fe;
@@ -829,8 +900,21 @@ impl World {
             let (i, j) = s.nodes;
             let pi = self.node_resp(i, c.e);
             let pj = self.node_resp(j, c.e);
-            let lo = if law == StringLaw::TensionOnly { -c.elastic * h } else { f64::NEG_INFINITY };
-            self.srows.push(StringRow { s: si, e: c.e, pi, pj, ch: s.damping_n_s_per_m * h, lo, lam: 0.0, out: false });
+            let lo = if law == StringLaw::TensionOnly {
+                -c.elastic * h
+            } else {
+                f64::NEG_INFINITY
+            };
+            self.srows.push(StringRow {
+                s: si,
+                e: c.e,
+                pi,
+                pj,
+                ch: s.damping_n_s_per_m * h,
+                lo,
+                lam: 0.0,
+                out: false,
+            });
         }
         if let Some(g) = self.cfg.ground {
             let (mu_s, mu_d) = (self.cfg.static_mu, self.cfg.dynamic_mu);
@@ -845,16 +929,32 @@ impl World {
                 let n = V3::z();
                 let pa = self.node_resp(i, n);
                 let ni = self.nrows.len();
-                self.nrows.push(NormalRow { n, pa, pb: None, node: i, hf0, hb, lam: 0.0, out: false });
+                self.nrows.push(NormalRow {
+                    n,
+                    pa,
+                    pb: None,
+                    node: i,
+                    hf0,
+                    hb,
+                    lam: 0.0,
+                    out: false,
+                });
                 if mu_s > 0.0 || mu_d > 0.0 {
                     let vt = Vector2::new(self.v[i].x, self.v[i].y);
                     let speed = vt.norm();
                     // a contact slower than the stiction velocity sticks where it is
-                    let anchor = self.contact[i].anchor.or((speed < fr.stiction_velocity_m_s).then_some([self.x[i].x, self.x[i].y]));
+                    let anchor =
+                        self.contact[i].anchor.or((speed < fr.stiction_velocity_m_s)
+                            .then_some([self.x[i].x, self.x[i].y]));
                     // stiction spring: mu_s N at the largest stiction deformation
                     let kt = mu_s * (hf0 / h).max(1e-3) / fr.stiction_deformation_m;
                     let pa = [self.node_resp(i, V3::x()), self.node_resp(i, V3::y())];
-                    let k = Matrix2::new(pa[0].point_resp().x, pa[1].point_resp().x, pa[0].point_resp().y, pa[1].point_resp().y);
+                    let k = Matrix2::new(
+                        pa[0].point_resp().x,
+                        pa[1].point_resp().x,
+                        pa[0].point_resp().y,
+                        pa[1].point_resp().y,
+                    );
                     if k.determinant().abs() < 1e-300 {
                         continue;
                     }
@@ -867,7 +967,13 @@ impl World {
                         }
                         None => (
                             None,
-                            step(speed, fr.stiction_velocity_m_s, mu_s, fr.transition_velocity_m_s, mu_d),
+                            step(
+                                speed,
+                                fr.stiction_velocity_m_s,
+                                mu_s,
+                                fr.transition_velocity_m_s,
+                                mu_d,
+                            ),
                             -vt / speed,
                         ),
                     };
@@ -898,7 +1004,12 @@ impl World {
                         continue;
                     }
                     let (ra, rb) = (self.bars[ka].radius_m, self.bars[kb].radius_m);
-                    let (pa, qa, pb, qb) = (self.x[2 * ka], self.x[2 * ka + 1], self.x[2 * kb], self.x[2 * kb + 1]);
+                    let (pa, qa, pb, qb) = (
+                        self.x[2 * ka],
+                        self.x[2 * ka + 1],
+                        self.x[2 * kb],
+                        self.x[2 * kb + 1],
+                    );
                     let reach = 0.5 * ((qa - pa).norm() + (qb - pb).norm()) + ra + rb;
                     if ((pa + qa) - (pb + qb)).norm_squared() * 0.25 > reach * reach {
                         continue;
@@ -914,16 +1025,36 @@ impl World {
                         dv / dist
                     } else {
                         let c = self.u[ka].cross(&self.u[kb]);
-                        if c.norm() > 1e-12 { c.normalize() } else { V3::z() }
+                        if c.norm() > 1e-12 {
+                            c.normalize()
+                        } else {
+                            V3::z()
+                        }
                     };
                     let (hf0, hb) = impact_terms(&bc, pen, h);
                     let (ra_, rb_) = (self.point_resp(ka, s, n), self.point_resp(kb, t, n));
                     let ni = self.nrows.len();
-                    self.nrows.push(NormalRow { n, pa: ra_, pb: Some(rb_), node: GROUND, hf0, hb, lam: 0.0, out: false });
-                    self.bar_contacts.push(BarContact { bars: (ka, kb), distance_m: dist, normal_n: 0.0, friction_n: 0.0 });
+                    self.nrows.push(NormalRow {
+                        n,
+                        pa: ra_,
+                        pb: Some(rb_),
+                        node: GROUND,
+                        hf0,
+                        hb,
+                        lam: 0.0,
+                        out: false,
+                    });
+                    self.bar_contacts.push(BarContact {
+                        bars: (ka, kb),
+                        distance_m: dist,
+                        normal_n: 0.0,
+                        friction_n: 0.0,
+                    });
                     let mu = self.cfg.friction.bar_bar_mu;
                     if mu > 0.0 {
-                        let t1 = n.cross(&if n.x.abs() < 0.9 { V3::x() } else { V3::y() }).normalize();
+                        let t1 = n
+                            .cross(&if n.x.abs() < 0.9 { V3::x() } else { V3::y() })
+                            .normalize();
                         let t2 = n.cross(&t1);
                         let pa = [self.point_resp(ka, s, t1), self.point_resp(ka, s, t2)];
                         let pb = [self.point_resp(kb, t, t1), self.point_resp(kb, t, t2)];
@@ -937,12 +1068,24 @@ impl World {
     /// Adds the sliding (Coulomb) friction of a bar-bar contact: opposing the relative
     /// tangential velocity of A with respect to B at the start of the substep (none if they do
     /// not slide).
-    fn push_bar_friction(&mut self, normal: usize, t1: V3, t2: V3, pa: [PointResp; 2], pb: [PointResp; 2], mu: f64) {
+    fn push_bar_friction(
+        &mut self,
+        normal: usize,
+        t1: V3,
+        t2: V3,
+        pa: [PointResp; 2],
+        pb: [PointResp; 2],
+        mu: f64,
+    ) {
         let nrow = &self.nrows[normal];
         let n = nrow.n;
         let vrel = pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v);
         let vt = vrel - n * vrel.dot(&n);
-        let fdir3 = if vt.norm() > 1e-9 { -vt / vt.norm() } else { V3::zeros() };
+        let fdir3 = if vt.norm() > 1e-9 {
+            -vt / vt.norm()
+        } else {
+            V3::zeros()
+        };
         self.frows.push(FrictionRow {
             normal,
             t1,
@@ -969,7 +1112,12 @@ impl World {
             if r.out {
                 continue;
             }
-            let neg = PointResp { ra: -r.pj.ra, rb: -r.pj.rb, act: -r.pj.act, ..r.pj };
+            let neg = PointResp {
+                ra: -r.pj.ra,
+                rb: -r.pj.rb,
+                act: -r.pj.act,
+                ..r.pj
+            };
             self.brows.push(BRow::new(BKind::Str(i), 0.0, 1.0 / r.ch));
             let row = self.brows.last_mut().expect("just pushed");
             row.point(r.pi.s, r.e, r.e, r.pi);
@@ -981,15 +1129,32 @@ impl World {
             }
             // the sliding friction of this contact rides on its normal impulse
             let mut g = r.n;
-            if let Some(f) = self.frows.iter().find(|f| f.normal == i && f.stick.is_none()) {
+            if let Some(f) = self
+                .frows
+                .iter()
+                .find(|f| f.normal == i && f.stick.is_none())
+            {
                 g += f.fdir3 * f.mu;
             }
-            let ra = if g == r.n { r.pa } else { self.point_resp(r.pa.bar, r.pa.s, g) };
+            let ra = if g == r.n {
+                r.pa
+            } else {
+                self.point_resp(r.pa.bar, r.pa.s, g)
+            };
             let mut row = BRow::new(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
             row.point(r.pa.s, r.n, g, ra);
             if let Some(pb) = &r.pb {
-                let rb = if g == r.n { *pb } else { self.point_resp(pb.bar, pb.s, g) };
-                let rb = PointResp { ra: -rb.ra, rb: -rb.rb, act: -rb.act, ..rb };
+                let rb = if g == r.n {
+                    *pb
+                } else {
+                    self.point_resp(pb.bar, pb.s, g)
+                };
+                let rb = PointResp {
+                    ra: -rb.ra,
+                    rb: -rb.rb,
+                    act: -rb.act,
+                    ..rb
+                };
                 row.point(pb.s, -r.n, -g, rb);
             }
             self.brows.push(row);
@@ -997,7 +1162,11 @@ impl World {
         for (i, f) in self.frows.iter().enumerate() {
             let Some((hke, b)) = f.stick else { continue };
             for c in 0..2 {
-                let (t, p) = if c == 0 { (f.t1, f.pa[0]) } else { (f.t2, f.pa[1]) };
+                let (t, p) = if c == 0 {
+                    (f.t1, f.pa[0])
+                } else {
+                    (f.t2, f.pa[1])
+                };
                 let mut row = BRow::new(BKind::Fric(i, c), -hke[c], 1.0 / b);
                 row.point(p.s, t, t, p);
                 self.brows.push(row);
@@ -1041,7 +1210,10 @@ impl World {
         for (p, r) in self.brows.iter().enumerate() {
             self.bmat[p * n + p] += r.inv_k;
         }
-        self.bsym = self.brows.iter().all(|r| r.ends[..r.nends].iter().all(|(_, j, g)| j == g));
+        self.bsym = self
+            .brows
+            .iter()
+            .all(|r| r.ends[..r.nends].iter().all(|(_, j, g)| j == g));
         if self.bsym {
             cholesky_in_place(&mut self.bmat, n);
         } else {
@@ -1084,7 +1256,13 @@ impl World {
         if self.bsym {
             cholesky_solve(&self.bmat, n, &mut self.bres);
         } else {
-            lu_solve(&self.bmat, n, &self.bperm, &mut self.bres, &mut self.bscratch);
+            lu_solve(
+                &self.bmat,
+                n,
+                &self.bperm,
+                &mut self.bres,
+                &mut self.bscratch,
+            );
         }
         for p in 0..n {
             let (r, d) = (self.brows[p], self.bres[p]);
@@ -1126,7 +1304,11 @@ impl World {
                         f.stick = None;
                         f.anchor = None;
                         f.switched = true;
-                        f.fdir = if f.lam.norm() > 0.0 { f.lam / f.lam.norm() } else { Vector2::zeros() };
+                        f.fdir = if f.lam.norm() > 0.0 {
+                            f.lam / f.lam.norm()
+                        } else {
+                            Vector2::zeros()
+                        };
                         // take the stick impulse back: the Coulomb impulse replaces it
                         let lam = f.lam;
                         f.lam = Vector2::zeros();
@@ -1134,7 +1316,8 @@ impl World {
                         let (p0, p1) = (f.pa[0], f.pa[1]);
                         p0.apply(&mut self.v, coulomb.x - lam.x);
                         p1.apply(&mut self.v, coulomb.y - lam.y);
-                        self.brows.retain(|b| !matches!(b.kind, BKind::Fric(j, _) if j == i));
+                        self.brows
+                            .retain(|b| !matches!(b.kind, BKind::Fric(j, _) if j == i));
                     } else {
                         r.apply(&mut self.v, fix);
                         let lam = self.block_lam(r.kind) + fix;
@@ -1186,7 +1369,8 @@ impl World {
                     let (ra, _) = (self.point_resp(f.pa[0].bar, f.pa[0].s, fr), ());
                     ra.apply(&mut self.v, -1.0);
                     if let Some(pb) = &f.pb {
-                        self.point_resp(pb[0].bar, pb[0].s, fr).apply(&mut self.v, 1.0);
+                        self.point_resp(pb[0].bar, pb[0].s, fr)
+                            .apply(&mut self.v, 1.0);
                     }
                     let row = &mut self.frows[r];
                     row.switched = true;
@@ -1311,7 +1495,8 @@ impl World {
                 // RATTLE: the length rate along the new axis is the servo's
                 let un = (self.x[b] - self.x[a]) / target;
                 let rel = (self.v[b] - self.v[a]).dot(&un);
-                let rate = if (target <= lmin && self.act[k].rate_m_s < 0.0) || (target >= lmax && self.act[k].rate_m_s > 0.0)
+                let rate = if (target <= lmin && self.act[k].rate_m_s < 0.0)
+                    || (target >= lmax && self.act[k].rate_m_s > 0.0)
                 {
                     0.0
                 } else {
@@ -1364,7 +1549,8 @@ impl World {
                 ServoMode::Locked => {
                     let at_min = a.length_m <= b.min_length_m + 1e-12 && a.rate_m_s <= 0.0;
                     let at_max = a.length_m >= b.max_length_m - 1e-12 && a.rate_m_s >= 0.0;
-                    let held = (at_min && f > 0.0) || (at_max && f < 0.0) || a.braked || a.fault.is_some();
+                    let held =
+                        (at_min && f > 0.0) || (at_max && f < 0.0) || a.braked || a.fault.is_some();
                     if f.abs() > ap.max_force_n && !held {
                         a.mode = ServoMode::Saturated { pushing: f > 0.0 };
                     }
@@ -1489,11 +1675,17 @@ fn lu_solve(lu: &[f64], n: usize, perm: &[usize], b: &mut [f64], scratch: &mut V
     scratch.extend(perm.iter().map(|&p| b[p]));
     b.copy_from_slice(scratch);
     for (i, row) in lu.chunks_exact(n).enumerate() {
-        let s: f64 = row[..i].iter().zip(&b[..i]).fold(0.0, |s, (l, x)| s + l * x);
+        let s: f64 = row[..i]
+            .iter()
+            .zip(&b[..i])
+            .fold(0.0, |s, (l, x)| s + l * x);
         b[i] -= s;
     }
     for (i, row) in lu.chunks_exact(n).enumerate().rev() {
-        let s: f64 = row[i + 1..].iter().zip(&b[i + 1..]).fold(0.0, |s, (u, x)| s + u * x);
+        let s: f64 = row[i + 1..]
+            .iter()
+            .zip(&b[i + 1..])
+            .fold(0.0, |s, (u, x)| s + u * x);
         b[i] = (b[i] - s) / row[i];
     }
 }
@@ -1502,7 +1694,11 @@ fn lu_solve(lu: &[f64], n: usize, perm: &[usize], b: &mut [f64], scratch: &mut V
 /// linearised about `d` so that the contact is integrated implicitly.
 fn impact_terms(p: &ContactParams, d: f64, h: f64) -> (f64, f64) {
     // d^(e-1), with the common Hertz exponent 1.5 as a square root
-    let pe1 = if p.exponent == 1.5 { d.sqrt() } else { d.powf(p.exponent - 1.0) };
+    let pe1 = if p.exponent == 1.5 {
+        d.sqrt()
+    } else {
+        d.powf(p.exponent - 1.0)
+    };
     let f0 = p.stiffness * d * pe1;
     let kd = p.stiffness * p.exponent * pe1;
     let c = step(d, 0.0, 0.0, p.damping_depth_m, p.max_damping_n_s_per_m);
@@ -1521,7 +1717,11 @@ pub fn closest_segments(p1: &V3, q1: &V3, p2: &V3, q2: &V3) -> (f64, f64, V3, V3
     let c = d1.dot(&r);
     let b = d1.dot(&d2);
     let denom = a * e - b * b;
-    let mut s = if denom > 1e-14 * a * e { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+    let mut s = if denom > 1e-14 * a * e {
+        ((b * f - c * e) / denom).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let mut t = (b * s + f) / e;
     if t < 0.0 {
         t = 0.0;

@@ -8,11 +8,19 @@ use sixbar_plant::world::step;
 use sixbar_plant::{Plant, PlantConfig, StringLaw};
 
 fn face_of(bits: u16) -> String {
-    (0..12).filter(|i| bits & (1 << i) != 0).map(|i| format!("{}", i + 1)).collect::<Vec<_>>().join(",")
+    (0..12)
+        .filter(|i| bits & (1 << i) != 0)
+        .map(|i| format!("{}", i + 1))
+        .collect::<Vec<_>>()
+        .join(",")
 }
 
 fn run(law: StringLaw, face: [usize; 3], bars: &[usize], base: f32) -> String {
-    let cfg = PlantConfig { string_law: law, rest_face: Some(face), ..Default::default() };
+    let cfg = PlantConfig {
+        string_law: law,
+        rest_face: Some(face),
+        ..Default::default()
+    };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     p.settle();
     let lo = 0.18f64;
@@ -21,7 +29,10 @@ fn run(law: StringLaw, face: [usize; 3], bars: &[usize], base: f32) -> String {
     let mut t = 0.0;
     let mut cmd = |t: f64, lens: &dyn Fn(f64) -> [f64; 6], p: &mut Plant| {
         let l = lens(t);
-        p.apply_command(&BankCommand { target_length_m: l.map(|x| x as f32) }).unwrap();
+        p.apply_command(&BankCommand {
+            target_length_m: l.map(|x| x as f32),
+        })
+        .unwrap();
         p.advance(1000);
     };
     let b = base as f64;
@@ -71,7 +82,10 @@ fn run(law: StringLaw, face: [usize; 3], bars: &[usize], base: f32) -> String {
     }
     let s2 = p.snapshot();
     let d = [s2.com_m[0] - s0.com_m[0], s2.com_m[1] - s0.com_m[1]];
-    let maxf = s2.actuator_forces_n.iter().fold(0.0f64, |m, f| m.max(f.abs()));
+    let maxf = s2
+        .actuator_forces_n
+        .iter()
+        .fold(0.0f64, |m, f| m.max(f.abs()));
     out += &format!(
         "| end[{}] d=({:+.3},{:+.3}) |d|={:.3} st={:?} F={:.0}",
         face_of(s2.ground_contact),
@@ -91,10 +105,23 @@ fn survey_single_and_pair_extensions() {
         Ok("t") => StringLaw::TensionOnly,
         _ => StringLaw::Bidirectional,
     };
-    let base: f32 = std::env::var("BASE").ok().and_then(|s| s.parse().ok()).unwrap_or(0.18);
+    let base: f32 = std::env::var("BASE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.18);
     let only: Option<usize> = std::env::var("FACE").ok().and_then(|s| s.parse().ok());
     let hull = Hull::of(Robot::paper().nodes()).unwrap();
     let mut actions: Vec<Vec<usize>> = (0..6).map(|k| vec![k]).collect();
+    if let Ok(list) = std::env::var("ACTIONS") {
+        actions = list
+            .split(';')
+            .map(|a| {
+                a.split(',')
+                    .map(|b| b.parse::<usize>().unwrap() - 1)
+                    .collect()
+            })
+            .collect();
+    }
     if std::env::var("PAIRS").is_ok() {
         for a in 0..6 {
             for b in a + 1..6 {
@@ -109,7 +136,11 @@ fn survey_single_and_pair_extensions() {
         let s = f.sorted();
         println!("== face {fi} n{},n{},n{}", s[0] + 1, s[1] + 1, s[2] + 1);
         for a in &actions {
-            let name = a.iter().map(|k| format!("L{}", k + 1)).collect::<Vec<_>>().join("+");
+            let name = a
+                .iter()
+                .map(|k| format!("L{}", k + 1))
+                .collect::<Vec<_>>()
+                .join("+");
             println!("  {name:6} {}", run(law, s, a, base));
         }
     }

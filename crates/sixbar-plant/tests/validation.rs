@@ -8,14 +8,22 @@ use sixbar_hal::{BankCommand, Status};
 use sixbar_model::{Robot, RobotParams};
 use sixbar_plant::world::{BarSpec, V3, World, WorldConfig, step};
 use sixbar_plant::{
-    ActuatorParams, ContactParams, FrictionParams, Plant, PlantConfig, PlantError, StringLaw, run_lockstep,
+    ActuatorParams, ContactParams, FrictionParams, Plant, PlantConfig, PlantError, StringLaw,
+    run_lockstep,
 };
 
 const G: f64 = 9.81;
 
 /// Table 4 of the paper with the STEP profile of eq. 24 (open loop, for tests only).
 fn table4(t: f64, swap_l1_l2: bool) -> BankCommand {
-    const T4: [&str; 6] = ["+-000000+-00", "00+-00000000", "0000+-00+-00", "000000+-00+-", "0000000000+-", "+-0000000000"];
+    const T4: [&str; 6] = [
+        "+-000000+-00",
+        "00+-00000000",
+        "0000+-00+-00",
+        "000000+-00+-",
+        "0000000000+-",
+        "+-0000000000",
+    ];
     let w = ((t / 5.0).floor() as usize).min(11);
     let t0 = w as f64 * 5.0;
     let mut l: [f32; 6] = core::array::from_fn(|k| {
@@ -33,7 +41,13 @@ fn table4(t: f64, swap_l1_l2: bool) -> BankCommand {
 
 fn run_table4(plant: &mut Plant, seconds: f64, swap: bool, mut each: impl FnMut(&Plant)) {
     let periods = (seconds * 1000.0).round() as u64;
-    run_lockstep(plant, periods, |t, _| Ok::<_, ()>(Some(table4(t as f64 * 1e-6, swap))), |p| each(p)).unwrap();
+    run_lockstep(
+        plant,
+        periods,
+        |t, _| Ok::<_, ()>(Some(table4(t as f64 * 1e-6, swap))),
+        |p| each(p),
+    )
+    .unwrap();
 }
 
 fn settled() -> Plant {
@@ -46,7 +60,10 @@ fn settled() -> Plant {
 
 #[test]
 fn free_fall_com_follows_half_g_t_squared() {
-    let cfg = PlantConfig { ground: None, ..Default::default() };
+    let cfg = PlantConfig {
+        ground: None,
+        ..Default::default()
+    };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     let c0 = p.snapshot().com_m;
     let h = 1e-3;
@@ -57,12 +74,18 @@ fn free_fall_com_follows_half_g_t_squared() {
         // symplectic Euler: z_n = z_0 - g h^2 n (n + 1) / 2 exactly, i.e. g t^2 / 2 + g h t / 2
         let exact = 0.5 * G * t * t;
         let fallen = c0[2] - c[2];
-        assert!((fallen - (exact + 0.5 * G * h * t)).abs() < 1e-9, "t={t}: fell {fallen}, expected {exact}");
+        assert!(
+            (fallen - (exact + 0.5 * G * h * t)).abs() < 1e-9,
+            "t={t}: fell {fallen}, expected {exact}"
+        );
         // internal forces (the unbalanced Table 2 pose relaxes while falling) do not move the COM
         assert!((c[0] - c0[0]).abs() < 1e-12 && (c[1] - c0[1]).abs() < 1e-12);
     }
     let fallen = c0[2] - p.snapshot().com_m[2];
-    assert!((fallen / (0.5 * G * 0.25) - 1.0).abs() < 0.005, "within 0.5% of g t^2/2 at 0.5 s");
+    assert!(
+        (fallen / (0.5 * G * 0.25) - 1.0).abs() < 0.005,
+        "within 0.5% of g t^2/2 at 0.5 s"
+    );
     let v = p.snapshot().com_velocity_m_s;
     assert!((v[2] + G * 0.5).abs() < 1e-9, "v = -g t: {v:?}");
 }
@@ -70,8 +93,18 @@ fn free_fall_com_follows_half_g_t_squared() {
 // ---- 2. energy -------------------------------------------------------------------------------
 
 fn conservative_plant(dt: f64) -> Plant {
-    let params = RobotParams { string_damping_n_s_per_m: 0.0, static_friction: 0.0, dynamic_friction: 0.0, ..Default::default() };
-    let cfg = PlantConfig { dt_s: dt, ground: None, bar_contact: None, ..Default::default() };
+    let params = RobotParams {
+        string_damping_n_s_per_m: 0.0,
+        static_friction: 0.0,
+        dynamic_friction: 0.0,
+        ..Default::default()
+    };
+    let cfg = PlantConfig {
+        dt_s: dt,
+        ground: None,
+        bar_contact: None,
+        ..Default::default()
+    };
     Plant::new(Robot::new(params).unwrap(), cfg).unwrap()
 }
 
@@ -106,14 +139,25 @@ fn energy_is_conserved_without_damping_friction_and_ground() {
         }
     }
     // bounded error of a symplectic integrator, no drift over 10 s
-    assert!(worst < 2e-3 * elastic0, "energy error {worst} J of {elastic0} J");
-    assert!(((late - early) / 1000.0).abs() < 1e-4 * elastic0, "drift {} J", (late - early) / 1000.0);
+    assert!(
+        worst < 2e-3 * elastic0,
+        "energy error {worst} J of {elastic0} J"
+    );
+    assert!(
+        ((late - early) / 1000.0).abs() < 1e-4 * elastic0,
+        "drift {} J",
+        (late - early) / 1000.0
+    );
     assert!(p.snapshot().bar_length_error_m < 1e-12);
 }
 
 #[test]
 fn energy_only_decreases_with_damping() {
-    let cfg = PlantConfig { ground: None, bar_contact: None, ..Default::default() };
+    let cfg = PlantConfig {
+        ground: None,
+        bar_contact: None,
+        ..Default::default()
+    };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     let mut e_prev = total_energy(&p);
     let e0 = e_prev;
@@ -123,7 +167,10 @@ fn energy_only_decreases_with_damping() {
         assert!(e <= e_prev + 1e-12, "energy rose from {e_prev} to {e}");
         e_prev = e;
     }
-    assert!(e_prev < e0 - 0.1, "damping removed energy: {e0} -> {e_prev}");
+    assert!(
+        e_prev < e0 - 0.1,
+        "damping removed energy: {e0} -> {e_prev}"
+    );
 }
 
 // ---- 3. statics ------------------------------------------------------------------------------
@@ -137,17 +184,32 @@ fn settled_robot_is_in_equilibrium_and_does_not_creep() {
     assert!(r.contact_is_rest_face);
     // net force: the ground carries the weight, friction sums to zero (to the 1e-5 m/s of
     // residual motion at which settling stops)
-    assert!((r.ground_reaction_n[2] / r.weight_n - 1.0).abs() < 1e-3, "{:?} vs {}", r.ground_reaction_n, r.weight_n);
-    assert!(r.ground_reaction_n[0].abs() < 1e-3 * r.weight_n && r.ground_reaction_n[1].abs() < 1e-3 * r.weight_n);
+    assert!(
+        (r.ground_reaction_n[2] / r.weight_n - 1.0).abs() < 1e-3,
+        "{:?} vs {}",
+        r.ground_reaction_n,
+        r.weight_n
+    );
+    assert!(
+        r.ground_reaction_n[0].abs() < 1e-3 * r.weight_n
+            && r.ground_reaction_n[1].abs() < 1e-3 * r.weight_n
+    );
     // net torque about the centre of mass: contact forces against the weight acting at the COM
     let s = p.snapshot();
     let c = V3::from(s.com_m);
     let mut torque = V3::zeros();
     for i in 0..12 {
-        let f = V3::new(s.contact_friction_n[i][0], s.contact_friction_n[i][1], s.contact_normal_n[i]);
+        let f = V3::new(
+            s.contact_friction_n[i][0],
+            s.contact_friction_n[i][1],
+            s.contact_normal_n[i],
+        );
         torque += (V3::from(s.nodes_m[i]) - c).cross(&f);
     }
-    assert!(torque.norm() < 1e-3 * r.weight_n * 0.1, "net torque {torque:?} N m");
+    assert!(
+        torque.norm() < 1e-3 * r.weight_n * 0.1,
+        "net torque {torque:?} N m"
+    );
     // the Table 2 pose is not an equilibrium: 2d - l = 0.22 m, unbalanced node forces
     assert!((r.table2_equilibrium_residual_m - 0.22).abs() < 1e-12);
     assert!(r.table2_max_unbalanced_force_n > 1.0);
@@ -174,7 +236,13 @@ fn settled_robot_is_in_equilibrium_and_does_not_creep() {
 
 /// One bar lying across a slope of `theta` (gravity tilted; downhill is +x), released at rest.
 fn bar_on_slope(theta: f64) -> World {
-    let bar = BarSpec { mass_kg: 0.15, min_length_m: 0.18, max_length_m: 0.26, radius_m: 0.01, fixed: false };
+    let bar = BarSpec {
+        mass_kg: 0.15,
+        min_length_m: 0.18,
+        max_length_m: 0.26,
+        radius_m: 0.01,
+        fixed: false,
+    };
     let cfg = WorldConfig {
         gravity_m_s2: V3::new(G * theta.sin(), 0.0, -G * theta.cos()),
         string_law: StringLaw::Bidirectional,
@@ -190,8 +258,15 @@ fn bar_on_slope(theta: f64) -> World {
     // the bar along y, perpendicular to the slope direction, end caps resting on the ground at
     // their static penetration
     let load = 0.5 * 0.15 * G * theta.cos();
-    let z = 0.01 - (load / ContactParams::GROUND.stiffness).powf(1.0 / ContactParams::GROUND.exponent);
-    World::new(vec![bar], vec![], vec![V3::new(0.0, -0.09, z), V3::new(0.0, 0.09, z)], cfg).unwrap()
+    let z =
+        0.01 - (load / ContactParams::GROUND.stiffness).powf(1.0 / ContactParams::GROUND.exponent);
+    World::new(
+        vec![bar],
+        vec![],
+        vec![V3::new(0.0, -0.09, z), V3::new(0.0, 0.09, z)],
+        cfg,
+    )
+    .unwrap()
 }
 
 /// Tilts the ground of `w` from flat to `theta` over one second (a tilt table), quasi-statically.
@@ -238,7 +313,10 @@ fn bar_slides_above_the_friction_angle_with_dynamic_friction() {
         let a = (v2 - v1) / (t2 - t1);
         let expect = G * (th.sin() - 0.7 * th.cos());
         assert!(v1 > 0.01, "{deg} deg: sliding at {v1} m/s");
-        assert!((a / expect - 1.0).abs() < 0.01, "{deg} deg: a = {a}, expected {expect}");
+        assert!(
+            (a / expect - 1.0).abs() < 0.01,
+            "{deg} deg: a = {a}, expected {expect}"
+        );
         assert!(w.com_velocity().y.abs() < 1e-9, "slides straight down");
     }
 }
@@ -246,7 +324,10 @@ fn bar_slides_above_the_friction_angle_with_dynamic_friction() {
 // ---- 5. convergence --------------------------------------------------------------------------
 
 fn com_after(dt: f64, seconds: f64) -> [f64; 3] {
-    let cfg = PlantConfig { dt_s: dt, ..Default::default() };
+    let cfg = PlantConfig {
+        dt_s: dt,
+        ..Default::default()
+    };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     p.settle();
     run_table4(&mut p, seconds, false, |_| {});
@@ -256,7 +337,14 @@ fn com_after(dt: f64, seconds: f64) -> [f64; 3] {
 #[test]
 fn settling_converges_with_the_step() {
     let run = |dt: f64| {
-        let mut p = Plant::new(Robot::paper(), PlantConfig { dt_s: dt, ..Default::default() }).unwrap();
+        let mut p = Plant::new(
+            Robot::paper(),
+            PlantConfig {
+                dt_s: dt,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let r = p.settle();
         (r.com_height_m, r.bar_pair_spacing_m)
     };
@@ -279,14 +367,27 @@ fn first_extension_converges_with_the_step() {
 #[test]
 #[ignore = "60 s of Table 4 at four steps; run with --release -- --ignored"]
 fn table4_60s_convergence_study() {
-    let d: Vec<[f64; 3]> = [1e-3, 5e-4, 2.5e-4, 1.25e-4].iter().map(|&dt| com_after(dt, 60.0)).collect();
+    let d: Vec<[f64; 3]> = [1e-3, 5e-4, 2.5e-4, 1.25e-4]
+        .iter()
+        .map(|&dt| com_after(dt, 60.0))
+        .collect();
     let disp = |c: &[f64; 3]| (c[0] * c[0] + c[1] * c[1]).sqrt();
     for (i, c) in d.iter().enumerate() {
-        eprintln!("dt = {} ms: COM ({:.4}, {:.4}, {:.4}), |D| = {:.4} m", 1.0 / f64::from(1 << i), c[0], c[1], c[2], disp(c));
+        eprintln!(
+            "dt = {} ms: COM ({:.4}, {:.4}, {:.4}), |D| = {:.4} m",
+            1.0 / f64::from(1 << i),
+            c[0],
+            c[1],
+            c[2],
+            disp(c)
+        );
     }
     for w in d.windows(2) {
         let rel = ((w[0][0] - w[1][0]).powi(2) + (w[0][1] - w[1][1]).powi(2)).sqrt() / disp(&w[1]);
-        eprintln!("halving dt changes the 60 s COM displacement by {:.1}%", 100.0 * rel);
+        eprintln!(
+            "halving dt changes the 60 s COM displacement by {:.1}%",
+            100.0 * rel
+        );
     }
     // The issue asks for < 1% per halving; Table 4 does not get there (see docs/plant.md): what
     // holds is first-order convergence of the distance, each halving changing it by at most
@@ -295,10 +396,17 @@ fn table4_60s_convergence_study() {
     let changes: Vec<f64> = dist.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
     eprintln!("|D| changes per halving: {changes:?}");
     for w in changes.windows(2) {
-        assert!(w[1] <= 0.6 * w[0], "not converging at first order: {changes:?}");
+        assert!(
+            w[1] <= 0.6 * w[0],
+            "not converging at first order: {changes:?}"
+        );
     }
     for c in &d[1..] {
-        assert!((c[2] - d[0][2]).abs() < 1e-3, "ends on another face: {:?}", c);
+        assert!(
+            (c[2] - d[0][2]).abs() < 1e-3,
+            "ends on another face: {:?}",
+            c
+        );
     }
 }
 
@@ -318,10 +426,18 @@ fn mirrored_gait_gives_the_mirrored_trajectory() {
     let b = record(true);
     let mut worst: f64 = 0.0;
     for (x, y) in a.iter().zip(&b) {
-        worst = worst.max((x[0] + y[0]).abs().max((x[1] - y[1]).abs()).max((x[2] - y[2]).abs()));
+        worst = worst.max(
+            (x[0] + y[0])
+                .abs()
+                .max((x[1] - y[1]).abs())
+                .max((x[2] - y[2]).abs()),
+        );
     }
     let moved = a.iter().map(|c| c[0].abs()).fold(0.0, f64::max);
-    assert!(moved > 5e-3, "the gait moves the robot sideways ({moved} m), so the test is not trivial");
+    assert!(
+        moved > 5e-3,
+        "the gait moves the robot sideways ({moved} m), so the test is not trivial"
+    );
     assert!(worst < 1e-4, "mirror error {worst:e} m");
 }
 
@@ -334,10 +450,26 @@ fn bad_parameters_are_refused_with_clear_errors() {
         f(&mut p);
         p.validate().map(|_| ()).map_err(|e| e.to_string())
     };
-    assert!(bad_robot(|p| p.bar_mass_kg = -0.15).unwrap_err().contains("bar_mass_kg"));
-    assert!(bad_robot(|p| p.string_stiffness_n_per_m = -5.0).unwrap_err().contains("string_stiffness_n_per_m"));
-    assert!(bad_robot(|p| p.string_damping_n_s_per_m = f64::NAN).unwrap_err().contains("not a finite"));
-    assert!(bad_robot(|p| p.bar_max_length_m = 0.1).unwrap_err().contains("bar_max_length_m"));
+    assert!(
+        bad_robot(|p| p.bar_mass_kg = -0.15)
+            .unwrap_err()
+            .contains("bar_mass_kg")
+    );
+    assert!(
+        bad_robot(|p| p.string_stiffness_n_per_m = -5.0)
+            .unwrap_err()
+            .contains("string_stiffness_n_per_m")
+    );
+    assert!(
+        bad_robot(|p| p.string_damping_n_s_per_m = f64::NAN)
+            .unwrap_err()
+            .contains("not a finite")
+    );
+    assert!(
+        bad_robot(|p| p.bar_max_length_m = 0.1)
+            .unwrap_err()
+            .contains("bar_max_length_m")
+    );
 
     let cfg_err = |f: fn(&mut PlantConfig)| {
         let mut c = PlantConfig::default();
@@ -347,25 +479,57 @@ fn bad_parameters_are_refused_with_clear_errors() {
     let e = cfg_err(|c| c.dt_s = 3e-4);
     assert!(matches!(e, PlantError::Config { field: "dt_s", .. }), "{e}");
     assert!(e.to_string().contains("whole number of substeps"));
-    assert!(cfg_err(|c| c.dt_s = f64::NAN).to_string().contains("not a finite number"));
-    assert!(cfg_err(|c| c.actuator.max_force_n = -1.0).to_string().contains("actuator.max_force_n"));
-    assert!(cfg_err(|c| c.ground = Some(ContactParams { stiffness: -1.0, ..ContactParams::GROUND })).to_string().contains("ground.stiffness"));
-    assert!(cfg_err(|c| c.friction.transition_velocity_m_s = 1e-4).to_string().contains("stiction_velocity"));
-    assert!(cfg_err(|c| c.control_period_us = 0).to_string().contains("control_period_us"));
+    assert!(
+        cfg_err(|c| c.dt_s = f64::NAN)
+            .to_string()
+            .contains("not a finite number")
+    );
+    assert!(
+        cfg_err(|c| c.actuator.max_force_n = -1.0)
+            .to_string()
+            .contains("actuator.max_force_n")
+    );
+    assert!(
+        cfg_err(|c| c.ground = Some(ContactParams {
+            stiffness: -1.0,
+            ..ContactParams::GROUND
+        }))
+        .to_string()
+        .contains("ground.stiffness")
+    );
+    assert!(
+        cfg_err(|c| c.friction.transition_velocity_m_s = 1e-4)
+            .to_string()
+            .contains("stiction_velocity")
+    );
+    assert!(
+        cfg_err(|c| c.control_period_us = 0)
+            .to_string()
+            .contains("control_period_us")
+    );
 
     // an unknown rest face lists the valid ones with the paper's 1-based names
     let e = cfg_err(|c| c.rest_face = Some([0, 1, 2]));
     let msg = e.to_string();
     assert!(msg.starts_with("n1,n2,n3 is not a face"), "{msg}");
-    assert!(msg.contains("n5,n11,n12") && msg.matches(',').count() >= 40, "{msg}");
+    assert!(
+        msg.contains("n5,n11,n12") && msg.matches(',').count() >= 40,
+        "{msg}"
+    );
     assert!(matches!(e, PlantError::UnknownRestFace { ref valid, .. } if valid.len() == 20));
-    assert!(cfg_err(|c| c.rest_face = Some([0, 1, 12])).to_string().contains("out of range"));
+    assert!(
+        cfg_err(|c| c.rest_face = Some([0, 1, 12]))
+            .to_string()
+            .contains("out of range")
+    );
 }
 
 #[test]
 fn bad_commands_are_refused_and_nothing_is_applied() {
     let mut p = settled();
-    let ok = BankCommand { target_length_m: [0.2; 6] };
+    let ok = BankCommand {
+        target_length_m: [0.2; 6],
+    };
     p.apply_command(&ok).unwrap();
     for bad in [f32::NAN, f32::INFINITY, 0.17, 0.27] {
         let mut c = ok;
@@ -374,14 +538,26 @@ fn bad_commands_are_refused_and_nothing_is_applied() {
         let e = p.apply_command(&c).unwrap_err();
         assert_eq!(e.bar, 4);
         assert!(e.to_string().contains("L5"), "{e}");
-        assert_eq!(sixbar_hal::Error::kind(&e), sixbar_hal::ErrorKind::InvalidCommand);
+        assert_eq!(
+            sixbar_hal::Error::kind(&e),
+            sixbar_hal::ErrorKind::InvalidCommand
+        );
     }
     assert_eq!(p.commands_rejected(), 4);
     p.advance(500_000);
     let s = p.snapshot();
-    assert!(s.actuator_targets_m.iter().all(|&t| (t - 0.2f32 as f64).abs() < 1e-12), "{:?}", s.actuator_targets_m);
+    assert!(
+        s.actuator_targets_m
+            .iter()
+            .all(|&t| (t - 0.2f32 as f64).abs() < 1e-12),
+        "{:?}",
+        s.actuator_targets_m
+    );
     // f32 rounding of the stroke ends is accepted (clamped)
-    p.apply_command(&BankCommand { target_length_m: [0.18, 0.26, 0.18, 0.26, 0.18, 0.26] }).unwrap();
+    p.apply_command(&BankCommand {
+        target_length_m: [0.18, 0.26, 0.18, 0.26, 0.18, 0.26],
+    })
+    .unwrap();
 }
 
 // ---- actuators, bars, determinism, sensors --------------------------------------------------
@@ -390,11 +566,17 @@ fn bad_commands_are_refused_and_nothing_is_applied() {
 fn servo_tracks_with_one_period_lag_and_respects_its_speed_limit() {
     let mut p = settled();
     // a step within the speed limit (40 um in 1 ms): reached at the end of the next period
-    p.apply_command(&BankCommand { target_length_m: [0.18004, 0.18, 0.18, 0.18, 0.18, 0.18] }).unwrap();
+    p.apply_command(&BankCommand {
+        target_length_m: [0.18004, 0.18, 0.18, 0.18, 0.18, 0.18],
+    })
+    .unwrap();
     p.advance(1000);
     assert!((p.snapshot().bar_lengths_m[0] - 0.18004f32 as f64).abs() < 1e-9);
     // a full-stroke step: limited to 50 mm/s
-    p.apply_command(&BankCommand { target_length_m: [0.18004, 0.26, 0.18, 0.18, 0.18, 0.18] }).unwrap();
+    p.apply_command(&BankCommand {
+        target_length_m: [0.18004, 0.26, 0.18, 0.18, 0.18, 0.18],
+    })
+    .unwrap();
     let mut prev = p.snapshot().bar_lengths_m[1];
     for _ in 0..100 {
         p.advance(1000);
@@ -417,7 +599,9 @@ fn servo_tracks_with_one_period_lag_and_respects_its_speed_limit() {
 fn bar_lengths_hold_over_a_gait_window() {
     let mut p = settled();
     let mut worst: f64 = 0.0;
-    run_table4(&mut p, 10.0, false, |p| worst = worst.max(p.snapshot().bar_length_error_m));
+    run_table4(&mut p, 10.0, false, |p| {
+        worst = worst.max(p.snapshot().bar_length_error_m)
+    });
     assert!(worst < 1e-12, "bar length error {worst:e} m");
 }
 
@@ -475,10 +659,18 @@ fn readings_report_lengths_contacts_and_a_level_imu_at_rest() {
     assert!((norm - 1.0).abs() < 1e-6);
     // at rest the accelerometer reads +g along world up, i.e. |f| = g, and no rotation
     let f = r.imu.specific_force_m_s2;
-    assert!(((f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt() - 9.81).abs() < 0.02, "{f:?}");
+    assert!(
+        ((f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt() - 9.81).abs() < 0.02,
+        "{f:?}"
+    );
     assert!(r.imu.angular_rate_rad_s.iter().all(|w| w.abs() < 1e-4));
     // world up in the body frame: the body is rolled onto the rest face, so up is not body z
-    let qv = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64));
+    let qv = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[0] as f64,
+        q[1] as f64,
+        q[2] as f64,
+        q[3] as f64,
+    ));
     let up_body = qv.inverse() * V3::z();
     let fb = V3::new(f[0] as f64, f[1] as f64, f[2] as f64) / 9.81;
     assert!((up_body - fb).norm() < 3e-3, "{up_body:?} vs {fb:?}");
@@ -487,7 +679,10 @@ fn readings_report_lengths_contacts_and_a_level_imu_at_rest() {
 #[test]
 fn the_imu_follows_a_rigid_rotation() {
     // weightless, no ground: spin the settled shape about z and read the rate back
-    let cfg = PlantConfig { ground: None, ..Default::default() };
+    let cfg = PlantConfig {
+        ground: None,
+        ..Default::default()
+    };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     p.settle();
     let w = 0.5;
@@ -501,14 +696,28 @@ fn the_imu_follows_a_rigid_rotation() {
     p2.set_state(&s.nodes_m, &v).unwrap();
     let r = p2.readings();
     let q = r.imu.orientation_wxyz;
-    let qv = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0] as f64, q[1] as f64, q[2] as f64, q[3] as f64));
-    let rate_world = qv * V3::new(r.imu.angular_rate_rad_s[0] as f64, r.imu.angular_rate_rad_s[1] as f64, r.imu.angular_rate_rad_s[2] as f64);
+    let qv = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        q[0] as f64,
+        q[1] as f64,
+        q[2] as f64,
+        q[3] as f64,
+    ));
+    let rate_world = qv
+        * V3::new(
+            r.imu.angular_rate_rad_s[0] as f64,
+            r.imu.angular_rate_rad_s[1] as f64,
+            r.imu.angular_rate_rad_s[2] as f64,
+        );
     assert!((rate_world - V3::z() * w).norm() < 1e-5, "{rate_world:?}");
 }
 
 #[test]
 fn tension_only_strings_go_slack() {
-    let cfg = PlantConfig { string_law: StringLaw::TensionOnly, settle_max_s: 2.0, ..Default::default() };
+    let cfg = PlantConfig {
+        string_law: StringLaw::TensionOnly,
+        settle_max_s: 2.0,
+        ..Default::default()
+    };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     let r = p.settle();
     let s = p.snapshot();
@@ -541,12 +750,25 @@ fn weightless(bars: Vec<BarSpec>, x: Vec<V3>) -> World {
     World::new(bars, vec![], x, cfg).unwrap()
 }
 
-const FREE: BarSpec = BarSpec { mass_kg: 0.15, min_length_m: 0.18, max_length_m: 0.26, radius_m: 0.01, fixed: false };
-const POST: BarSpec = BarSpec { mass_kg: 1.0, min_length_m: 0.2, max_length_m: 0.2, radius_m: 0.01, fixed: true };
+const FREE: BarSpec = BarSpec {
+    mass_kg: 0.15,
+    min_length_m: 0.18,
+    max_length_m: 0.26,
+    radius_m: 0.01,
+    fixed: false,
+};
+const POST: BarSpec = BarSpec {
+    mass_kg: 1.0,
+    min_length_m: 0.2,
+    max_length_m: 0.2,
+    radius_m: 0.01,
+    fixed: true,
+};
 
 fn axis_distance(w: &World, a: usize, b: usize) -> f64 {
     let x = w.positions();
-    let (_, _, p, q) = sixbar_plant::world::closest_segments(&x[2 * a], &x[2 * a + 1], &x[2 * b], &x[2 * b + 1]);
+    let (_, _, p, q) =
+        sixbar_plant::world::closest_segments(&x[2 * a], &x[2 * a + 1], &x[2 * b], &x[2 * b + 1]);
     (p - q).norm()
 }
 
@@ -567,15 +789,24 @@ fn a_bar_extended_between_two_posts_stops_at_the_sum_of_radii() {
     let mut saw_limit = false;
     for _ in 0..400 {
         w.step_period(1e-3, 1);
-        closest = closest.min(axis_distance(&w, 0, 1)).min(axis_distance(&w, 0, 2));
+        closest = closest
+            .min(axis_distance(&w, 0, 1))
+            .min(axis_distance(&w, 0, 2));
         saw_limit |= w.actuators()[0].saturated_in_period;
     }
     let a = w.actuators()[0];
     // jammed: the end caps touch the posts 1 mm further out each, at 182 mm; it pushes on both
     // posts with the actuator's force limit (400 N: 0.25 mm contact deflection each)
-    assert!(a.length_m > 0.182 && a.length_m < 0.182 + 0.6e-3, "length {}", a.length_m);
+    assert!(
+        a.length_m > 0.182 && a.length_m < 0.182 + 0.6e-3,
+        "length {}",
+        a.length_m
+    );
     assert!(saw_limit, "the force limit was reached");
-    assert!(closest > 0.02 - 0.3e-3, "axes {closest} m apart, radii sum 0.02 m");
+    assert!(
+        closest > 0.02 - 0.3e-3,
+        "axes {closest} m apart, radii sum 0.02 m"
+    );
     assert!(closest < 0.02, "in contact");
     // held at the limit longer than 0.2 s: an over-force fault, the bar then holds
     assert_eq!(a.fault, Some(sixbar_hal::ErrorKind::OverForce));
@@ -592,17 +823,24 @@ fn colliding_bars_do_not_pass_through_each_other() {
         V3::new(0.0, -0.09, 0.455),
         V3::new(0.0, 0.09, 0.455),
     ];
-    let v = vec![V3::new(0.0, 0.0, -1.0), V3::new(0.0, 0.0, -1.0), V3::zeros(), V3::zeros()];
+    let v = vec![
+        V3::new(0.0, 0.0, -1.0),
+        V3::new(0.0, 0.0, -1.0),
+        V3::zeros(),
+        V3::zeros(),
+    ];
     let mut w = weightless(vec![FREE, FREE], x.clone());
     w.set_state(&x, &v);
-    let p0 = (w.velocities()[0] + w.velocities()[1] + w.velocities()[2] + w.velocities()[3]) * (0.15 / 2.0);
+    let p0 = (w.velocities()[0] + w.velocities()[1] + w.velocities()[2] + w.velocities()[3])
+        * (0.15 / 2.0);
     let mut closest: f64 = 1.0;
     for _ in 0..100 {
         w.step_period(1e-3, 1);
         closest = closest.min(axis_distance(&w, 0, 1));
     }
     assert!(closest > 0.02 - 1e-3, "axes {closest} m apart");
-    let p1 = (w.velocities()[0] + w.velocities()[1] + w.velocities()[2] + w.velocities()[3]) * (0.15 / 2.0);
+    let p1 = (w.velocities()[0] + w.velocities()[1] + w.velocities()[2] + w.velocities()[3])
+        * (0.15 / 2.0);
     assert!((p1 - p0).norm() < 1e-12, "momentum {p0:?} -> {p1:?}");
     // A ends above B, moving apart or together, never below
     assert!(w.positions()[0].z > w.positions()[2].z);
@@ -619,9 +857,19 @@ fn the_plant_is_an_actuator_bank_and_lockstep_counts_refusals() {
         let mut bank = sixbar_plant::PlantBank::new(&mut p);
         let r = bank.read().unwrap();
         assert_eq!(r.time_us, 0);
-        bank.command(&BankCommand { target_length_m: [0.18005; 6] }).unwrap();
-        let e = bank.command(&BankCommand { target_length_m: [1.0; 6] }).unwrap_err();
-        assert_eq!(sixbar_hal::Error::kind(&e), sixbar_hal::ErrorKind::InvalidCommand);
+        bank.command(&BankCommand {
+            target_length_m: [0.18005; 6],
+        })
+        .unwrap();
+        let e = bank
+            .command(&BankCommand {
+                target_length_m: [1.0; 6],
+            })
+            .unwrap_err();
+        assert_eq!(
+            sixbar_hal::Error::kind(&e),
+            sixbar_hal::ErrorKind::InvalidCommand
+        );
     }
     // the pinned order: readings, controller, command, advance; a refusal keeps the old targets
     let mut seen = Vec::new();
@@ -631,9 +879,13 @@ fn the_plant_is_an_actuator_bank_and_lockstep_counts_refusals() {
         |t, r| {
             seen.push((t, r.time_us));
             if t == 5000 {
-                return Ok::<_, ()>(Some(BankCommand { target_length_m: [f32::NAN; 6] }));
+                return Ok::<_, ()>(Some(BankCommand {
+                    target_length_m: [f32::NAN; 6],
+                }));
             }
-            Ok((t < 8000).then_some(BankCommand { target_length_m: [0.1801; 6] }))
+            Ok((t < 8000).then_some(BankCommand {
+                target_length_m: [0.1801; 6],
+            }))
         },
         |_| {},
     )
@@ -642,10 +894,20 @@ fn the_plant_is_an_actuator_bank_and_lockstep_counts_refusals() {
     assert!(summary.stopped_early);
     assert_eq!(summary.periods, 8);
     assert_eq!(seen.len(), 9);
-    assert!(seen.iter().enumerate().all(|(i, &(t, rt))| t == i as u64 * 1000 && rt == t));
+    assert!(
+        seen.iter()
+            .enumerate()
+            .all(|(i, &(t, rt))| t == i as u64 * 1000 && rt == t)
+    );
     assert_eq!(p.time_us(), 8000);
     // an error from the controller side aborts the run
-    let err = run_lockstep(&mut p, 5, |_, _| Err::<Option<BankCommand>, _>("link lost"), |_| {}).unwrap_err();
+    let err = run_lockstep(
+        &mut p,
+        5,
+        |_, _| Err::<Option<BankCommand>, _>("link lost"),
+        |_| {},
+    )
+    .unwrap_err();
     assert_eq!(err, "link lost");
 }
 
@@ -653,7 +915,10 @@ fn the_plant_is_an_actuator_bank_and_lockstep_counts_refusals() {
 fn brakes_hold_the_bars() {
     let mut p = settled();
     p.set_brakes(true);
-    p.apply_command(&BankCommand { target_length_m: [0.26; 6] }).unwrap();
+    p.apply_command(&BankCommand {
+        target_length_m: [0.26; 6],
+    })
+    .unwrap();
     p.advance(200_000);
     let r = p.readings();
     for a in &r.actuators {

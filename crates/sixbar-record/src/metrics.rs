@@ -54,6 +54,12 @@ pub struct Metrics {
     pub spd_commanded: f64,
     /// Revolutions per second of a wheel of radius `R` covering the distance (eq. 28).
     pub rotations_per_s: f64,
+    /// Median interval of the telemetry frames measured (s): the peaks of contact force and
+    /// string tension are sampled at this rate (the actuator force peak too, from the sensor
+    /// frames at every control period where those were recorded).
+    pub telemetry_interval_s: f64,
+    /// Largest |actuator force| over the sensor frames of the gait (N), at the control rate.
+    pub peak_actuator_force_sensed_n: f64,
 }
 
 fn stroke<I: Iterator<Item = [f32; BAR_COUNT]>>(mut it: I) -> f64 {
@@ -84,6 +90,20 @@ impl Metrics {
             rec.record(&snapshot_from_telemetry(t));
         }
         let locomotion = rec.finish();
+        let mut intervals: Vec<u64> = tel
+            .windows(2)
+            .map(|w| w[1].time_us.saturating_sub(w[0].time_us))
+            .collect();
+        intervals.sort_unstable();
+        let telemetry_interval_s = intervals
+            .get(intervals.len() / 2)
+            .map_or(0.0, |&us| us as f64 * 1e-6);
+        let peak_actuator_force_sensed_n = s
+            .gait_sensors()
+            .iter()
+            .flat_map(|r| r.force_n)
+            .filter(|f| f.is_finite())
+            .fold(0.0f64, |m, f| m.max(f64::from(f).abs()));
         let stroke_commanded_m = stroke(s.gait_commands().iter().map(|c| c.target_length_m));
         let d = locomotion.distance_m;
         let circumference = 2.0 * std::f64::consts::PI * rolling_radius_m(&s.header.robot);
@@ -100,6 +120,8 @@ impl Metrics {
             },
             stroke_commanded_m,
             locomotion,
+            telemetry_interval_s,
+            peak_actuator_force_sensed_n,
         })
     }
 
@@ -171,7 +193,7 @@ impl Metrics {
             );
         }
         let _ = writeln!(s, "\n| Measured only | Value |\n| --- | ---: |");
-        let extra: [(&str, String); 10] = [
+        let extra: [(&str, String); 11] = [
             (
                 "Displacement dx, dy (m)",
                 format!(
@@ -198,16 +220,20 @@ impl Metrics {
                 format!("{:.1}", m.reference_heading_deg),
             ),
             (
-                "Peak contact force on a node (N)",
+                "Peak ground normal force on a node (N, telemetry samples)",
                 format!("{:.2}", m.peak_contact_force_n),
             ),
             (
-                "Peak string tension (N)",
+                "Peak string tension (N, telemetry samples)",
                 format!("{:.2}", m.peak_string_tension_n),
             ),
             (
-                "Peak actuator force (N)",
-                format!("{:.2}", m.peak_actuator_force_n),
+                "Peak actuator force (N, every control period)",
+                format!("{:.2}", self.peak_actuator_force_sensed_n),
+            ),
+            (
+                "Telemetry sample interval (s)",
+                format!("{:.3}", self.telemetry_interval_s),
             ),
         ];
         for (name, v) in extra {

@@ -194,11 +194,17 @@ mod tests {
         }
         let s = RunSeries::from_records(header, &records);
         assert_eq!(s.gait_start_controller_us, 500_000);
-        assert_eq!(s.gait_start_plant_us, 500_000, "the sample the first running command used");
+        assert_eq!(
+            s.gait_start_plant_us, 500_000,
+            "the sample the first running command used"
+        );
         assert_eq!(s.gait_end_controller_us, 2_510_000);
         assert_eq!(s.gait_duration_s(), Some(2.01));
         let tel = s.gait_telemetry();
-        assert_eq!((tel[0].time_us, tel[tel.len() - 1].time_us), (500_000, 2_510_000));
+        assert_eq!(
+            (tel[0].time_us, tel[tel.len() - 1].time_us),
+            (500_000, 2_510_000)
+        );
         assert_eq!(s.gait_commands().len(), 202);
         assert!((s.plant_s(0) + 0.5).abs() < 1e-12);
         assert!(RunSeries::default().gait_telemetry().is_empty());

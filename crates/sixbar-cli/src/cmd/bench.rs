@@ -1,10 +1,237 @@
-//! Placeholder: this subcommand is being written (see the open issues).
+//! `sixbar bench`: latency benchmarks on this machine (see `sixbar-bench` and
+//! `docs/benchmarks.md`): controller cost, round trips over the real path and the baselines,
+//! the closed loop in real time, postcard.
+//!
+//! The echo side of each round-trip case is this binary again (`sixbar bench --role echo`,
+//! started by the benchmark itself); the real-time loop runs `sixbar plant` and
+//! `sixbar firmware`.
 
-/// Arguments (none yet).
-#[derive(clap::Args)]
-pub struct Args {}
+use anyhow::{Context, bail};
+use sixbar_bench::roundtrip::{Case, EchoSpec, Launcher};
+use sixbar_bench::{BenchConfig, Sections};
+use std::io::Write;
+use std::path::{Path, PathBuf};
 
-/// Refuses to run until implemented.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("this subcommand is not implemented yet")
+/// Which side of the benchmark this process is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    /// Run the benchmark.
+    #[default]
+    Main,
+    /// Serve one round-trip case's echo side (started by the benchmark).
+    Echo,
+}
+
+/// Arguments of `sixbar bench`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// A smoke run of a few seconds: 5 000 round trips per path, 1 s real-time loops.
+    #[arg(long)]
+    quick: bool,
+    /// Print the report as JSON on stdout instead of the tables.
+    #[arg(long)]
+    json: bool,
+    /// Write `bench.json`, `bench.md` and `latency-cdf.png` into this directory.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Recorded round trips per path [default: 100000; --quick: 5000].
+    #[arg(long, value_name = "N")]
+    samples: Option<u64>,
+    /// Round trips before each measurement [default: 10000; --quick: 500].
+    #[arg(long, value_name = "N")]
+    warmup: Option<u64>,
+    /// Pin the ping side (firmware) to this CPU; crossbeam: the main thread.
+    #[arg(long, value_name = "CPU")]
+    cpu_ping: Option<usize>,
+    /// Pin the echo side (plant) to this CPU; crossbeam: the echo thread.
+    #[arg(long, value_name = "CPU")]
+    cpu_echo: Option<usize>,
+    /// Only these round-trip paths, comma-separated (e.g. `sixbar-busy-poll,udp-busy-poll`)
+    /// [default: all ten].
+    #[arg(long, value_delimiter = ',', value_name = "NAMES")]
+    paths: Vec<String>,
+    /// Skip the controller cost.
+    #[arg(long)]
+    no_controller: bool,
+    /// Skip the round trips.
+    #[arg(long)]
+    no_roundtrip: bool,
+    /// Skip the closed loop in real time.
+    #[arg(long)]
+    no_realtime: bool,
+    /// Skip postcard.
+    #[arg(long)]
+    no_serialization: bool,
+    /// Length of each real-time loop (seconds) [default: 10; --quick: 1].
+    #[arg(long, value_name = "SECONDS")]
+    realtime_duration: Option<f64>,
+    /// Periods of the real-time loops (microseconds, comma-separated): 1 kHz and 5 kHz.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "1000,200",
+        value_name = "US"
+    )]
+    realtime_periods_us: Vec<u32>,
+    /// Start of the iceoryx2 file prefixes of this run [default: `sxb<pid>`].
+    #[arg(long)]
+    prefix: Option<String>,
+    /// Internal: which side this process is.
+    #[arg(long, value_enum, default_value = "main", hide = true)]
+    role: Role,
+    /// Internal: the echo side's case (JSON).
+    #[arg(long, hide = true)]
+    echo_spec: Option<String>,
+}
+
+/// Runs `sixbar bench`.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.role == Role::Echo {
+        let spec = args
+            .echo_spec
+            .as_deref()
+            .context("--role echo needs --echo-spec")?;
+        let spec: EchoSpec = serde_json::from_str(spec).context("parsing --echo-spec")?;
+        let stdout = std::io::stdout();
+        return Ok(sixbar_bench::roundtrip::serve_echo(
+            &spec,
+            &mut stdout.lock(),
+        )?);
+    }
+    let config = config(&args)?;
+    let result = (|| {
+        std::fs::create_dir_all(&config.work_dir)
+            .with_context(|| format!("creating {}", config.work_dir.display()))?;
+        let quiet = args.json;
+        let mut progress = |what: &str| {
+            if !quiet {
+                eprintln!("sixbar bench: {what}");
+            }
+        };
+        let run = sixbar_bench::run(&config, &mut progress)?;
+        if let Some(dir) = &args.out {
+            write_out(dir, &run)?;
+        }
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&run.report)?);
+        } else {
+            print!("{}", run.report.markdown());
+            if let Some(dir) = &args.out {
+                println!(
+                    "Wrote {0}/bench.json, {0}/bench.md and {0}/latency-cdf.png",
+                    dir.display()
+                );
+            }
+        }
+        anyhow::Ok(())
+    })();
+    let _ = std::fs::remove_dir_all(&config.work_dir);
+    result
+}
+
+fn config(args: &Args) -> anyhow::Result<BenchConfig> {
+    let samples = args
+        .samples
+        .unwrap_or(if args.quick { 5_000 } else { 100_000 });
+    let warmup = args.warmup.unwrap_or(if args.quick { 500 } else { 10_000 });
+    if samples == 0 {
+        bail!("--samples must be > 0");
+    }
+    let realtime_duration_s = args
+        .realtime_duration
+        .unwrap_or(if args.quick { 1.0 } else { 10.0 });
+    if !(realtime_duration_s.is_finite() && realtime_duration_s > 0.0) {
+        bail!("--realtime-duration must be a positive number of seconds");
+    }
+    if let Some(p) = args
+        .realtime_periods_us
+        .iter()
+        .find(|&&p| p == 0 || p > 1_000_000)
+    {
+        bail!("real-time period {p} us is outside 1..=1000000");
+    }
+    let cases = if args.paths.is_empty() {
+        Case::ALL.to_vec()
+    } else {
+        args.paths
+            .iter()
+            .map(|n| {
+                Case::from_name(n.trim()).with_context(|| {
+                    let all: Vec<_> = Case::ALL.iter().map(Case::name).collect();
+                    format!("unknown path {n:?} (one of {})", all.join(", "))
+                })
+            })
+            .collect::<anyhow::Result<_>>()?
+    };
+    let allowed =
+        sixbar_bench::affinity::allowed_cpus().context("reading this process's CPU mask")?;
+    for (flag, cpu) in [("--cpu-ping", args.cpu_ping), ("--cpu-echo", args.cpu_echo)] {
+        if let Some(c) = cpu
+            && !allowed.contains(&c)
+        {
+            bail!("{flag} {c}: this process may run on CPUs {allowed:?} only");
+        }
+    }
+    let pid = std::process::id();
+    let prefix_base = args.prefix.clone().unwrap_or_else(|| format!("sxb{pid}"));
+    // the longest suffix a case adds is `rt1000000_`; iceoryx2 prefixes are at most 32 bytes
+    if prefix_base.len() > 20
+        || !prefix_base
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
+    {
+        bail!("--prefix must be 1-20 characters of A-Z a-z 0-9 _ .");
+    }
+    let exe = std::env::current_exe().context("locating the sixbar executable")?;
+    Ok(BenchConfig {
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        quick: args.quick,
+        sections: Sections {
+            controller: !args.no_controller,
+            roundtrip: !args.no_roundtrip,
+            realtime: !args.no_realtime && !args.realtime_periods_us.is_empty(),
+            serialization: !args.no_serialization,
+        },
+        cases,
+        warmup,
+        samples,
+        cpu_ping: args.cpu_ping,
+        cpu_echo: args.cpu_echo,
+        realtime_periods_us: args.realtime_periods_us.clone(),
+        realtime_duration_s,
+        launcher: Launcher {
+            exe: exe.clone(),
+            args: vec!["bench".into(), "--role".into(), "echo".into()],
+        },
+        sixbar_exe: exe,
+        prefix_base,
+        work_dir: std::env::temp_dir().join(format!("sixbar-bench-{pid}")),
+        build: if cfg!(debug_assertions) {
+            "debug"
+        } else {
+            "release"
+        },
+    })
+}
+
+fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let json = dir.join("bench.json");
+    let mut f =
+        std::fs::File::create(&json).with_context(|| format!("creating {}", json.display()))?;
+    serde_json::to_writer_pretty(&mut f, &run.report)?;
+    writeln!(f)?;
+    let md = dir.join("bench.md");
+    std::fs::write(&md, run.report.markdown())
+        .with_context(|| format!("writing {}", md.display()))?;
+    if !run.histograms.is_empty() {
+        let m = &run.report.machine;
+        let title = format!(
+            "Round trip 64 B out / 136 B back, {} round trips per path - {}, {} CPUs, load {:.2}",
+            run.report.settings.samples, m.cpu_model, m.cores_online, m.load_average[0]
+        );
+        let curves: Vec<_> = run.histograms.iter().map(|(n, h)| (n.clone(), h)).collect();
+        sixbar_bench::plot::latency_cdf(&dir.join("latency-cdf.png"), &title, &curves)?;
+    }
+    Ok(())
 }

@@ -2,57 +2,37 @@
 //!
 //! Starts the plant (`sixbar plant`) and the firmware (`sixbar firmware`, the same code as the
 //! `sixbar-firmware` binary) on a fresh instance, runs the gait of Table 4 over iceoryx2 in
-//! lockstep (or `--realtime`), shuts both down cleanly (the firmware ends its run and sends
-//! Hold; the plant gets SIGTERM), removes what iceoryx2 left for the run, and prints the
-//! locomotion metrics as `sixbar simulate` does. In lockstep the trajectory is bit-identical
-//! to `sixbar simulate` with the same settings: the plant process runs the same
-//! `sixbar_plant::run_lockstep` loop and the firmware the same controller, only the transport
-//! in between differs.
+//! lockstep (or `--realtime`), shuts both down cleanly (the firmware ends its run with a `Hold`
+//! command; the plant gets SIGTERM), removes what iceoryx2 left for the run, and prints the
+//! locomotion metrics as `sixbar simulate` does.
+//!
+//! It takes `sixbar simulate`'s arguments and builds the same [`Setup`] from them; the plant
+//! process runs the same `sixbar_plant::run_lockstep` loop, records the same window (from the
+//! first gait tick, `--duration` seconds) with the same metrics and CSV writer, and the firmware
+//! runs the same controller with the same limits and gait. In lockstep the trajectory is
+//! therefore bit-identical to `sixbar simulate` with the same settings.
 
 use super::plant::PlantOptions;
+use super::simulate::{self, Setup};
 use anyhow::{Context, bail};
 use sixbar_ipc::IpcConfig;
 use sixbar_ipc::cleanup::{leftover_files, remove_domain_if_idle, terminate, termination_flag};
-use sixbar_plant::metrics::{LocomotionMetrics, PAPER_CLAIMS};
-use std::path::{Path, PathBuf};
+use sixbar_plant::metrics::{LocomotionMetrics, PAPER_CLAIMS, PaperClaims};
+use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-/// Arguments of `sixbar demo`.
+/// Arguments of `sixbar demo`: those of `sixbar simulate`, and the process and transport options.
 #[derive(clap::Args, Debug)]
+#[group(id = "demo")]
 pub struct Args {
+    /// The run (as for `sixbar simulate`).
+    #[command(flatten)]
+    sim: simulate::Args,
     /// Wall-clock pacing (1 kHz on the monotonic clock) instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// Run this long (seconds of simulated time); default: the whole gait, from start until the
-    /// bars are retracted again.
-    #[arg(long, value_name = "SECONDS")]
-    duration: Option<f64>,
-    /// Print the result as JSON.
-    #[arg(long)]
-    json: bool,
-    /// Write the trajectory CSV (the same file as `sixbar simulate --out`).
-    #[arg(long, value_name = "PATH")]
-    out: Option<PathBuf>,
-    /// Control period (microseconds).
-    #[arg(long, default_value_t = 1000, value_name = "US")]
-    period_us: u32,
-    /// The plant model.
-    #[command(flatten)]
-    plant: PlantOptions,
-    /// Gait table in the paper's `+ - 0` text form; default: Table 4.
-    #[arg(long, value_name = "FILE")]
-    gait: Option<PathBuf>,
-    /// Interpolation within a window: `step` (eq. 24) or `step5`.
-    #[arg(long, default_value = "step")]
-    profile: String,
-    /// Window length (seconds).
-    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
-    window: f64,
-    /// Rate limit of the commands (m/s).
-    #[arg(long, value_name = "M_PER_S")]
-    max_rate: Option<f32>,
     /// Waiting side: `event` (WaitSet) or `busy-poll`.
     #[arg(long, default_value = "event")]
     wait: String,
@@ -73,15 +53,19 @@ pub struct Args {
     verbose: bool,
 }
 
-/// The demo's JSON output: the metrics as `simulate` computes them, plus the two processes'
-/// reports.
+/// The demo's JSON: `simulate`'s metrics and claims, and the two processes' reports.
 #[derive(serde::Serialize)]
-struct DemoOut {
-    instance: String,
+struct DemoOut<'a> {
+    instance: &'a str,
     clock: &'static str,
-    metrics: LocomotionMetrics,
-    plant: serde_json::Value,
-    firmware: serde_json::Value,
+    gait: &'a str,
+    gait_start_us: Option<u64>,
+    controller_state: &'a str,
+    metrics: &'a LocomotionMetrics,
+    paper: PaperClaims,
+    csv_rows: u64,
+    plant: &'a serde_json::Value,
+    firmware: &'a serde_json::Value,
 }
 
 struct Children {
@@ -129,25 +113,28 @@ fn wait_timeout(c: &mut Child, timeout: Duration) -> std::io::Result<Option<Exit
 
 /// Runs `sixbar demo`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if args.sim.bench {
+        bail!(
+            "--bench measures the in-process loop: use `sixbar simulate --bench` (and `sixbar bench`)"
+        );
+    }
     let stop = termination_flag()?;
     let instance = args
         .instance
         .clone()
         .unwrap_or_else(|| format!("demo-{}", std::process::id()));
     let ipc = IpcConfig::from_args(&instance, args.prefix.as_deref())?;
-    // check the plant options here, with a clear message, before any process starts
-    args.plant
-        .build(u64::from(args.period_us))
-        .context("plant options")?;
+    // the same checks and the same setup as `sixbar simulate`, before any process starts
+    let setup = Setup::from_args(&args.sim)?;
     let exe = std::env::current_exe().context("locating the sixbar executable")?;
     let work = std::env::temp_dir().join(format!("sixbar-demo-{}", std::process::id()));
     std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
-    let result = run_in(&args, &instance, &ipc, &exe, &work, &stop);
+    let result = run_in(&args, &setup, &instance, &ipc, &exe, &work, &stop);
     let _ = std::fs::remove_dir_all(&work);
     // the run is over: nothing of it may stay under /dev/shm or /tmp/iceoryx2
     remove_domain_if_idle(&ipc)?;
     let left = leftover_files(&ipc)?;
-    if !left.is_empty() && !args.json {
+    if !left.is_empty() && !args.sim.json {
         eprintln!(
             "note: {} iceoryx2 file(s) of prefix {:?} remain (other processes use it?)",
             left.len(),
@@ -157,7 +144,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     result
 }
 
-fn common(cmd: &mut Command, args: &Args, instance: &str, ipc: &IpcConfig) {
+fn common(cmd: &mut Command, args: &Args, instance: &str, ipc: &IpcConfig, period_us: u64) {
     cmd.arg("--instance")
         .arg(instance)
         .arg("--prefix")
@@ -167,7 +154,7 @@ fn common(cmd: &mut Command, args: &Args, instance: &str, ipc: &IpcConfig) {
     } else {
         "lockstep"
     });
-    cmd.arg("--period-us").arg(args.period_us.to_string());
+    cmd.arg("--period-us").arg(period_us.to_string());
     cmd.arg("--wait").arg(&args.wait);
     if let Some(p) = args.rt_priority {
         cmd.arg("--rt-priority").arg(p.to_string());
@@ -179,40 +166,49 @@ fn common(cmd: &mut Command, args: &Args, instance: &str, ipc: &IpcConfig) {
 
 fn run_in(
     args: &Args,
+    setup: &Setup,
     instance: &str,
     ipc: &IpcConfig,
     exe: &Path,
     work: &Path,
     stop: &AtomicBool,
 ) -> anyhow::Result<()> {
+    let sim = &args.sim;
+    let period_us = setup.plant.control_period_us;
     let report_path = work.join("plant.json");
     let mut plant = Command::new(exe);
     plant.arg("plant");
-    common(&mut plant, args, instance, ipc);
+    common(&mut plant, args, instance, ipc, period_us);
     plant
         .arg("--report")
         .arg(&report_path)
-        .args(args.plant.to_args());
-    if let Some(out) = &args.out {
+        .args(PlantOptions::from_simulate(sim).to_args());
+    plant
+        .arg("--duration")
+        .arg(sim.duration.to_string())
+        .arg("--every")
+        .arg(sim.every.to_string());
+    if let Some(out) = &sim.out {
         plant.arg("--out").arg(out);
     }
+    let c = &setup.controller;
     let mut firmware = Command::new(exe);
     firmware.arg("firmware");
-    common(&mut firmware, args, instance, ipc);
+    common(&mut firmware, args, instance, ipc, period_us);
     firmware
         .arg("--json")
-        .arg("--profile")
-        .arg(&args.profile)
-        .arg("--window")
-        .arg(args.window.to_string());
-    if let Some(d) = args.duration {
-        firmware.arg("--duration").arg(d.to_string());
-    }
-    if let Some(g) = &args.gait {
+        .arg("--duration")
+        .arg(sim.duration.to_string());
+    firmware
+        .arg("--min-length-m")
+        .arg(c.min_length_m.to_string())
+        .arg("--max-length-m")
+        .arg(c.max_length_m.to_string());
+    firmware
+        .arg("--sensor-timeout-ms")
+        .arg(args.sensor_timeout_ms.to_string());
+    if let Some(g) = &sim.gait {
         firmware.arg("--gait").arg(g);
-    }
-    if let Some(r) = args.max_rate {
-        firmware.arg("--max-rate").arg(r.to_string());
     }
     firmware.stdout(Stdio::piped());
 
@@ -223,7 +219,7 @@ fn run_in(
     children.firmware = Some(firmware.spawn().context("starting the firmware process")?);
     let started = Instant::now();
 
-    // the firmware ends by itself (tick limit or end of the gait); Ctrl-C stops both
+    // the firmware ends by itself (after --duration of gait); Ctrl-C stops both
     let fw_status = loop {
         if let Some(s) = children
             .firmware
@@ -266,128 +262,171 @@ fn run_in(
         bail!("the plant process failed ({plant_status})");
     }
     let wall = started.elapsed();
-    let plant_report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(&report_path)
-            .with_context(|| format!("reading {}", report_path.display()))?,
-    )
-    .context("parsing the plant report")?;
-    let firmware_report: serde_json::Value =
+    let text = std::fs::read_to_string(&report_path)
+        .with_context(|| format!("reading {}", report_path.display()))?;
+    let plant_report: serde_json::Value =
+        serde_json::from_str(&text).context("parsing the plant report")?;
+    let fw: serde_json::Value =
         serde_json::from_str(fw_out.trim()).context("parsing the firmware summary")?;
     let metrics: LocomotionMetrics = serde_json::from_value(plant_report["metrics"].clone())
         .context("reading the metrics of the plant report")?;
+    let clock = if args.realtime {
+        "realtime"
+    } else {
+        "lockstep"
+    };
+    let final_state = fw["final_state"].as_str().unwrap_or("?");
 
-    if args.json {
+    if sim.json {
         let out = DemoOut {
-            instance: instance.to_string(),
-            clock: if args.realtime {
-                "realtime"
-            } else {
-                "lockstep"
-            },
-            metrics,
-            plant: plant_report,
-            firmware: firmware_report,
+            instance,
+            clock,
+            gait: &setup.gait_name,
+            gait_start_us: plant_report["gait_start_us"].as_u64(),
+            controller_state: fw["final_state_debug"].as_str().unwrap_or(final_state),
+            metrics: &metrics,
+            paper: PAPER_CLAIMS,
+            csv_rows: plant_report["trajectory_rows"].as_u64().unwrap_or(0),
+            plant: &plant_report,
+            firmware: &fw,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
     println!(
-        "sixbar demo: plant and firmware processes over iceoryx2 ({}, instance {instance:?})",
+        "sixbar demo: {} (STEP), {:.1} s of gait, plant and firmware processes over iceoryx2 ({}, instance {instance:?})",
+        setup.gait_name,
+        metrics.duration_s,
         if args.realtime {
             "real time"
         } else {
             "lockstep"
         }
     );
-    print_metrics(&metrics);
-    let f = &firmware_report;
+    println!();
+    print_metrics(&metrics, &PAPER_CLAIMS);
+    println!();
+    println!("{}", simulate::verdict(&metrics, &PAPER_CLAIMS));
+    let rejected = &plant_report["commands"]["rejected"];
+    let rejected: u64 = [
+        "unknown_version",
+        "malformed",
+        "non_finite",
+        "out_of_stroke",
+        "stale_sequence",
+    ]
+    .iter()
+    .filter_map(|k| rejected[*k].as_u64())
+    .sum();
+    println!();
     println!(
-        "\nTransport: {} commands, {} sensor frames, {} timeouts, {} rejected by the plant; wall time {:.2} s",
-        f["bank"]["commands_sent"],
-        f["bank"]["readings"],
-        f["bank"]["timeouts"],
-        plant_report["commands"]["rejected"]["unknown_version"]
-            .as_u64()
-            .unwrap_or(0)
-            + plant_report["commands"]["rejected"]["malformed"]
-                .as_u64()
-                .unwrap_or(0)
-            + plant_report["commands"]["rejected"]["non_finite"]
-                .as_u64()
-                .unwrap_or(0)
-            + plant_report["commands"]["rejected"]["out_of_stroke"]
-                .as_u64()
-                .unwrap_or(0)
-            + plant_report["commands"]["rejected"]["stale_sequence"]
-                .as_u64()
-                .unwrap_or(0),
+        "transport: {} commands, {} sensor frames, {} timeouts, {rejected} commands rejected; wall time {:.2} s",
+        fw["bank"]["commands_sent"],
+        fw["bank"]["readings"],
+        fw["bank"]["timeouts"],
         wall.as_secs_f64()
     );
     println!(
-        "Firmware: final state {}, gait digest fnv1a64={}",
-        f["final_state"],
-        f["gait_digest"].as_str().unwrap_or("?")
+        "firmware: final state {final_state}, {} faults, gait digest fnv1a64={}",
+        fw["faults"],
+        fw["gait_digest"].as_str().unwrap_or("?")
     );
-    if let Some(rt) = f.get("realtime").filter(|v| !v.is_null()) {
+    if let Some(rt) = fw.get("realtime").filter(|v| !v.is_null()) {
+        let p = &rt["pacer"];
         println!(
-            "Real time: {} deadline misses in {} periods; wake-up latency p50 {} us, p99 {} us, max {} us; sensor data age p99 {} us",
-            rt["pacer"]["deadline_misses"],
-            rt["pacer"]["periods"],
-            rt["pacer"]["wake_latency"]["p50_us"],
-            rt["pacer"]["wake_latency"]["p99_us"],
-            rt["pacer"]["wake_latency"]["max_us"],
-            rt["data_age"]["p99_us"]
+            "real time: {} deadline misses in {} periods; wake-up latency p50 {:.0} us, p99 {:.0} us, max {:.0} us; sensor data age p99 {:.0} us",
+            p["deadline_misses"],
+            p["periods"],
+            p["wake_latency"]["p50_us"].as_f64().unwrap_or(0.0),
+            p["wake_latency"]["p99_us"].as_f64().unwrap_or(0.0),
+            p["wake_latency"]["max_us"].as_f64().unwrap_or(0.0),
+            rt["data_age"]["p99_us"].as_f64().unwrap_or(0.0)
         );
     }
-    if let Some(out) = &args.out {
+    if let Some(out) = &sim.out {
         println!(
-            "Trajectory: {} ({} rows)",
+            "trajectory: {} ({} rows, every {} ms)",
             out.display(),
-            plant_report["trajectory_rows"]
+            plant_report["trajectory_rows"],
+            setup.every_us as f64 / 1e3
         );
     }
     Ok(())
 }
 
-/// The section 3.2 metrics beside the paper's claims.
-fn print_metrics(m: &LocomotionMetrics) {
-    let c = PAPER_CLAIMS;
-    println!("\nLocomotion metrics (section 3.2)      measured      paper");
+/// The metrics table of `sixbar simulate` (section 3.2, beside the paper's claims).
+fn print_metrics(m: &LocomotionMetrics, p: &PaperClaims) {
     println!(
-        "  duration (s)                     {:>12.3} {:>10.3}",
-        m.duration_s, c.duration_s
+        "  {:<34} {:>12} {:>12}",
+        "metric (section 3.2)", "measured", "paper"
     );
-    println!(
-        "  distance (m)                     {:>12.4} {:>10.4}",
-        m.distance_m, c.distance_m
+    let row = |name: &str, v: String, paper: String| println!("  {name:<34} {v:>12} {paper:>12}");
+    row(
+        "net COM displacement (m)",
+        format!("{:.4}", m.distance_m),
+        format!("{:.4}", p.distance_m),
     );
-    println!(
-        "  mean speed (m/s)                 {:>12.5} {:>10.4}",
-        m.mean_speed_m_s, c.mean_speed_m_s
+    row(
+        "direction (deg from +x)",
+        format!("{:.1}", m.direction_deg),
+        "-".into(),
     );
-    println!(
-        "  body lengths per second          {:>12.4} {:>10.3}",
-        m.body_lengths_per_s, c.body_lengths_per_s
+    row(
+        "path length (m)",
+        format!("{:.3}", m.path_length_m),
+        format!("{:.4}", p.distance_m),
     );
-    println!(
-        "  bar lengths per second           {:>12.4} {:>10.4}",
-        m.bar_lengths_per_s, c.bar_lengths_per_s
+    row(
+        "mean speed (m/s)",
+        format!("{:.5}", m.mean_speed_m_s),
+        format!("{:.4}", p.mean_speed_m_s),
     );
-    println!(
-        "  total stroke (m)                 {:>12.4} {:>10.3}",
-        m.total_stroke_m, c.total_stroke_m
+    row(
+        &format!("speed (BL/s, BL = 2R = {:.4} m)", m.body_length_m),
+        format!("{:.4}", m.body_lengths_per_s),
+        format!("{:.3}", p.body_lengths_per_s),
     );
-    println!(
-        "  stroke per distance (m/m)        {:>12.4} {:>10.3}",
-        m.stroke_per_distance, c.stroke_per_distance
+    row(
+        "speed (bar lengths/s)",
+        format!("{:.4}", m.bar_lengths_per_s),
+        format!("{:.4}", p.bar_lengths_per_s),
     );
-    println!(
-        "  direction (deg)                  {:>12.2}",
-        m.direction_deg
+    row(
+        "total actuator stroke (m)",
+        format!("{:.3}", m.total_stroke_m),
+        format!("{:.2}", p.total_stroke_m),
     );
-    println!("  tip-overs                        {:>12}", m.tip_overs);
-    println!(
-        "  lateral drift max / final (m)    {:>12.4} / {:.4}",
-        m.lateral_drift_max_m, m.lateral_drift_final_m
+    row(
+        "stroke per distance (m/m)",
+        format!("{:.2}", m.stroke_per_distance),
+        format!("{:.3}", p.stroke_per_distance),
+    );
+    row(
+        "tip-overs (resting-face changes)",
+        m.tip_overs.to_string(),
+        "-".into(),
+    );
+    row(
+        "peak contact force (N)",
+        format!("{:.1}", m.peak_contact_force_n),
+        "-".into(),
+    );
+    row(
+        "peak string tension (N)",
+        format!("{:.1}", m.peak_string_tension_n),
+        "-".into(),
+    );
+    row(
+        "peak actuator force (N)",
+        format!("{:.1}", m.peak_actuator_force_n),
+        "-".into(),
+    );
+    row(
+        "lateral drift, max / final (m)",
+        format!(
+            "{:.3}/{:.3}",
+            m.lateral_drift_max_m, m.lateral_drift_final_m
+        ),
+        "-".into(),
     );
 }

@@ -20,13 +20,17 @@
 //! SIGTERM end it cleanly; the report (metrics of section 3.2, counters) goes to `--report`
 //! and, with `--json`, to stdout.
 
+use super::simulate::{self, Setup};
 use anyhow::{Context, bail};
 use sixbar_hal::{BankCommand, BankReadings};
 use sixbar_ipc::gate::CommandGate;
-use sixbar_ipc::rt::{Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack};
+use sixbar_ipc::rt::{
+    Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack,
+};
 use sixbar_ipc::{IpcConfig, IpcError, PlantPorts, WaitMode, cleanup::termination_flag};
 use sixbar_msgs::{
-    CommandLimits, CommandMode, PlantFlags, RejectionCounters, SensorFrame, TelemetryFrame,
+    CommandFlags, CommandLimits, CommandMode, PlantFlags, RejectionCounters, SensorFrame,
+    TelemetryFrame,
 };
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::trajectory::TrajectoryWriter;
@@ -48,92 +52,71 @@ pub enum PlantClock {
     Realtime,
 }
 
-/// The plant model options (shared with `sixbar demo`, which passes them on).
+/// The plant model options: the flags of `sixbar simulate`, built the same way
+/// ([`Setup::from_args`]), so that `sixbar demo` and `sixbar simulate` simulate the same plant.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct PlantOptions {
     /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
     #[arg(long, value_name = "FILE")]
     pub robot: Option<PathBuf>,
-    /// Plant configuration from a TOML file (fields of `PlantConfig`; missing ones: defaults).
-    #[arg(long, value_name = "FILE")]
-    pub plant_config: Option<PathBuf>,
-    /// Physics time step (seconds); must divide the control period.
+    /// Physics step (seconds); must divide the control period.
     #[arg(long, value_name = "SECONDS")]
     pub dt: Option<f64>,
-    /// String law: `bidirectional` (the paper's ADAMS springs) or `tension-only`.
-    #[arg(long, value_name = "LAW")]
-    pub string_law: Option<StringLaw>,
-    /// Hull face to rest on first, e.g. `n5,n11,n12` (paper names).
-    #[arg(long, value_name = "FACE")]
-    pub rest_face: Option<String>,
-}
-
-/// Parses `n5,n11,n12` (or `5,11,12`, 1-based) into 0-based node indices.
-pub fn parse_face(s: &str) -> anyhow::Result<[usize; 3]> {
-    let nodes: Vec<usize> = s
-        .split(',')
-        .map(|t| {
-            let t = t.trim();
-            let n: usize = t
-                .strip_prefix('n')
-                .unwrap_or(t)
-                .parse()
-                .with_context(|| format!("bad node {t:?} in {s:?}"))?;
-            if !(1..=12).contains(&n) {
-                bail!("node {t:?} in {s:?} is not one of n1..n12");
-            }
-            Ok(n - 1)
-        })
-        .collect::<anyhow::Result<_>>()?;
-    <[usize; 3]>::try_from(nodes).map_err(|_| anyhow::anyhow!("a face has three nodes, got {s:?}"))
+    /// String law: `bidirectional` (ADAMS spring-damper, the paper's model) or `tension-only`.
+    #[arg(long, default_value = "bidirectional")]
+    pub string_law: StringLaw,
+    /// Hull face put on the ground first, as the paper's 1-based node numbers, e.g. `5,11,12`.
+    #[arg(long, value_name = "I,J,K", value_parser = simulate::parse_face)]
+    pub rest_face: Option<[usize; 3]>,
 }
 
 impl PlantOptions {
-    /// The plant, not yet settled, with control period `period_us`.
-    pub fn build(&self, period_us: u64) -> anyhow::Result<Plant> {
-        let robot = super::model::load_robot(self.robot.as_deref())?;
-        let mut config = match &self.plant_config {
-            None => PlantConfig::default(),
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading {}", p.display()))?;
-                toml::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
-            }
-        };
-        config.control_period_us = period_us;
-        if let Some(dt) = self.dt {
-            config.dt_s = dt;
+    /// The plant options of `sixbar simulate`'s arguments.
+    pub fn from_simulate(a: &simulate::Args) -> Self {
+        Self {
+            robot: a.robot.clone(),
+            dt: a.dt,
+            string_law: a.string_law,
+            rest_face: a.rest_face,
         }
-        if let Some(law) = self.string_law {
-            config.string_law = law;
-        }
-        if let Some(face) = &self.rest_face {
-            config.rest_face = Some(parse_face(face)?);
-        }
-        Ok(Plant::new(robot, config)?)
+    }
+
+    /// `sixbar simulate`'s setup (robot, plant configuration, controller, gait) for these
+    /// options, a gait of `duration_s` and CSV rows every `every_s`.
+    pub fn setup(
+        &self,
+        duration_s: f64,
+        every_s: f64,
+        gait: Option<PathBuf>,
+    ) -> anyhow::Result<Setup> {
+        Setup::from_args(&simulate::Args {
+            duration: duration_s,
+            out: None,
+            every: every_s,
+            json: false,
+            string_law: self.string_law,
+            rest_face: self.rest_face,
+            dt: self.dt,
+            gait,
+            robot: self.robot.clone(),
+            bench: false,
+        })
     }
 
     /// The same options as command-line arguments (for a child process).
     pub fn to_args(&self) -> Vec<String> {
-        let mut a = Vec::new();
-        let mut push = |k: &str, v: String| {
-            a.push(k.to_string());
-            a.push(v);
-        };
+        let mut a = vec!["--string-law".to_string(), self.string_law.to_string()];
         if let Some(p) = &self.robot {
-            push("--robot", p.display().to_string());
-        }
-        if let Some(p) = &self.plant_config {
-            push("--plant-config", p.display().to_string());
+            a.extend(["--robot".to_string(), p.display().to_string()]);
         }
         if let Some(dt) = self.dt {
-            push("--dt", dt.to_string());
+            a.extend(["--dt".to_string(), dt.to_string()]);
         }
-        if let Some(l) = self.string_law {
-            push("--string-law", l.to_string());
-        }
-        if let Some(f) = &self.rest_face {
-            push("--rest-face", f.clone());
+        if let Some([i, j, k]) = self.rest_face {
+            a.extend([
+                "--rest-face".to_string(),
+                format!("{},{},{}", i + 1, j + 1, k + 1),
+            ]);
         }
         a
     }
@@ -172,10 +155,14 @@ pub struct Args {
     /// Real time: run under SCHED_FIFO at this priority (1-99) with locked memory.
     #[arg(long, value_name = "PRIO")]
     pub rt_priority: Option<i32>,
-    /// Stop after this much plant time (seconds); default: run until SIGINT/SIGTERM.
+    /// Seconds of gait to record (metrics, CSV), from the first gait command on, as
+    /// `sixbar simulate --duration` does; default: everything from the first gait command.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// Write the trajectory CSV (the format of `sixbar simulate --out`).
+    /// CSV sample period (seconds, at most 0.01).
+    #[arg(long, default_value_t = 0.01, value_name = "SECONDS")]
+    pub every: f64,
+    /// Write the trajectory CSV (the file of `sixbar simulate --out`).
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,
     /// Write the final report (JSON) to this file.
@@ -230,7 +217,9 @@ pub struct PlantReport {
     pub periods: u64,
     /// Counters.
     pub commands: CommandReport,
-    /// Section 3.2 metrics over the whole run.
+    /// Plant time of the first gait command: where the recording window starts (us).
+    pub gait_start_us: Option<u64>,
+    /// Section 3.2 metrics over the recording window.
     pub metrics: LocomotionMetrics,
     /// Rows written to `--out`.
     pub trajectory_rows: u64,
@@ -243,8 +232,6 @@ pub struct PlantReport {
 /// Why the serving loop ended early.
 #[derive(Debug)]
 enum Halt {
-    /// `--duration` reached.
-    Done,
     /// SIGINT/SIGTERM.
     Terminated,
     /// The transport failed.
@@ -274,6 +261,9 @@ struct Link<'a> {
     last_observed_us: Option<u64>,
     last_readings: BankReadings,
     last_rejection_log: Option<Instant>,
+    last_snapshot: Option<Snapshot>,
+    gait_start_us: Option<u64>,
+    record_us: Option<u64>,
 }
 
 impl Link<'_> {
@@ -339,6 +329,9 @@ impl Link<'_> {
                     }
                     self.report.accepted += 1;
                     self.flags = self.flags.with(PlantFlags::LAST_COMMAND_REJECTED, false);
+                    if a.mode == CommandMode::Track && f.flags().has(CommandFlags::GAIT) {
+                        self.start_window(t_us);
+                    }
                     newest = Some((a.mode, a.command));
                 }
                 Err(r) => {
@@ -382,22 +375,56 @@ impl Link<'_> {
             .with(PlantFlags::COMMAND_TIMEOUT, on && timeout);
     }
 
-    /// Records a snapshot (metrics, CSV) and publishes telemetry every `telemetry_every`
-    /// observations. The same instant is recorded once.
+    /// Opens the recording window at plant time `t_us`, the time of the first gait command
+    /// (as `sixbar simulate` starts recording at its first gait tick), and records the state of
+    /// that instant, which was observed before the command said that the gait runs.
+    fn start_window(&mut self, t_us: u64) {
+        if self.gait_start_us.is_some() {
+            return;
+        }
+        self.gait_start_us = Some(t_us);
+        self.log(t_us, format_args!("the gait started: recording from here"));
+        if let Some(s) = self.last_snapshot.filter(|s| s.time_us == t_us) {
+            self.record(&s);
+        }
+    }
+
+    /// Records a snapshot into the metrics and the CSV if it lies inside the window
+    /// `[gait start, gait start + --duration]`, with the time counted from the gait start.
+    fn record(&mut self, snap: &Snapshot) {
+        let Some(start) = self.gait_start_us else {
+            return;
+        };
+        if snap.time_us < start || self.record_us.is_some_and(|d| snap.time_us > start + d) {
+            return;
+        }
+        let s = Snapshot {
+            time_us: snap.time_us - start,
+            ..*snap
+        };
+        self.metrics.record(&s);
+        if let Some(w) = self.trajectory.as_mut()
+            && self.io_error.is_none()
+            && let Err(e) = w.record(&s)
+        {
+            self.io_error = Some(e);
+        }
+    }
+
+    /// Publishes telemetry every `telemetry_every` observations and records the snapshot. The
+    /// same instant is observed once.
     fn observe(&mut self, plant: &Plant) {
         let snap = plant.snapshot();
         if self.last_observed_us == Some(snap.time_us) {
             return;
         }
         self.last_observed_us = Some(snap.time_us);
-        self.metrics.record(&snap);
-        if let Some(w) = self.trajectory.as_mut()
-            && self.io_error.is_none()
-            && let Err(e) = w.record(&snap)
+        self.last_snapshot = Some(snap);
+        self.record(&snap);
+        if self
+            .observed
+            .is_multiple_of(self.args.telemetry_every.max(1))
         {
-            self.io_error = Some(e);
-        }
-        if self.observed.is_multiple_of(self.args.telemetry_every.max(1)) {
             self.telemetry_seq += 1;
             let t = telemetry_frame(
                 &snap,
@@ -479,12 +506,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.period_us == 0 {
         bail!("--period-us must be > 0");
     }
-    let duration_us = match args.duration {
-        None => None,
-        Some(s) if s.is_finite() && s >= 0.0 => Some((s * 1e6).round() as u64),
-        Some(s) => bail!("--duration must be a non-negative number of seconds, got {s}"),
+    // simulate's setup validates the options and the recording window the same way
+    let setup = args
+        .plant
+        .setup(args.duration.unwrap_or(60.0), args.every, None)?;
+    let record_us = args.duration.map(|_| setup.duration_us);
+    let config = PlantConfig {
+        control_period_us: args.period_us,
+        ..setup.plant
     };
-    let mut plant = args.plant.build(args.period_us)?;
+    let mut plant = Plant::new(setup.robot.clone(), config)?;
     let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
     let ports = PlantPorts::open(&ipc).context("opening the plant's iceoryx2 ports")?;
     let trajectory = match &args.out {
@@ -492,7 +523,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => {
             let f = File::create(p).with_context(|| format!("creating {}", p.display()))?;
             Some(
-                TrajectoryWriter::new(BufWriter::new(f), 10_000)
+                TrajectoryWriter::new(BufWriter::new(f), setup.every_us)
                     .with_context(|| format!("writing {}", p.display()))?,
             )
         }
@@ -514,6 +545,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         last_observed_us: None,
         last_readings: plant.readings(),
         last_rejection_log: None,
+        last_snapshot: None,
+        gait_start_us: None,
+        record_us,
     };
     link.log(
         0,
@@ -541,11 +575,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let (halt, realtime) = match args.clock {
         PlantClock::Lockstep => (
-            serve_lockstep(&mut plant, &RefCell::new(&mut link), duration_us, &stop),
+            serve_lockstep(&mut plant, &RefCell::new(&mut link), &stop),
             None,
         ),
         PlantClock::Realtime => {
-            let (h, rt) = serve_realtime(&mut plant, &mut link, duration_us, &stop);
+            let (h, rt) = serve_realtime(&mut plant, &mut link, &stop);
             (h, Some(rt))
         }
     };
@@ -570,6 +604,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         time_us: plant.time_us(),
         periods: plant.time_us() / args.period_us,
         commands: link.report,
+        gait_start_us: link.gait_start_us,
         metrics: link.metrics.finish(),
         trajectory_rows,
         realtime,
@@ -613,7 +648,6 @@ fn write_report(path: &Path, report: &PlantReport) -> anyhow::Result<()> {
 fn serve_lockstep(
     plant: &mut Plant,
     link: &RefCell<&mut Link<'_>>,
-    duration_us: Option<u64>,
     stop: &AtomicBool,
 ) -> Option<Halt> {
     let args = link.borrow().args;
@@ -628,9 +662,6 @@ fn serve_lockstep(
             u64::MAX,
             |t_us, r| -> Result<Option<BankCommand>, Halt> {
                 let mut l = link.borrow_mut();
-                if duration_us.is_some_and(|d| t_us >= d) {
-                    return Err(Halt::Done);
-                }
                 l.publish_state(r)?;
                 let since = Instant::now();
                 let mut last_beat = since;
@@ -687,7 +718,6 @@ fn serve_lockstep(
 fn serve_realtime(
     plant: &mut Plant,
     link: &mut Link<'_>,
-    duration_us: Option<u64>,
     stop: &AtomicBool,
 ) -> (Option<Halt>, RealtimeReport) {
     tighten_timer_slack();
@@ -709,9 +739,6 @@ fn serve_realtime(
     let halt = loop {
         if stop.load(Ordering::Relaxed) {
             break Some(Halt::Terminated);
-        }
-        if duration_us.is_some_and(|d| plant.time_us() >= d) {
-            break Some(Halt::Done);
         }
         pacer.wait();
         let woke = Instant::now();
@@ -766,37 +793,51 @@ fn serve_realtime(
 mod tests {
     use super::*;
 
-    #[test]
-    fn faces_parse_in_paper_names() {
-        assert_eq!(parse_face("n5,n11,n12").unwrap(), [4, 10, 11]);
-        assert_eq!(parse_face("1, 2,3").unwrap(), [0, 1, 2]);
-        assert!(parse_face("n0,n1,n2").is_err());
-        assert!(parse_face("n13,n1,n2").is_err());
-        assert!(parse_face("n1,n2").is_err());
-        assert!(parse_face("a,b,c").is_err());
+    /// Parses `sixbar plant ARGS` the way the CLI does.
+    fn parse(args: &[String]) -> Args {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            a: Args,
+        }
+        <Cli as clap::Parser>::try_parse_from(
+            std::iter::once("plant".to_string()).chain(args.iter().cloned()),
+        )
+        .unwrap()
+        .a
     }
 
     #[test]
     fn options_round_trip_through_arguments() {
         let o = PlantOptions {
             robot: Some("r.toml".into()),
-            plant_config: None,
             dt: Some(2.5e-4),
-            string_law: Some(StringLaw::TensionOnly),
-            rest_face: Some("n5,n11,n12".into()),
+            string_law: StringLaw::TensionOnly,
+            rest_face: Some([4, 10, 11]),
         };
+        let a = o.to_args();
         assert_eq!(
-            o.to_args(),
+            a,
             [
+                "--string-law",
+                "tension-only",
                 "--robot",
                 "r.toml",
                 "--dt",
                 "0.00025",
-                "--string-law",
-                "tension-only",
                 "--rest-face",
-                "n5,n11,n12"
+                "5,11,12"
             ]
+        );
+        let back = parse(&a).plant;
+        assert_eq!(
+            (back.robot, back.dt, back.string_law, back.rest_face),
+            (o.robot, o.dt, o.string_law, o.rest_face)
+        );
+        let d = parse(&[]);
+        assert_eq!(
+            (d.plant.string_law, d.plant.rest_face, d.clock, d.period_us),
+            (StringLaw::Bidirectional, None, PlantClock::Lockstep, 1000)
         );
     }
 

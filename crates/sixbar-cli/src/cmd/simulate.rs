@@ -8,12 +8,16 @@
 
 use anyhow::{Context, bail};
 use serde::Serialize;
-use sixbar_control::{Controller, ControllerConfig, Profile, Schedule, ScheduleParams, State, TimetableGait};
+use sixbar_control::{
+    Controller, ControllerConfig, Profile, Schedule, ScheduleParams, State, TimetableGait,
+};
 use sixbar_hal::BankReadings;
 use sixbar_model::Robot;
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder, PAPER_CLAIMS, PaperClaims};
 use sixbar_plant::trajectory::TrajectoryWriter;
-use sixbar_plant::{LockstepSummary, Plant, PlantConfig, SettleReport, Snapshot, StringLaw, face_name, run_lockstep};
+use sixbar_plant::{
+    LockstepSummary, Plant, PlantConfig, SettleReport, Snapshot, StringLaw, face_name, run_lockstep,
+};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -67,7 +71,9 @@ pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
     }
     let mut f = [0usize; 3];
     for (i, p) in parts.iter().enumerate() {
-        let n: usize = p.parse().map_err(|_| format!("`{p}` is not a node number"))?;
+        let n: usize = p
+            .parse()
+            .map_err(|_| format!("`{p}` is not a node number"))?;
         if !(1..=12).contains(&n) {
             return Err(format!("node {n} is not in 1..=12"));
         }
@@ -85,7 +91,7 @@ fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
         bail!("--{what} must be a positive number of seconds, got {s}");
     }
     let us = (s * 1e6).round();
-    if us < 1.0 || us > 1e12 || (us - s * 1e6).abs() > 1e-6 * us {
+    if !(1.0..=1e12).contains(&us) || (us - s * 1e6).abs() > 1e-6 * us {
         bail!("--{what} must be a whole number of microseconds, got {s} s");
     }
     Ok(us as u64)
@@ -116,9 +122,15 @@ impl Setup {
         let duration_us = micros("duration", args.duration)?;
         let every_us = micros("every", args.every)?;
         if every_us > 10_000 {
-            bail!("--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)");
+            bail!(
+                "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)"
+            );
         }
-        let mut plant = PlantConfig { string_law: args.string_law, rest_face: args.rest_face, ..PlantConfig::default() };
+        let mut plant = PlantConfig {
+            string_law: args.string_law,
+            rest_face: args.rest_face,
+            ..PlantConfig::default()
+        };
         if let Some(dt) = args.dt {
             plant.dt_s = dt;
         }
@@ -130,10 +142,15 @@ impl Setup {
             ..ScheduleParams::default()
         };
         let (schedule, gait_name) = match &args.gait {
-            None => (Schedule::new(sched, Schedule::paper_table4().windows())?, "Table 4".to_string()),
+            None => (
+                Schedule::new(sched, Schedule::paper_table4().windows())?,
+                "Table 4".to_string(),
+            ),
             Some(path) => {
-                let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-                let s = Schedule::parse(&text, sched).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading {}", path.display()))?;
+                let s = Schedule::parse(&text, sched)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
                 (s, path.display().to_string())
             }
         };
@@ -162,6 +179,8 @@ pub struct Recorder {
     csv: Option<TrajectoryWriter<BufWriter<File>>>,
     gait_start_us: Option<u64>,
     end_us: Option<u64>,
+    /// The latest state seen before the gait started: the state at the gait start once it does.
+    before: Option<Snapshot>,
 }
 
 impl Recorder {
@@ -174,15 +193,35 @@ impl Recorder {
             }
             None => None,
         };
-        Ok(Self { metrics: MetricsRecorder::new(robot.params()), csv, gait_start_us: None, end_us: None })
+        Ok(Self {
+            metrics: MetricsRecorder::new(robot.params()),
+            csv,
+            gait_start_us: None,
+            end_us: None,
+            before: None,
+        })
     }
 
-    /// Marks the plant time of the first gait tick and how long to record from it.
-    pub fn start(&mut self, plant_time_us: u64, duration_us: u64) {
-        if self.gait_start_us.is_none() {
-            self.gait_start_us = Some(plant_time_us);
-            self.end_us = Some(plant_time_us + duration_us);
+    /// Marks the plant time of the first gait tick and how long to record from it; records the
+    /// state at that instant (the last one observed) as `t = 0`.
+    pub fn start(&mut self, plant_time_us: u64, duration_us: u64) -> anyhow::Result<()> {
+        if self.gait_start_us.is_some() {
+            return Ok(());
         }
+        self.gait_start_us = Some(plant_time_us);
+        self.end_us = Some(plant_time_us + duration_us);
+        if let Some(s) = self.before.take().filter(|s| s.time_us == plant_time_us) {
+            self.record(Snapshot { time_us: 0, ..s })?;
+        }
+        Ok(())
+    }
+
+    fn record(&mut self, s: Snapshot) -> anyhow::Result<()> {
+        self.metrics.record(&s);
+        if let Some(w) = &mut self.csv {
+            w.record(&s)?;
+        }
+        Ok(())
     }
 
     /// Whether the recording window is over.
@@ -192,17 +231,18 @@ impl Recorder {
 
     /// Records the plant's state if it is inside the window.
     pub fn observe(&mut self, plant: &Plant) -> anyhow::Result<()> {
-        let (Some(start), Some(end)) = (self.gait_start_us, self.end_us) else { return Ok(()) };
+        let (Some(start), Some(end)) = (self.gait_start_us, self.end_us) else {
+            self.before = Some(plant.snapshot());
+            return Ok(());
+        };
         let t = plant.time_us();
-        if t < start || t > end {
+        if t <= start || t > end {
             return Ok(());
         }
-        let s = Snapshot { time_us: t - start, ..plant.snapshot() };
-        self.metrics.record(&s);
-        if let Some(w) = &mut self.csv {
-            w.record(&s)?;
-        }
-        Ok(())
+        self.record(Snapshot {
+            time_us: t - start,
+            ..plant.snapshot()
+        })
     }
 
     /// Flushes the CSV and returns the metrics and the number of CSV rows.
@@ -250,7 +290,8 @@ pub struct Outcome {
 
 /// Settles the plant and runs controller and plant in lockstep for the gait duration.
 pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
-    let mut plant = Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut plant =
+        Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
     let settle = plant.settle();
     let mut ctrl = Controller::new(setup.controller, setup.gait)
         .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
@@ -260,7 +301,6 @@ pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
     let period = setup.plant.control_period_us;
     // homing first: allow up to 10 s of it on top of the gait
     let max_periods = (setup.duration_us + 10_000_000) / period + 1;
-    let mut fault: Option<String> = None;
     let mut io_error: Option<anyhow::Error> = None;
     let duration = setup.duration_us;
     let t0 = Instant::now();
@@ -273,32 +313,37 @@ pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
             }
             let out = ctrl.tick(t, Ok(r));
             if let State::Fault(reason) = out.state {
-                return Err(format!("controller fault at {:.3} s: {reason}", t as f64 * 1e-6));
+                return Err(format!(
+                    "controller fault at {:.3} s: {reason}",
+                    t as f64 * 1e-6
+                ));
             }
             if out.gait_time_us.is_some() {
-                rec.borrow_mut().start(t, duration);
+                rec.borrow_mut()
+                    .start(t, duration)
+                    .map_err(|e| format!("{e:#}"))?;
             }
             Ok(Some(out.command))
         },
         |p| {
-            if io_error.is_none() {
-                if let Err(e) = rec.borrow_mut().observe(p) {
-                    io_error = Some(e);
-                }
+            if io_error.is_none()
+                && let Err(e) = rec.borrow_mut().observe(p)
+            {
+                io_error = Some(e);
             }
         },
     )
-    .map_err(|e| {
-        fault = Some(e.clone());
-        anyhow::anyhow!(e)
-    })?;
+    .map_err(|e| anyhow::anyhow!(e))?;
     let wall_s = t0.elapsed().as_secs_f64();
     if let Some(e) = io_error {
         return Err(e);
     }
     let rec = rec.into_inner();
     let Some(gait_start_us) = rec.gait_start_us else {
-        bail!("the controller never started the gait (state {:?})", ctrl.state());
+        bail!(
+            "the controller never started the gait (state {:?})",
+            ctrl.state()
+        );
     };
     let (metrics, csv_rows) = rec.finish()?;
     let physics_steps = lockstep.periods * u64::from(plant.substeps_per_period());
@@ -327,7 +372,13 @@ pub fn verdict(m: &LocomotionMetrics, p: &PaperClaims) -> String {
     let mut s = format!(
         "The robot's centre of mass moved {:.3} m in {:.0} s, {:.1}% of the paper's claimed {:.4} m: \
          {:.4} m/s instead of {:.4} m/s, {:.4} BL/s instead of {:.3}.",
-        m.distance_m, m.duration_s, pct, p.distance_m, m.mean_speed_m_s, p.mean_speed_m_s, m.body_lengths_per_s,
+        m.distance_m,
+        m.duration_s,
+        pct,
+        p.distance_m,
+        m.mean_speed_m_s,
+        p.mean_speed_m_s,
+        m.body_lengths_per_s,
         p.body_lengths_per_s
     );
     s += &format!(
@@ -365,11 +416,28 @@ fn print_table(o: &Outcome, setup: &Setup) {
         mm(s.relaxed_bar_pair_spacing_m[0]),
         mm(s.relaxed_bar_pair_spacing_m[1]),
         mm(s.relaxed_bar_pair_spacing_m[2]),
-        s.contact_nodes.iter().map(|&i| sixbar_model::node_name(i)).collect::<Vec<_>>().join(","),
+        s.contact_nodes
+            .iter()
+            .map(|&i| sixbar_model::node_name(i))
+            .collect::<Vec<_>>()
+            .join(","),
         s.settle_time_s,
-        if s.converged { "" } else { " (not still within the time limit)" }
+        if s.converged {
+            ""
+        } else {
+            " (a phase reached its time limit before the robot was still)"
+        }
     );
-    let (tmin, tmax) = s.string_tensions_n.iter().fold((f64::MAX, f64::MIN), |(a, b), &t| (a.min(t), b.max(t)));
+    if s.faults_cleared > 0 {
+        println!(
+            "        {} actuator fault(s) latched while settling were cleared before the gait",
+            s.faults_cleared
+        );
+    }
+    let (tmin, tmax) = s
+        .string_tensions_n
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &t| (a.min(t), b.max(t)));
     println!(
         "        COM height {} mm, string forces {:.2} .. {:.2} N ({} strings shorter than rest length)",
         mm(s.com_height_m),
@@ -378,38 +446,107 @@ fn print_table(o: &Outcome, setup: &Setup) {
         s.slack_strings
     );
     println!();
-    println!("  {:<34} {:>12} {:>12}", "metric (section 3.2)", "measured", "paper");
+    println!(
+        "  {:<34} {:>12} {:>12}",
+        "metric (section 3.2)", "measured", "paper"
+    );
     let row = |name: &str, v: String, paper: String| println!("  {name:<34} {v:>12} {paper:>12}");
-    row("net COM displacement (m)", format!("{:.4}", m.distance_m), format!("{:.4}", p.distance_m));
-    row("direction (deg from +x)", format!("{:.1}", m.direction_deg), "-".into());
-    row("path length (m)", format!("{:.3}", m.path_length_m), format!("{:.4}", p.distance_m));
-    row("mean speed (m/s)", format!("{:.5}", m.mean_speed_m_s), format!("{:.4}", p.mean_speed_m_s));
-    row(&format!("speed (BL/s, BL = 2R = {:.4} m)", m.body_length_m), format!("{:.4}", m.body_lengths_per_s), format!("{:.3}", p.body_lengths_per_s));
-    row("speed (bar lengths/s)", format!("{:.4}", m.bar_lengths_per_s), format!("{:.4}", p.bar_lengths_per_s));
-    row("total actuator stroke (m)", format!("{:.3}", m.total_stroke_m), format!("{:.2}", p.total_stroke_m));
-    row("stroke per distance (m/m)", format!("{:.2}", m.stroke_per_distance), format!("{:.3}", p.stroke_per_distance));
-    row("tip-overs (resting-face changes)", m.tip_overs.to_string(), "-".into());
-    row("peak contact force (N)", format!("{:.1}", m.peak_contact_force_n), "-".into());
-    row("peak string tension (N)", format!("{:.1}", m.peak_string_tension_n), "-".into());
-    row("peak actuator force (N)", format!("{:.1}", m.peak_actuator_force_n), "-".into());
-    row("lateral drift, max / final (m)", format!("{:.3}/{:.3}", m.lateral_drift_max_m, m.lateral_drift_final_m), "-".into());
+    row(
+        "net COM displacement (m)",
+        format!("{:.4}", m.distance_m),
+        format!("{:.4}", p.distance_m),
+    );
+    row(
+        "direction (deg from +x)",
+        format!("{:.1}", m.direction_deg),
+        "-".into(),
+    );
+    row(
+        "path length (m)",
+        format!("{:.3}", m.path_length_m),
+        format!("{:.4}", p.distance_m),
+    );
+    row(
+        "mean speed (m/s)",
+        format!("{:.5}", m.mean_speed_m_s),
+        format!("{:.4}", p.mean_speed_m_s),
+    );
+    row(
+        &format!("speed (BL/s, BL = 2R = {:.4} m)", m.body_length_m),
+        format!("{:.4}", m.body_lengths_per_s),
+        format!("{:.3}", p.body_lengths_per_s),
+    );
+    row(
+        "speed (bar lengths/s)",
+        format!("{:.4}", m.bar_lengths_per_s),
+        format!("{:.4}", p.bar_lengths_per_s),
+    );
+    row(
+        "total actuator stroke (m)",
+        format!("{:.3}", m.total_stroke_m),
+        format!("{:.2}", p.total_stroke_m),
+    );
+    row(
+        "stroke per distance (m/m)",
+        format!("{:.2}", m.stroke_per_distance),
+        format!("{:.3}", p.stroke_per_distance),
+    );
+    row(
+        "tip-overs (resting-face changes)",
+        m.tip_overs.to_string(),
+        "-".into(),
+    );
+    row(
+        "peak contact force (N)",
+        format!("{:.1}", m.peak_contact_force_n),
+        "-".into(),
+    );
+    row(
+        "peak string tension (N)",
+        format!("{:.1}", m.peak_string_tension_n),
+        "-".into(),
+    );
+    row(
+        "peak actuator force (N)",
+        format!("{:.1}", m.peak_actuator_force_n),
+        "-".into(),
+    );
+    row(
+        "lateral drift, max / final (m)",
+        format!(
+            "{:.3}/{:.3}",
+            m.lateral_drift_max_m, m.lateral_drift_final_m
+        ),
+        "-".into(),
+    );
     println!();
     println!("{}", verdict(m, p));
     if o.lockstep.commands_rejected > 0 {
-        println!("note: the plant refused {} commands", o.lockstep.commands_rejected);
+        println!(
+            "note: the plant refused {} commands",
+            o.lockstep.commands_rejected
+        );
     }
 }
 
 /// Runs `sixbar simulate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let setup = Setup::from_args(&args)?;
-    let o = simulate(&setup, if args.bench { None } else { args.out.as_deref() })?;
+    let o = simulate(
+        &setup,
+        if args.bench {
+            None
+        } else {
+            args.out.as_deref()
+        },
+    )?;
     if args.bench {
         let sim_s = o.lockstep.periods as f64 * setup.plant.control_period_us as f64 * 1e-6;
         let steps_per_s = o.physics_steps as f64 / o.wall_s;
         let rtf = sim_s / o.wall_s;
         // the physics alone, same run, no controller, no recording
-        let mut plant = Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let mut plant =
+            Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
         plant.settle();
         let gait = setup.gait;
         let t0 = Instant::now();
@@ -417,7 +554,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for i in 0..periods {
             let t = i * setup.plant.control_period_us;
             let l = match gait.at(t) {
-                sixbar_control::GaitStep::Continue { target_length_m, .. }
+                sixbar_control::GaitStep::Continue {
+                    target_length_m, ..
+                }
                 | sixbar_control::GaitStep::Finished { target_length_m } => target_length_m,
                 sixbar_control::GaitStep::Fault(_) => break,
             };
@@ -447,9 +586,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 setup.plant.dt_s * 1e3,
                 o.physics_steps
             );
-            println!("  full loop (readings, controller, plant, metrics): {:.3} s wall, {:.0} steps/s, {:.0}x real time", o.wall_s, steps_per_s, rtf);
-            println!("  physics alone (same commands, no sensors, no metrics): {:.3} s wall, {:.0}x real time", phys_s, sim_s / phys_s);
-            println!("  limit: the dense implicit solve of each step (string damping, contacts and friction in one");
+            println!(
+                "  full loop (readings, controller, plant, metrics): {:.3} s wall, {:.0} steps/s, {:.0}x real time",
+                o.wall_s, steps_per_s, rtf
+            );
+            println!(
+                "  physics alone (same commands, no sensors, no metrics): {:.3} s wall, {:.0}x real time",
+                phys_s,
+                sim_s / phys_s
+            );
+            println!(
+                "  limit: the dense implicit solve of each step (string damping, contacts and friction in one"
+            );
             println!("  ~35 x 35 factorization); one core, deterministic, no threads.");
         }
         return Ok(());
@@ -459,7 +607,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         print_table(&o, &setup);
         if let Some(p) = &args.out {
-            println!("trajectory: {} ({} rows, every {} ms)", p.display(), o.csv_rows, setup.every_us as f64 / 1e3);
+            println!(
+                "trajectory: {} ({} rows, every {} ms)",
+                p.display(),
+                o.csv_rows,
+                setup.every_us as f64 / 1e3
+            );
         }
     }
     Ok(())

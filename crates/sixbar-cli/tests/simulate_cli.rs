@@ -1,0 +1,176 @@
+//! `sixbar simulate` end to end: the real binary, short runs.
+
+use std::process::Command;
+
+fn sixbar(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_sixbar"))
+        .arg("simulate")
+        .args(args)
+        .output()
+        .expect("run sixbar")
+}
+
+fn json(out: &std::process::Output) -> serde_json::Value {
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+#[test]
+fn writes_the_trajectory_csv_and_reports_metrics_beside_the_paper() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("run.csv");
+    let out = sixbar(&["--duration", "1", "--out", csv.to_str().unwrap(), "--json"]);
+    let v = json(&out);
+    let m = &v["metrics"];
+    assert!((m["duration_s"].as_f64().unwrap() - 1.0).abs() < 1e-9);
+    assert!(m["distance_m"].as_f64().unwrap() > 0.0);
+    assert!(
+        (m["total_stroke_m"].as_f64().unwrap() - 0.0).abs() < 0.05,
+        "L1 and L6 start extending slowly"
+    );
+    assert_eq!(v["paper"]["distance_m"].as_f64().unwrap(), 5.0718);
+    assert_eq!(v["paper"]["stroke_per_distance"].as_f64().unwrap(), 0.284);
+    assert_eq!(v["settle"]["contact_nodes"], serde_json::json!([4, 10, 11]));
+    assert_eq!(v["lockstep"]["commands_rejected"], 0);
+
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        &header[..7],
+        &["t", "com_x", "com_y", "com_z", "n1_x", "n1_y", "n1_z"]
+    );
+    assert_eq!(header[39], "n12_z");
+    assert!(
+        header.contains(&"len_L6") && header.contains(&"force_L1") && header.contains(&"fn_n12")
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 101, "t = 0 .. 1 s every 10 ms");
+    assert_eq!(rows[0][0], 0.0);
+    assert!((rows[100][0] - 1.0).abs() < 1e-12);
+    for r in &rows {
+        assert_eq!(r.len(), header.len());
+        assert!(
+            r[3] > 0.05 && r[3] < 0.2,
+            "COM height in metres, z up: {}",
+            r[3]
+        );
+    }
+    assert_eq!(v["csv_rows"], 101);
+}
+
+#[test]
+fn the_same_run_gives_the_same_bits() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = dir.path().join("a.csv");
+    let b = dir.path().join("b.csv");
+    assert!(
+        sixbar(&["--duration", "0.5", "--out", a.to_str().unwrap()])
+            .status
+            .success()
+    );
+    assert!(
+        sixbar(&["--duration", "0.5", "--out", b.to_str().unwrap()])
+            .status
+            .success()
+    );
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+#[test]
+fn prints_the_comparison_in_plain_words() {
+    let out = sixbar(&["--duration", "0.5"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("Table 2 is not an equilibrium"), "{text}");
+    assert!(
+        text.contains("5.0718") && text.contains("0.314") && text.contains("0.284"),
+        "{text}"
+    );
+    assert!(text.contains("of the paper's claimed 5.0718 m"), "{text}");
+}
+
+#[test]
+fn options_select_the_string_law_rest_face_step_and_gait() {
+    let dir = tempfile::tempdir().unwrap();
+    let gait = dir.path().join("gait.txt");
+    std::fs::write(&gait, "L1 +-\nL2 00\nL3 00\nL4 00\nL5 00\nL6 00\n").unwrap();
+    let v = json(&sixbar(&[
+        "--duration",
+        "0.3",
+        "--json",
+        "--string-law",
+        "tension-only",
+        "--rest-face",
+        "7,11,12",
+        "--dt",
+        "0.0005",
+        "--gait",
+        gait.to_str().unwrap(),
+    ]));
+    assert_eq!(v["plant"]["string_law"], "tension-only");
+    assert_eq!(v["plant"]["dt_s"], 0.0005);
+    assert_eq!(v["settle"]["rest_face"], serde_json::json!([6, 10, 11]));
+    assert_eq!(v["gait"].as_str().unwrap(), gait.to_str().unwrap());
+    let robot = dir.path().join("robot.toml");
+    std::fs::write(&robot, "string_preload_n = 150.0\n").unwrap();
+    let v = json(&sixbar(&[
+        "--duration",
+        "0.1",
+        "--json",
+        "--robot",
+        robot.to_str().unwrap(),
+    ]));
+    let t: Vec<f64> = v["settle"]["string_tensions_n"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!(
+        t.iter().all(|&x| x > 5.0),
+        "a 150 N preload keeps every string taut: {t:?}"
+    );
+}
+
+#[test]
+fn bad_options_are_refused_with_clear_errors() {
+    let err = |args: &[&str]| {
+        let out = sixbar(args);
+        assert!(!out.status.success(), "{args:?} should fail");
+        String::from_utf8(out.stderr).unwrap()
+    };
+    let e = err(&["--rest-face", "1,2,3"]);
+    assert!(
+        e.contains("n1,n2,n3 is not a face") && e.contains("n5,n11,n12"),
+        "{e}"
+    );
+    assert!(err(&["--rest-face", "1,2"]).contains("three node numbers"));
+    assert!(err(&["--rest-face", "0,2,3"]).contains("not in 1..=12"));
+    assert!(err(&["--string-law", "rubber"]).contains("unknown string law"));
+    assert!(err(&["--dt", "0.0003"]).contains("whole number of substeps"));
+    assert!(err(&["--duration", "0"]).contains("--duration"));
+    assert!(err(&["--every", "0.05"]).contains("at most 0.01"));
+    let dir = tempfile::tempdir().unwrap();
+    let robot = dir.path().join("robot.toml");
+    std::fs::write(&robot, "bar_mass_kg = -1.0\n").unwrap();
+    assert!(err(&["--robot", robot.to_str().unwrap()]).contains("bar_mass_kg"));
+}
+
+#[test]
+fn bench_reports_steps_per_second_and_the_real_time_factor() {
+    let v = json(&sixbar(&["--duration", "1", "--bench", "--json"]));
+    assert_eq!(v["physics_steps"], 1000);
+    assert!(v["steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(v["real_time_factor"].as_f64().unwrap() > 0.0);
+}

@@ -1,0 +1,131 @@
+//! Studies of Table 4 in the plant, behind the figures of `docs/plant.md`:
+//!
+//! * `cargo run --release -p sixbar-plant --example study -- faces DT_S` : metrics and the
+//!   sequence of resting faces for one physics step;
+//! * `... -- mirror SECONDS` : Table 4 against its mirror image (L1 <-> L2), COM error per second;
+//! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM.
+
+use sixbar_hal::BankCommand;
+use sixbar_model::Robot;
+use sixbar_plant::metrics::MetricsRecorder;
+use sixbar_plant::world::step;
+use sixbar_plant::{Plant, PlantConfig, face_name};
+
+const T4: [&str; 6] = [
+    "+-000000+-00",
+    "00+-00000000",
+    "0000+-00+-00",
+    "000000+-00+-",
+    "0000000000+-",
+    "+-0000000000",
+];
+
+/// Table 4 with the STEP profile of eq. 24 at gait time `t` (s).
+fn table4(t: f64, swap_l1_l2: bool) -> BankCommand {
+    let w = ((t / 5.0).floor() as usize).min(11);
+    let t0 = w as f64 * 5.0;
+    let mut l: [f32; 6] = core::array::from_fn(|k| {
+        (match T4[k].as_bytes()[w] {
+            b'+' => step(t, t0, 0.18, t0 + 5.0, 0.26),
+            b'-' => step(t, t0, 0.26, t0 + 5.0, 0.18),
+            _ => 0.18,
+        }) as f32
+    });
+    if swap_l1_l2 {
+        l.swap(0, 1);
+    }
+    BankCommand { target_length_m: l }
+}
+
+fn settled(dt: f64) -> Plant {
+    let mut p = Plant::new(
+        Robot::paper(),
+        PlantConfig {
+            dt_s: dt,
+            ..Default::default()
+        },
+    )
+    .expect("valid step");
+    p.settle();
+    p
+}
+
+fn faces(dt: f64) {
+    let mut p = settled(dt);
+    let mut m = MetricsRecorder::new(p.robot().params());
+    m.record(&p.snapshot());
+    for i in 0..60_000u64 {
+        p.apply_command(&table4(i as f64 * 1e-3, false))
+            .expect("in stroke");
+        p.advance(1000);
+        m.record(&p.snapshot());
+    }
+    let r = m.finish();
+    let seq: Vec<String> = r.faces_visited.iter().map(face_name).collect();
+    println!(
+        "dt = {dt} s: D = {:.4} m at {:.1} deg, path {:.3} m, {} tip-overs, peak contact/string/actuator {:.0}/{:.0}/{:.0} N",
+        r.distance_m,
+        r.direction_deg,
+        r.path_length_m,
+        r.tip_overs,
+        r.peak_contact_force_n,
+        r.peak_string_tension_n,
+        r.peak_actuator_force_n
+    );
+    println!("faces: {}", seq.join(" "));
+}
+
+fn mirror(seconds: f64) {
+    let run = |swap: bool| {
+        let mut p = settled(1e-3);
+        let mut com = Vec::new();
+        for i in 0..(seconds * 1000.0) as u64 {
+            p.apply_command(&table4(i as f64 * 1e-3, swap))
+                .expect("in stroke");
+            p.advance(1000);
+            if (i + 1) % 1000 == 0 {
+                com.push(p.snapshot().com_m);
+            }
+        }
+        com
+    };
+    let (a, b) = (run(false), run(true));
+    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+        let err = ((x[0] + y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt();
+        println!(
+            "t = {:>3} s: COM {:+.6} {:+.6} {:.6}, mirror error {err:.2e} m",
+            i + 1,
+            x[0],
+            x[1],
+            x[2]
+        );
+    }
+}
+
+fn translate(dx: f64) {
+    let mut p = settled(1e-3);
+    p.translate_horizontally(dx, 0.0);
+    for i in 0..60_000u64 {
+        p.apply_command(&table4(i as f64 * 1e-3, false))
+            .expect("in stroke");
+        p.advance(1000);
+    }
+    let c = p.snapshot().com_m;
+    println!(
+        "translated by {dx} m: final COM ({:.6}, {:.6}, {:.6})",
+        c[0] - dx,
+        c[1],
+        c[2]
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let num = |i: usize, default: f64| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(default);
+    match args.get(1).map(String::as_str) {
+        Some("faces") => faces(num(2, 1e-3)),
+        Some("mirror") => mirror(num(2, 30.0)),
+        Some("translate") => translate(num(2, 0.5)),
+        _ => eprintln!("usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M]"),
+    }
+}

@@ -1,0 +1,62 @@
+//! `sixbar ctl` against a running plant and firmware (real time, no autostart): start, pause,
+//! resume, emergency stop and reset move the controller as the state machine says, and
+//! `status` and `cleanup` report on the instance.
+
+use sixbar_e2e::{Observer, Proc, Scratch, firmware, sixbar, wait_until};
+use sixbar_msgs::{ControllerFault, ControllerStateCode as S};
+use std::time::Duration;
+
+fn ctl(s: &Scratch, what: &str) -> serde_json::Value {
+    let mut args = vec!["ctl".to_string(), what.to_string(), "--json".into()];
+    args.extend(s.ipc_args());
+    let mut p = Proc::spawn(s, &format!("ctl-{what}"), &sixbar(), &args);
+    p.wait_success(Duration::from_secs(20));
+    p.json()
+}
+
+#[test]
+fn operator_commands_drive_the_state_machine() {
+    let s = Scratch::new("ctl");
+    let mut plant_args = vec!["plant".to_string(), "--clock".into(), "realtime".into()];
+    plant_args.extend(s.ipc_args());
+    let mut plant = Proc::spawn(&s, "plant", &sixbar(), &plant_args);
+    let mut fw_args = vec!["--clock".to_string(), "realtime".into(), "--no-autostart".into(), "--json".into()];
+    fw_args.extend(s.ipc_args());
+    let mut fw = Proc::spawn(&s, "firmware", &firmware(), &fw_args);
+    let mut obs = Observer::new(&s);
+    let state = |o: &Observer| o.command.map(|c| c.controller_state());
+    assert!(obs.until(Duration::from_secs(10), |o| state(o) == Some(S::Idle)), "{}", fw.output());
+
+    assert_eq!(ctl(&s, "start")["sent"], "start");
+    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Running)), "start did not run the gait");
+    ctl(&s, "pause");
+    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Paused)));
+    ctl(&s, "resume");
+    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Running)));
+    let st = ctl(&s, "status");
+    assert_eq!(st["controller"]["state"], "running", "{st}");
+    assert_eq!(st["plant"]["braked"], false, "{st}");
+    ctl(&s, "estop");
+    assert!(obs.until(Duration::from_secs(5), |o| o.command.is_some_and(|c| c.controller_state() == S::Fault
+        && c.controller_fault() == ControllerFault::EmergencyStop)));
+    ctl(&s, "reset");
+    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Idle)));
+
+    fw.terminate();
+    fw.wait_success(Duration::from_secs(5));
+    let summary = fw.json();
+    assert_eq!(summary["operator"]["applied"], 5, "{summary}");
+    assert_eq!(summary["operator"]["refused"], 0, "{summary}");
+    // with the firmware gone a command has nobody to go to
+    let mut args = vec!["ctl".to_string(), "start".into()];
+    args.extend(s.ipc_args());
+    let mut orphan = Proc::spawn(&s, "ctl-orphan", &sixbar(), &args);
+    assert!(!orphan.wait(Duration::from_secs(20)).success());
+    assert!(orphan.stderr().contains("no firmware"), "{}", orphan.output());
+    plant.terminate();
+    plant.wait_success(Duration::from_secs(5));
+    drop(obs);
+    let c = ctl(&s, "cleanup");
+    assert_eq!(c["alive"], 0, "{c}");
+    assert!(wait_until(Duration::from_secs(1), || s.leftovers().is_empty()));
+}
