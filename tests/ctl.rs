@@ -20,27 +20,60 @@ fn operator_commands_drive_the_state_machine() {
     let mut plant_args = vec!["plant".to_string(), "--clock".into(), "realtime".into()];
     plant_args.extend(s.ipc_args());
     let mut plant = Proc::spawn(&s, "plant", &sixbar(), &plant_args);
-    let mut fw_args = vec!["--clock".to_string(), "realtime".into(), "--no-autostart".into(), "--json".into()];
+    let mut fw_args = vec![
+        "--clock".to_string(),
+        "realtime".into(),
+        "--no-autostart".into(),
+        "--json".into(),
+    ];
     fw_args.extend(s.ipc_args());
     let mut fw = Proc::spawn(&s, "firmware", &firmware(), &fw_args);
     let mut obs = Observer::new(&s);
     let state = |o: &Observer| o.command.map(|c| c.controller_state());
-    assert!(obs.until(Duration::from_secs(10), |o| state(o) == Some(S::Idle)), "{}", fw.output());
+    assert!(
+        obs.until(Duration::from_secs(10), |o| state(o) == Some(S::Idle)),
+        "{}",
+        fw.output()
+    );
 
     assert_eq!(ctl(&s, "start")["sent"], "start");
-    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Running)), "start did not run the gait");
-    ctl(&s, "pause");
-    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Paused)));
-    ctl(&s, "resume");
-    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Running)));
+    assert!(
+        obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Running)),
+        "start did not run the gait\n{}",
+        fw.output()
+    );
+    let sent = ctl(&s, "pause");
+    assert!(
+        obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Paused)),
+        "{sent}\n{}",
+        fw.output()
+    );
+    let sent = ctl(&s, "resume");
+    assert!(
+        obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Running)),
+        "{sent}\n{}",
+        fw.output()
+    );
     let st = ctl(&s, "status");
     assert_eq!(st["controller"]["state"], "running", "{st}");
     assert_eq!(st["plant"]["braked"], false, "{st}");
-    ctl(&s, "estop");
-    assert!(obs.until(Duration::from_secs(5), |o| o.command.is_some_and(|c| c.controller_state() == S::Fault
-        && c.controller_fault() == ControllerFault::EmergencyStop)));
-    ctl(&s, "reset");
-    assert!(obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Idle)));
+    let sent = ctl(&s, "estop");
+    assert!(
+        obs.until(Duration::from_secs(5), |o| {
+            o.command.is_some_and(|c| {
+                c.controller_state() == S::Fault
+                    && c.controller_fault() == ControllerFault::EmergencyStop
+            })
+        }),
+        "{sent}\n{}",
+        fw.output()
+    );
+    let sent = ctl(&s, "reset");
+    assert!(
+        obs.until(Duration::from_secs(5), |o| state(o) == Some(S::Idle)),
+        "{sent}\n{}",
+        fw.output()
+    );
 
     fw.terminate();
     fw.wait_success(Duration::from_secs(5));
@@ -52,11 +85,17 @@ fn operator_commands_drive_the_state_machine() {
     args.extend(s.ipc_args());
     let mut orphan = Proc::spawn(&s, "ctl-orphan", &sixbar(), &args);
     assert!(!orphan.wait(Duration::from_secs(20)).success());
-    assert!(orphan.stderr().contains("no firmware"), "{}", orphan.output());
+    assert!(
+        orphan.stderr().contains("no firmware"),
+        "{}",
+        orphan.output()
+    );
     plant.terminate();
     plant.wait_success(Duration::from_secs(5));
     drop(obs);
     let c = ctl(&s, "cleanup");
     assert_eq!(c["alive"], 0, "{c}");
-    assert!(wait_until(Duration::from_secs(1), || s.leftovers().is_empty()));
+    assert!(wait_until(Duration::from_secs(1), || s
+        .leftovers()
+        .is_empty()));
 }

@@ -13,8 +13,20 @@ fn plant(s: &Scratch, name: &str, extra: &[&str]) -> Proc {
     Proc::spawn(s, name, &sixbar(), &args)
 }
 
+/// The two tests run one after the other: each has two real-time processes at 1 kHz, and a
+/// 2-core machine shared with the rest of the suite is loaded enough.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn firmware_proc(s: &Scratch, name: &str, extra: &[&str]) -> Proc {
-    let mut args = vec!["--clock".to_string(), "realtime".into(), "--json".into()];
+    // 30 ms instead of the default 10 ms: a busy CI machine can stall a process for 10 ms and
+    // fault the controller before the test kills anything (the detection is what is tested)
+    let mut args = vec![
+        "--clock".to_string(),
+        "realtime".into(),
+        "--json".into(),
+        "--sensor-timeout-ms".into(),
+        "30".into(),
+    ];
     args.extend(s.ipc_args());
     args.extend(extra.iter().map(|a| a.to_string()));
     Proc::spawn(s, name, &firmware(), &args)
@@ -22,6 +34,7 @@ fn firmware_proc(s: &Scratch, name: &str, extra: &[&str]) -> Proc {
 
 #[test]
 fn plant_killed_and_restarted() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let s = Scratch::new("plant-restart");
     let mut p1 = plant(&s, "plant1", &[]);
     let mut fw = firmware_proc(&s, "firmware", &[]);
@@ -85,6 +98,7 @@ fn plant_killed_and_restarted() {
 
 #[test]
 fn firmware_killed_and_restarted() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let s = Scratch::new("fw-restart");
     let mut p = plant(&s, "plant", &["--json", "--command-timeout-ms", "20"]);
     let mut fw1 = firmware_proc(&s, "firmware1", &[]);

@@ -1,9 +1,12 @@
-//! `sixbar-firmware` (also `sixbar firmware`): the `no_std` gait controller of `sixbar-control` in a fixed-rate loop on
-//! the shared-memory HAL, as a firmware would run it on hardware.
+//! `sixbar-firmware` (also `sixbar firmware`): the `no_std` gait controller of `sixbar-control`
+//! in a fixed-rate loop on the shared-memory HAL, as a firmware would run it on hardware.
 //!
 //! The controller sees only the HAL's `ActuatorBank`; here it is `sixbar_ipc::bank::IpcBank`
-//! (command frames out, sensor frames in over iceoryx2), driven with `sixbar_control::drive`.
-//! Two clocks:
+//! (command frames out, sensor frames in over iceoryx2), driven as `sixbar_control::drive` does
+//! (read, tick, command), with each tick's state and gait flag written into its command frame.
+//! A run ends after `--ticks`, after `--duration` seconds of gait from the first gait tick (the
+//! window of `sixbar simulate --duration`), or, without either, in lockstep when the gait is
+//! over and the bars are retracted, in real time on SIGINT/SIGTERM. Two clocks:
 //! * `--clock lockstep` (default): controller time is the plant's simulated time; each tick
 //!   waits for the plant's answer to the previous command (the plant advances one period per
 //!   command), so the run is deterministic and as fast as the machine goes;
@@ -440,8 +443,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let terminated = stop.load(Ordering::Relaxed);
-    if bank.send_hold().unwrap_or(false) {
-        fw.log(end_us, format_args!("sent Hold: the plant brakes"));
+    match bank.send_hold_and_wait(Duration::from_millis(200)) {
+        Ok(true) => fw.log(end_us, format_args!("sent Hold: the plant brakes")),
+        Ok(false) => fw.log(
+            end_us,
+            format_args!("sent Hold; the plant did not acknowledge it within 200 ms"),
+        ),
+        Err(e) => fw.log(end_us, format_args!("sending Hold failed: {e}")),
     }
     let state = fw.ctrl.state();
     let summary = Summary {

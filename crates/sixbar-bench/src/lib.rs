@@ -141,6 +141,8 @@ pub struct BenchConfig {
     pub realtime_periods_us: Vec<u32>,
     /// Real-time loop length (seconds).
     pub realtime_duration_s: f64,
+    /// SCHED_FIFO priority of the real-time loop's processes (`None`: the normal scheduler).
+    pub realtime_priority: Option<i32>,
     /// How to start an echo process.
     pub launcher: Launcher,
     /// The `sixbar` executable (for the real-time loop's plant and firmware).
@@ -241,6 +243,7 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
                 duration_s: config.realtime_duration_s,
                 cpu_plant: config.cpu_echo,
                 cpu_firmware: config.cpu_ping,
+                rt_priority: config.realtime_priority,
                 prefix: format!("{}rt{period_us}_", config.prefix_base),
                 work_dir: config.work_dir.join("realtime"),
             })?;
@@ -264,6 +267,7 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
             payload_out_bytes: roundtrip::PING_BYTES,
             payload_back_bytes: roundtrip::PONG_BYTES,
             realtime_duration_s: config.realtime_duration_s,
+            realtime_priority: config.realtime_priority,
             build: config.build,
         },
         entries,

@@ -38,6 +38,8 @@ pub struct RealtimeConfig {
     pub cpu_plant: Option<usize>,
     /// CPU of the firmware process, if pinned.
     pub cpu_firmware: Option<usize>,
+    /// Run both processes under SCHED_FIFO at this priority (their `--rt-priority`).
+    pub rt_priority: Option<i32>,
     /// iceoryx2 file prefix of this run (unique).
     pub prefix: String,
     /// Where the plant writes its report.
@@ -198,6 +200,9 @@ fn run_in(config: &RealtimeConfig, instance: &str) -> Result<RealtimeResult, Ben
         ])
         .args(["--period-us", &period, "--quiet"])
         .stdin(Stdio::null());
+        if let Some(p) = config.rt_priority {
+            cmd.arg("--rt-priority").arg(p.to_string());
+        }
     };
     let mut plant_cmd = Command::new(&config.sixbar_exe);
     plant_cmd.arg("plant");
@@ -368,6 +373,7 @@ mod tests {
             duration_s: 1.0,
             cpu_plant: None,
             cpu_firmware: None,
+            rt_priority: None,
             prefix: "x_".into(),
             work_dir: std::env::temp_dir(),
         };
@@ -396,6 +402,7 @@ mod tests {
         );
         assert_eq!(r.entries[0].samples, 999);
         assert_eq!(r.entries[0].p50_ns, 20_000);
+        assert_eq!(r.entries[0].mean_ns, None, "the processes report no mean");
         assert_eq!(r.entries[4].max_ns, 1_200_000);
 
         let broken = serde_json::json!({"realtime": null});
@@ -413,6 +420,7 @@ mod tests {
             duration_s: 1.0,
             cpu_plant: None,
             cpu_firmware: None,
+            rt_priority: None,
             prefix: "sxbtest_".into(),
             work_dir: std::env::temp_dir(),
         };

@@ -30,6 +30,8 @@ pub struct Settings {
     pub payload_back_bytes: usize,
     /// Run length of each real-time loop (seconds).
     pub realtime_duration_s: f64,
+    /// SCHED_FIFO priority of the real-time loop's processes (`null`: the normal scheduler).
+    pub realtime_priority: Option<i32>,
     /// `release` or `debug`: how the benchmark was compiled.
     pub build: &'static str,
 }
@@ -195,7 +197,11 @@ impl BenchReport {
         if !self.realtime.is_empty() {
             let _ = writeln!(
                 s,
-                "### Closed loop in real time\n\nThe firmware and plant processes on their own monotonic-clock deadlines.\n"
+                "### Closed loop in real time\n\nThe firmware and plant processes on their own monotonic-clock deadlines, {}.\n",
+                st.realtime_priority.map_or_else(
+                    || "under the normal scheduler (SCHED_OTHER)".to_string(),
+                    |p| format!("under SCHED_FIFO priority {p}")
+                )
             );
             let _ = writeln!(
                 s,
@@ -316,8 +322,15 @@ fn table_ns(s: &mut String, entries: &[&Entry]) {
     for e in entries {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.1} | {} | {} | {} | {} | {} |",
-            e.name, e.samples, e.mean_ns, e.p50_ns, e.p90_ns, e.p99_ns, e.p999_ns, e.max_ns
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            e.name,
+            e.samples,
+            e.mean_ns.map_or_else(|| "-".into(), |m| format!("{m:.1}")),
+            e.p50_ns,
+            e.p90_ns,
+            e.p99_ns,
+            e.p999_ns,
+            e.max_ns
         );
     }
     s.push('\n');
@@ -352,6 +365,7 @@ mod tests {
                 payload_out_bytes: PING_BYTES,
                 payload_back_bytes: PONG_BYTES,
                 realtime_duration_s: 1.0,
+                realtime_priority: None,
                 build: "debug",
             },
             entries,

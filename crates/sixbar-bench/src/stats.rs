@@ -56,8 +56,8 @@ pub struct Entry {
     pub p999_ns: u64,
     /// Largest sample.
     pub max_ns: u64,
-    /// Arithmetic mean.
-    pub mean_ns: f64,
+    /// Arithmetic mean; `null` where the source reports percentiles only (real-time loop).
+    pub mean_ns: Option<f64>,
 }
 
 impl Entry {
@@ -75,7 +75,7 @@ impl Entry {
             p99_ns: q(0.99),
             p999_ns: q(0.999),
             max_ns: if empty { 0 } else { h.max() },
-            mean_ns: h.mean(),
+            mean_ns: Some(h.mean()),
         }
     }
 
@@ -95,8 +95,7 @@ impl Entry {
             p99_ns: ns(p.p99_us),
             p999_ns: ns(p.p999_us),
             max_ns: ns(p.max_us),
-            // The real-time reports carry no mean; the median stands in (documented in the output).
-            mean_ns: p.p50_us * 1000.0,
+            mean_ns: None,
         }
     }
 
@@ -109,7 +108,7 @@ impl Entry {
             && self.p90_ns <= self.p99_ns
             && self.p99_ns <= self.p999_ns
             && self.p999_ns <= self.max_ns
-            && self.mean_ns.is_finite()
+            && self.mean_ns.is_none_or(f64::is_finite)
     }
 }
 
@@ -149,7 +148,7 @@ mod tests {
         assert!((9_895..=9_910).contains(&e.p99_ns), "{e:?}");
         assert!((9_985..=10_010).contains(&e.p999_ns), "{e:?}");
         assert!((10_000..=10_010).contains(&e.max_ns), "{e:?}");
-        assert!((e.mean_ns - 5_000.5).abs() < 10.0, "{e:?}");
+        assert!((e.mean_ns.unwrap() - 5_000.5).abs() < 10.0, "{e:?}");
         assert!(e.is_sane());
     }
 

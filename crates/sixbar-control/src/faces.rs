@@ -2,11 +2,11 @@
 //!
 //! The faces are the 20 triangles of the convex hull (`sixbar_model::hull::Hull`) of the
 //! relaxed, retracted shape ([`crate::shape`]): 8 "closed" faces bounded by three strings and
-//! 12 that have a bar as one edge. The two bar faces on either side of a bar are nearly
-//! coplanar (folded by about 11 degrees along the bar) and together form a rhombus whose other
-//! diagonal joins the two "wing" nodes; resting on a rhombus the robot lies on the bar and one
-//! wing, and may rock onto the other wing or onto the other diagonal. A face's *partner* is the
-//! other face of its rhombus.
+//! 12 that lie on the six *rhombi*: a bar's two ends and the two "wing" nodes strung to both of
+//! them. The hull splits each rhombus into two nearly coplanar triangles, along the bar (the
+//! paper's robot: folded by about 11 degrees along it) or along the wing diagonal (a prestressed
+//! tensegrity); resting on a rhombus the robot lies on one of them and may rock onto the other
+//! or onto the other diagonal. A face's *partner* is the other face of its rhombus.
 //!
 //! Sensing ([`FaceSet::sense`]): three touching end caps that form a face give that face. Any
 //! other contact set (two caps of one bar, the four caps of a rhombus, the other diagonal, a
@@ -17,7 +17,7 @@
 use crate::geom::{V3, cross, dot, rotate_inv, sub, unit, unit_quat};
 use crate::shape::Shape;
 use sixbar_model::hull::{Hull, MAX_FACES};
-use sixbar_model::{BARS, NODE_COUNT, NodeMatrix};
+use sixbar_model::{BARS, CORRECTED_STRINGS, NODE_COUNT, NodeMatrix};
 
 /// Number of hull faces of a six-bar tensegrity in general position.
 pub const FACE_COUNT: usize = MAX_FACES;
@@ -30,7 +30,8 @@ pub type FaceId = u8;
 pub enum FaceError {
     /// The shape has no proper convex hull of 20 triangles (degenerate geometry).
     DegenerateHull,
-    /// A bar is not an edge of exactly two hull faces.
+    /// A bar's rhombus (the bar and the two nodes strung to both its ends) is not split into
+    /// exactly two hull faces.
     BarNotOnHull {
         /// Bar index (0-based).
         bar: u8,
@@ -90,20 +91,33 @@ impl FaceSet {
             normal[k] = unit(cross(sub(rest[b], rest[a]), sub(rest[c], rest[a])))
                 .ok_or(FaceError::DegenerateHull)?;
         }
+        // rhombi from the string network: bar (a, b) and the two nodes strung to both ends
         let mut bar = [None; FACE_COUNT];
         let mut partner: [FaceId; FACE_COUNT] = core::array::from_fn(|k| k as FaceId);
         for (b, &(s, e)) in BARS.iter().enumerate() {
+            let strung = |x: usize, y: usize| {
+                CORRECTED_STRINGS.iter().any(|&(p, q)| (p, q) == (x, y) || (q, p) == (x, y))
+            };
+            let mut rhombus = (1u16 << s) | (1u16 << e);
+            let mut wings = 0;
+            for c in 0..NODE_COUNT {
+                if strung(s, c) && strung(e, c) {
+                    rhombus |= 1 << c;
+                    wings += 1;
+                }
+            }
             let mut on = [0usize; 2];
             let mut n = 0;
             for (k, f) in nodes.iter().enumerate() {
-                if f.contains(&(s as u8)) && f.contains(&(e as u8)) {
+                let bits = f.iter().fold(0u16, |m, &i| m | (1 << i));
+                if bits & !rhombus == 0 {
                     if n < 2 {
                         on[n] = k;
                     }
                     n += 1;
                 }
             }
-            if n != 2 {
+            if wings != 2 || n != 2 {
                 return Err(FaceError::BarNotOnHull { bar: b as u8 });
             }
             bar[on[0]] = Some(b as u8);
@@ -129,7 +143,7 @@ impl FaceSet {
         self.normal[usize::from(f) % FACE_COUNT]
     }
 
-    /// The bar that is an edge of face `f`, if any (`None`: a closed, all-string face).
+    /// The bar of face `f`'s rhombus, if any (`None`: a closed, all-string face).
     pub fn bar(&self, f: FaceId) -> Option<usize> {
         self.bar[usize::from(f) % FACE_COUNT].map(usize::from)
     }

@@ -25,9 +25,10 @@
 //!    retracting as soon as the expected rhombus is sensed.
 //! 5. **Retract** with a STEP from wherever the bars are, over the same peak rate; back to 1.
 //!
-//! Faces are sensed by [`FaceSet::sense`] (contacts, IMU) and debounced: a new face counts
-//! only after it has been sensed continuously for `debounce_us`, which rejects flickering
-//! contact bits and IMU noise.
+//! Faces are sensed by [`FaceSet::sense`] (contacts, IMU) in every fresh reading and filtered:
+//! each reading votes for its face, the votes decay over 20 readings, and a face counts only
+//! when its rhombus has held a 60 % majority for `debounce_us` (the face is then the rhombus'
+//! stronger one), which rejects flickering contact bits and IMU noise.
 //!
 //! `no_std`, no allocator, no panics; the clock is the gait time (integer microseconds);
 //! the only transcendental functions (`cos`/`sin` of the commanded heading, at construction)
@@ -39,6 +40,9 @@ use crate::geom::{V3, norm, rotate, unit_quat};
 use crate::profile::Profile;
 use crate::tipmodel::{ACTION_COUNT, ACTIONS, Outcome, TipTable};
 use sixbar_hal::BAR_COUNT;
+
+/// Readings over which the face votes decay (1/e), 20 ms at 1 kHz.
+const VOTE_TICKS: f32 = 20.0;
 
 /// [`GaitFault::Code`] of the rolling gait: no face could be sensed for
 /// [`RollingConfig::lost_timeout_us`] (no usable IMU and no contacts that name a face).
@@ -107,7 +111,8 @@ pub struct RollingConfig {
     pub settle_timeout_us: u64,
     /// At rest when the filtered IMU angular rate is below this (rad/s). Default 0.05.
     pub rest_rate_rad_s: f32,
-    /// A sensed face counts only after this long without change (us). Default 80 ms.
+    /// A sensed face counts only after it has led the votes this long, and the robot is at
+    /// rest only when its rhombus has not changed for this long (us). Default 80 ms.
     pub debounce_us: u64,
     /// Start retracting as soon as the expected rhombus is sensed during an extension.
     /// Default false (always extend fully, as the paper's schedule does).
@@ -219,6 +224,8 @@ struct Plan {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
+    /// From the lengths the gait started with to the resting length.
+    RampIn { since_us: u64, from_m: [f32; BAR_COUNT], duration_us: u64 },
     Settle { since_us: u64 },
     Extend { since_us: u64 },
     Retract { since_us: u64, from_m: [f32; BAR_COUNT], duration_us: u64 },
@@ -233,8 +240,9 @@ pub struct RollingGait<'t> {
     goal: Goal,
     phase: Phase,
     // sensing
-    raw: Option<FaceId>,
-    raw_since_us: u64,
+    votes: [f32; FACE_COUNT],
+    leader: Option<FaceId>,
+    leader_since_us: u64,
     face: Option<FaceId>,
     face_since_us: u64,
     last_face_us: u64,
@@ -264,8 +272,9 @@ impl<'t> RollingGait<'t> {
             cfg,
             goal,
             phase: Phase::Settle { since_us: 0 },
-            raw: None,
-            raw_since_us: 0,
+            votes: [0.0; FACE_COUNT],
+            leader: None,
+            leader_since_us: 0,
             face: None,
             face_since_us: 0,
             last_face_us: 0,
@@ -343,16 +352,49 @@ impl<'t> RollingGait<'t> {
             self.rate_filt += (rate - self.rate_filt) * 0.02;
         }
         let sensed = self.faces().sense(r.ground_contact, r.imu.orientation_wxyz).map(|s| s.face);
-        if sensed != self.raw {
-            self.raw = sensed;
-            self.raw_since_us = t;
+        // exponentially weighted votes (time constant VOTE_TICKS readings); the leader must hold
+        // a majority of the recent votes and keep it for `debounce_us` before it is the face
+        for v in &mut self.votes {
+            *v *= 1.0 - 1.0 / VOTE_TICKS;
         }
-        if let Some(f) = self.raw {
+        if let Some(f) = sensed {
             self.last_face_us = t;
-            if Some(f) != self.face && t.saturating_sub(self.raw_since_us) >= self.cfg.debounce_us {
-                self.face = Some(f);
+            if let Some(v) = self.votes.get_mut(usize::from(f)) {
+                *v += 1.0;
+            }
+        }
+        // the majority is counted per rhombus (its two faces together: the wing is often a
+        // near tie when the robot lies on the bar); the leader is that rhombus' stronger face
+        let total: f32 = self.votes.iter().sum();
+        let faces = self.faces();
+        let mut best: Option<(FaceId, f32)> = None;
+        for k in 0..FACE_COUNT as FaceId {
+            let p = faces.partner(k);
+            let (v, vp) = (self.votes[usize::from(k)], self.votes[usize::from(p)]);
+            let region = if p == k { v } else { v + vp };
+            if (v > vp || (v == vp && k <= p)) && best.is_none_or(|(_, b)| region > b) {
+                best = Some((k, region));
+            }
+        }
+        let leader = best.and_then(|(k, score)| (score > 0.6 * total && score > 0.5 * VOTE_TICKS).then_some(k));
+        let same_region = match (leader, self.leader) {
+            (Some(a), Some(b)) => self.same_rhombus(a, b),
+            (None, None) => true,
+            _ => false,
+        };
+        if !same_region {
+            self.leader_since_us = t;
+        }
+        self.leader = leader;
+        if let Some(f) = self.leader
+            && Some(f) != self.face
+            && t.saturating_sub(self.leader_since_us) >= self.cfg.debounce_us
+        {
+            // stability is judged per rhombus: rocking between its two faces is not a tip
+            if !self.face.is_some_and(|g| self.same_rhombus(f, g)) {
                 self.face_since_us = t;
             }
+            self.face = Some(f);
         }
     }
 
@@ -371,9 +413,22 @@ impl<'t> RollingGait<'t> {
         let p = self.position;
         let mut cands: [Option<(usize, Outcome, [f64; 2])>; ACTION_COUNT] = [None; ACTION_COUNT];
         let mut best_progress = f64::NEG_INFINITY;
+        let partner = self.faces().partner(face);
+        // on a rhombus the sensed wing may be wrong (the robot can rest almost on the bar):
+        // prefer actions that end on the same rhombus from either wing
+        let robust = |a: usize| {
+            partner == face
+                || match (self.table.outcome(face, a), self.table.outcome(partner, a)) {
+                    (Some(x), Some(y)) => self.same_rhombus(x.end_face, y.end_face),
+                    _ => false,
+                }
+        };
+        let any_robust = (0..ACTION_COUNT).any(|a| {
+            robust(a) && self.table.outcome(face, a).is_some_and(|o| !self.same_rhombus(o.end_face, face))
+        });
         for (a, c) in cands.iter_mut().enumerate() {
             let Some(o) = self.table.outcome(face, a) else { continue };
-            if self.same_rhombus(o.end_face, face) || self.failures[f][a] >= 2 {
+            if self.same_rhombus(o.end_face, face) || self.failures[f][a] >= 2 || (any_robust && !robust(a)) {
                 continue;
             }
             let w = self.world_xy(q, o.displacement_body);
@@ -425,11 +480,13 @@ impl<'t> RollingGait<'t> {
         };
         let a = usize::from(plan.action);
         let s = usize::from(plan.start) % FACE_COUNT;
+        let rolled = self.rolled_displacement(plan.start, face, plan.q);
         match result {
             Confirmation::Confirmed => {
                 self.stats.confirmed += 1;
-                self.position[0] += plan.world_disp[0];
-                self.position[1] += plan.world_disp[1];
+                let d = rolled.unwrap_or(plan.world_disp);
+                self.position[0] += d[0];
+                self.position[1] += d[1];
                 self.failures[s][a] = self.failures[s][a].saturating_sub(1);
             }
             Confirmation::Missed => {
@@ -439,9 +496,12 @@ impl<'t> RollingGait<'t> {
             Confirmation::Unexpected => {
                 self.stats.unexpected += 1;
                 self.failures[s][a] = self.failures[s][a].saturating_add(1);
-                // odometry: the predicted displacement of an action that ends where we are
-                let mut disp = None;
+                // odometry: the measured roll, else the prediction of an action that ends here
+                let mut disp = rolled;
                 for k in 0..ACTION_COUNT {
+                    if disp.is_some() {
+                        break;
+                    }
                     if let Some(o) = self.table.outcome(plan.start, k)
                         && self.same_rhombus(o.end_face, face)
                     {
@@ -467,6 +527,33 @@ impl<'t> RollingGait<'t> {
             tip_sensed_us: plan.tip_us,
             position_m: self.position,
         });
+    }
+
+    /// The ground displacement of a roll from face `from` (orientation `q0`) to face `to` (the
+    /// current orientation), measured with the IMU: rolling without slip, the nodes the two
+    /// faces' rhombi share (the pivot: an edge or a vertex) stay where they were, so the centre
+    /// of mass moved by `R1 (c - p) - R0 (c - p)` (rest-shape body coordinates).
+    fn rolled_displacement(&self, from: FaceId, to: FaceId, q0: [f64; 4]) -> Option<[f64; 2]> {
+        let q1 = self.q?;
+        let faces = self.faces();
+        let common = faces.region_bits(from) & faces.region_bits(to);
+        let n = common.count_ones();
+        if n == 0 || n > 2 {
+            return None;
+        }
+        let x = self.table.rest_shape();
+        let mut p = [0.0; 3];
+        for (i, xi) in x.iter().enumerate() {
+            if common & (1 << i) != 0 {
+                for k in 0..3 {
+                    p[k] += xi[k] / f64::from(n);
+                }
+            }
+        }
+        let c = crate::shape::centre_of_mass(x);
+        let r = [c[0] - p[0], c[1] - p[1], c[2] - p[2]];
+        let (a, b) = (rotate(q1, r), rotate(q0, r));
+        Some([a[0] - b[0], a[1] - b[1]])
     }
 
     fn goal_reached(&self) -> bool {
@@ -507,10 +594,11 @@ impl<'t> RollingGait<'t> {
 
 impl Gait for RollingGait<'_> {
     fn restart(&mut self) {
-        self.phase = Phase::Settle { since_us: 0 };
-        self.raw = None;
+        self.phase = Phase::RampIn { since_us: 0, from_m: [f32::NAN; BAR_COUNT], duration_us: 0 };
+        self.votes = [0.0; FACE_COUNT];
+        self.leader = None;
+        self.leader_since_us = 0;
         self.face = None;
-        self.raw_since_us = 0;
         self.face_since_us = 0;
         self.last_face_us = 0;
         self.rate_filt = 0.0;
@@ -529,11 +617,43 @@ impl Gait for RollingGait<'_> {
         let t_in = self.plan.map_or(0, |p| t.saturating_sub(p.started_us));
         let target = match self.phase {
             Phase::Done => return GaitStep::Finished { target_length_m: self.retracted() },
+            Phase::RampIn { since_us, from_m, duration_us } => {
+                if from_m[0].is_nan() {
+                    // first tick: ramp from the commanded lengths at the gait's own peak rate
+                    let from = *input.last_command_m;
+                    let stroke = self.cfg.extended_m - self.cfg.retracted_m;
+                    let frac = from.iter().fold(0.0f32, |m, &l| m.max((l - self.cfg.retracted_m).abs() / stroke));
+                    let d = (self.cfg.window_us as f64 * f64::from(frac.min(4.0))) as u64;
+                    self.phase = Phase::RampIn { since_us: t, from_m: from, duration_us: d };
+                    return self.update(input);
+                }
+                let tau = t.saturating_sub(since_us);
+                if tau >= duration_us {
+                    self.phase = Phase::Settle { since_us: t };
+                    self.retracted()
+                } else {
+                    let mut out = self.retracted();
+                    for (o, &f) in out.iter_mut().zip(from_m.iter()) {
+                        let v = self.cfg.profile.eval(
+                            tau as f64,
+                            0.0,
+                            f64::from(f),
+                            duration_us as f64,
+                            f64::from(self.cfg.retracted_m),
+                        );
+                        match v {
+                            Ok(v) => *o = v as f32,
+                            Err(_) => return GaitStep::Fault(GaitFault::Code(FAULT_PROFILE)),
+                        }
+                    }
+                    out
+                }
+            }
             Phase::Settle { since_us } => {
                 let waited = t.saturating_sub(since_us);
                 let still = self.rate_filt < f64::from(self.cfg.rest_rate_rad_s)
                     && t.saturating_sub(self.face_since_us) >= self.cfg.debounce_us
-                    && self.raw == self.face;
+                    && matches!((self.leader, self.face), (Some(l), Some(f)) if self.same_rhombus(l, f));
                 let ready = waited >= self.cfg.settle_min_us && (still || waited >= self.cfg.settle_timeout_us);
                 if self.face.is_none() && t.saturating_sub(self.last_face_us) > self.cfg.lost_timeout_us {
                     return GaitStep::Fault(GaitFault::Code(FAULT_NO_FACE));
@@ -581,14 +701,21 @@ impl Gait for RollingGait<'_> {
                     self.plan = Some(plan);
                 }
                 let tipped_as_expected = self.face.is_some_and(|f| self.same_rhombus(f, plan.expected));
-                if tau >= self.cfg.window_us || (self.cfg.early_retract && tipped_as_expected) {
-                    if tau < self.cfg.window_us {
-                        self.stats.early_retractions += 1;
-                    }
+                if self.cfg.early_retract && tipped_as_expected && tau < self.cfg.window_us {
+                    self.stats.early_retractions += 1;
                     self.start_retract(t);
                     return self.update_retract(t, window, t_in);
                 }
                 let mask = ACTIONS[usize::from(plan.action) % ACTION_COUNT];
+                if tau >= self.cfg.window_us {
+                    // fully extended (exactly): retract from here on
+                    let top = core::array::from_fn(|b| {
+                        if mask & (1 << b) != 0 { self.cfg.extended_m } else { self.cfg.retracted_m }
+                    });
+                    self.last_command = top;
+                    self.start_retract(t);
+                    return self.step(window, t_in, top);
+                }
                 let (lo, hi) = (f64::from(self.cfg.retracted_m), f64::from(self.cfg.extended_m));
                 let v = match self.cfg.profile.eval(tau as f64, 0.0, lo, self.cfg.window_us as f64, hi) {
                     Ok(v) => v as f32,
@@ -633,5 +760,243 @@ impl RollingGait<'_> {
         }
         self.last_command = target;
         self.step(window, t_in, target)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{cross, dot};
+    use crate::{Controller, ControllerConfig, OperatorCommand, State};
+    use sixbar_hal::BankReadings;
+    use sixbar_model::Robot;
+    extern crate std;
+    use std::sync::OnceLock;
+
+    fn table() -> &'static TipTable {
+        static T: OnceLock<TipTable> = OnceLock::new();
+        T.get_or_init(|| TipTable::derive(&Robot::paper()).unwrap())
+    }
+
+    /// Readings of the robot resting on face `f` at rest: its three caps touch, the IMU
+    /// orientation turns the face's normal straight down.
+    fn resting_on(f: FaceId, time_us: u64) -> BankReadings {
+        let fs = table().faces();
+        let n = fs.normal(f);
+        let down = [0.0, 0.0, -1.0];
+        let c = cross(n, down);
+        let w = 1.0 + dot(n, down);
+        let s = libm::sqrt(w * w + dot(c, c));
+        let mut r = BankReadings { time_us, ..Default::default() };
+        r.imu.orientation_wxyz = [w / s, c[0] / s, c[1] / s, c[2] / s].map(|v| v as f32);
+        r.ground_contact = fs.nodes(f).iter().fold(0, |b, &i| b | (1 << i));
+        for a in &mut r.actuators {
+            a.length_m = 0.18;
+            a.status = sixbar_hal::Status(sixbar_hal::Status::HOMED);
+        }
+        r
+    }
+
+    fn input<'a>(t: u64, r: &'a BankReadings, last: &'a [f32; 6], cfg: &'a ControllerConfig) -> GaitInput<'a> {
+        GaitInput { gait_time_us: t, readings: r, fresh: true, last_command_m: last, config: cfg }
+    }
+
+    /// Runs the gait on readings from `face_at(t)` every ms until `until_us`; returns the
+    /// commands.
+    fn drive(g: &mut RollingGait<'_>, until_us: u64, face_at: impl Fn(u64) -> FaceId) -> std::vec::Vec<(u64, GaitStep)> {
+        let cfg = ControllerConfig::default();
+        let mut last = [0.18f32; 6];
+        let mut out = std::vec::Vec::new();
+        let mut t = 0;
+        while t <= until_us {
+            let r = resting_on(face_at(t), t);
+            let s = g.update(&input(t, &r, &last, &cfg));
+            if let GaitStep::Continue { target_length_m, .. } | GaitStep::Finished { target_length_m } = s {
+                last = target_length_m;
+            }
+            out.push((t, s));
+            if !matches!(s, GaitStep::Continue { .. }) {
+                break;
+            }
+            t += 1000;
+        }
+        out
+    }
+
+    fn default_face() -> FaceId {
+        table().faces().find([4, 10, 11]).unwrap()
+    }
+
+    #[test]
+    fn first_plan_is_a_forward_tip_along_the_heading() {
+        let fs = table().faces();
+        for deg in [0.0, 45.0, 90.0, 180.0, 270.0] {
+            let goal = Goal::heading_deg(deg).unwrap();
+            let Goal::Heading { unit } = goal else { unreachable!() };
+            let mut g = RollingGait::new(table(), RollingConfig::default(), goal).unwrap();
+            g.restart();
+            let f = default_face();
+            let steps = drive(&mut g, 1_500_000, |_| f);
+            // after the settle time it extends some bars, the others stay retracted
+            let (_, last) = steps.last().unwrap();
+            let GaitStep::Continue { target_length_m, window, .. } = *last else { panic!("{last:?}") };
+            assert_eq!(window, 1);
+            let bars = g.active_bars();
+            assert_ne!(bars, 0);
+            for (b, &l) in target_length_m.iter().enumerate() {
+                if bars & (1 << b) != 0 {
+                    assert!(l > 0.18 && l < 0.26, "{l}");
+                } else {
+                    assert_eq!(l, 0.18);
+                }
+            }
+            // the predicted displacement goes forward (this face rolls only across the bar L6,
+            // along world y here: for 0 and 180 degrees the tip is sideways, nothing is forward)
+            let plan = g.plan.unwrap();
+            let progress = unit[0] * plan.world_disp[0] + unit[1] * plan.world_disp[1];
+            if deg == 45.0 || deg == 90.0 || deg == 270.0 {
+                assert!(progress > 0.08, "{deg}: {plan:?}");
+            }
+            assert!(!fs.same_rhombus(plan.expected, f));
+        }
+    }
+
+    #[test]
+    fn a_missed_tip_is_detected_penalised_and_replanned() {
+        let goal = Goal::heading_deg(90.0).unwrap();
+        let cfg = RollingConfig { window_us: 2_400_000, ..Default::default() };
+        let mut g = RollingGait::new(table(), cfg, goal).unwrap();
+        let f = default_face();
+        // the robot never tips
+        drive(&mut g, 30_000_000, |_| f);
+        let st = g.stats();
+        assert!(st.actions >= 4, "{st:?}");
+        assert_eq!(st.confirmed, 0);
+        assert!(st.missed >= 3);
+        let e = g.last_event().unwrap();
+        assert_eq!(e.result, Confirmation::Missed);
+        assert_eq!(e.sensed, f);
+        // the position estimate did not move, and the same action is not tried a third time
+        assert_eq!(g.position_estimate_m(), [0.0, 0.0]);
+        let fi = usize::from(f);
+        assert!(g.failures[fi].iter().all(|&n| n <= 2));
+        assert!(g.failures[fi].iter().filter(|&&n| n > 0).count() >= 2);
+    }
+
+    #[test]
+    fn an_unexpected_face_is_reported_and_the_next_plan_starts_there() {
+        let goal = Goal::heading_deg(90.0).unwrap();
+        let cfg = RollingConfig { window_us: 2_400_000, max_actions: 2, ..Default::default() };
+        let mut g = RollingGait::new(table(), cfg, goal).unwrap();
+        let f = default_face();
+        // plan once to learn the expected face, then land on a face of another rhombus instead
+        drive(&mut g, 400_000, |_| f);
+        let expected = g.plan.unwrap().expected;
+        let fs = table().faces();
+        let other = (0..FACE_COUNT as FaceId)
+            .find(|&k| fs.bar(k).is_some() && !fs.same_rhombus(k, expected) && !fs.same_rhombus(k, f))
+            .unwrap();
+        let mut g = RollingGait::new(table(), cfg, goal).unwrap();
+        let steps = drive(&mut g, 20_000_000, |t| if t < 2_000_000 { f } else { other });
+        let st = g.stats();
+        assert_eq!(st.unexpected, 1, "{st:?}");
+        let e = g.last_event().unwrap();
+        assert!(matches!(e.result, Confirmation::Unexpected | Confirmation::Missed));
+        // the second action was planned from the sensed face
+        assert!(steps.iter().any(|(_, s)| matches!(s, GaitStep::Continue { window: 2, .. })));
+        assert!(matches!(steps.last().unwrap().1, GaitStep::Finished { .. }));
+    }
+
+    #[test]
+    fn commands_follow_step_within_the_stroke_and_the_rate() {
+        let cfg = RollingConfig { window_us: 2_400_000, ..Default::default() };
+        let mut g = RollingGait::new(table(), cfg, Goal::heading_deg(45.0).unwrap()).unwrap();
+        let peak = g.peak_rate_m_per_s().unwrap();
+        assert!((peak - 0.05).abs() < 1e-6, "1.5 x 80 mm / 2.4 s");
+        assert_eq!(g.length_range_m(), Some((0.18, 0.26)));
+        let f = default_face();
+        let steps = drive(&mut g, 12_000_000, |_| f);
+        let mut prev = [0.18f32; 6];
+        let mut reached_top = false;
+        for (_, s) in &steps {
+            let GaitStep::Continue { target_length_m, .. } = s else { continue };
+            for (b, &l) in target_length_m.iter().enumerate() {
+                assert!((0.18..=0.26).contains(&l), "{l}");
+                assert!((l - prev[b]).abs() <= peak * 1e-3 * 1.001 + 1e-7, "{} -> {l}", prev[b]);
+                reached_top |= l == 0.26;
+            }
+            prev = *target_length_m;
+        }
+        assert!(reached_top, "a full extension reaches exactly the extended length");
+    }
+
+    #[test]
+    fn a_point_goal_finishes_and_no_face_faults() {
+        // already there: finishes at the first plan
+        let mut g = RollingGait::new(table(), RollingConfig::default(), Goal::point(0.01, 0.0, 0.05).unwrap()).unwrap();
+        let f = default_face();
+        let steps = drive(&mut g, 2_000_000, |_| f);
+        assert!(matches!(steps.last().unwrap().1, GaitStep::Finished { target_length_m } if target_length_m == [0.18; 6]));
+        // no IMU and no contacts: a fault after the timeout, not a guess
+        let mut g = RollingGait::new(table(), RollingConfig::default(), Goal::heading_deg(0.0).unwrap()).unwrap();
+        let cfg = ControllerConfig::default();
+        let last = [0.18f32; 6];
+        let mut r = BankReadings::default();
+        r.imu.orientation_wxyz = [f32::NAN; 4];
+        let mut res = None;
+        for k in 0..7000u64 {
+            r.time_us = k * 1000;
+            let s = g.update(&input(r.time_us, &r, &last, &cfg));
+            if let GaitStep::Fault(e) = s {
+                res = Some((k, e));
+                break;
+            }
+        }
+        let (k, e) = res.unwrap();
+        assert_eq!(e, GaitFault::Code(FAULT_NO_FACE));
+        assert!((5000..5100).contains(&k));
+        // bad configurations are refused
+        let bad = RollingConfig { retracted_m: 0.3, ..Default::default() };
+        assert_eq!(RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(), Some(RollingError::BadLengths));
+        let bad = RollingConfig { window_us: 0, ..Default::default() };
+        assert_eq!(RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(), Some(RollingError::ZeroWindow));
+        assert_eq!(Goal::heading_deg(f64::NAN), None);
+        assert_eq!(Goal::point(0.0, 0.0, 0.0), None);
+    }
+
+    #[test]
+    fn runs_inside_the_controller() {
+        let g = RollingGait::new(table(), RollingConfig { max_actions: 1, ..Default::default() }, Goal::heading_deg(90.0).unwrap()).unwrap();
+        let mut c = Controller::new(ControllerConfig::default(), g).unwrap();
+        c.handle(0, OperatorCommand::Start).unwrap();
+        let f = default_face();
+        let mut seen_running = false;
+        let mut t = 0;
+        // the robot never tips: one action, missed, then the gait finishes and the bars retract
+        let mut l = [0.18f32; 6];
+        while t < 20_000_000 {
+            // an ideal actuator: the measured length is the previous command
+            let mut r = resting_on(f, t);
+            for (a, &x) in r.actuators.iter_mut().zip(l.iter()) {
+                a.length_m = x;
+            }
+            l = c.tick(t, Ok(&r)).command.target_length_m;
+            let st = c.state();
+            seen_running |= matches!(st, State::Running { .. });
+            if matches!(st, State::Ready) {
+                break;
+            }
+            assert!(!matches!(st, State::Fault(_)), "{st:?}");
+            t += 1000;
+        }
+        assert!(seen_running);
+        assert_eq!(c.state(), State::Ready);
+        assert_eq!(c.gait().stats().missed, 1);
+    }
+
+    #[test]
+    fn controller_refuses_a_rolling_gait_faster_than_its_rate_limit() {
+        let g = RollingGait::new(table(), RollingConfig { window_us: 2_000_000, ..Default::default() }, Goal::heading_deg(0.0).unwrap()).unwrap();
+        assert!(Controller::new(ControllerConfig::default(), g).is_err());
     }
 }

@@ -437,6 +437,7 @@ mod tests {
     use super::*;
     extern crate std;
     use std::println;
+    use crate::geom::dot;
 
     #[test]
     fn actions_are_the_singles_then_the_pairs() {
@@ -449,9 +450,88 @@ mod tests {
         }
     }
 
+    fn paper() -> &'static TipTable {
+        static T: std::sync::OnceLock<TipTable> = std::sync::OnceLock::new();
+        T.get_or_init(|| TipTable::derive(&Robot::paper()).unwrap())
+    }
+
+    fn moves(t: &TipTable, f: FaceId) -> impl Iterator<Item = (usize, &Outcome)> {
+        (0..ACTION_COUNT).filter_map(move |a| {
+            let o = t.outcome(f, a)?;
+            (!t.faces().same_rhombus(o.end_face, f)).then_some((a, o))
+        })
+    }
+
     #[test]
+    fn every_face_has_a_rolling_action_and_every_roll_reaches_a_neighbour() {
+        let t = paper();
+        let fs = t.faces();
+        for f in 0..FACE_COUNT as FaceId {
+            let mut big = 0;
+            for (a, o) in moves(t, f) {
+                let shared = (fs.region_bits(f) & fs.region_bits(o.end_face)).count_ones();
+                let d = crate::geom::norm(o.displacement_body);
+                // a closed face rolls across one of its edges onto a rhombus; a rhombus rolls
+                // over a wing vertex onto the next rhombus
+                match fs.bar(f) {
+                    None => assert_eq!((shared, fs.bar(o.end_face).is_some()), (2, true), "{f} {a}"),
+                    Some(_) => assert_eq!(shared, 1, "{f} {a}"),
+                }
+                assert!(o.tips >= 1 && o.first_tip_step.is_some());
+                assert!(d > 0.05 && d < 0.25, "{f} {a}: {d}");
+                // the displacement lies in the ground plane of the start face
+                assert!(dot(o.displacement_body, fs.normal(f)).abs() < 0.05 * d);
+                big += 1;
+            }
+            assert!(big >= 3, "face {f}: {big} rolling actions");
+        }
+    }
+
+    #[test]
+    fn a_closed_face_rolls_with_three_single_bars_across_its_three_edges() {
+        let t = paper();
+        let fs = t.faces();
+        for f in (0..FACE_COUNT as FaceId).filter(|&f| fs.bar(f).is_none()) {
+            let mut ends = [0u16; 3];
+            let mut n = 0;
+            for (a, o) in moves(t, f).filter(|(a, _)| *a < BAR_COUNT) {
+                if n < 3 {
+                    ends[n] = fs.region_bits(o.end_face);
+                }
+                n += 1;
+                // the bar pushes the face's node at one of its ends: the robot tips away from it
+                let (s, e) = sixbar_model::BARS[a];
+                assert!(fs.nodes(f).contains(&s) || fs.nodes(f).contains(&e));
+            }
+            assert_eq!(n, 3, "face {f}");
+            assert!(ends[0] != ends[1] && ends[1] != ends[2] && ends[0] != ends[2]);
+        }
+    }
+
+    #[test]
+    fn derivation_is_deterministic_and_refuses_bad_lengths() {
+        let a = TipTable::derive(&Robot::paper()).unwrap();
+        assert_eq!(&a, paper());
+        let r = Robot::paper();
+        assert_eq!(TipTable::derive_with(&r, 0.2, 0.18), Err(ModelError::BadParameters));
+        assert_eq!(TipTable::derive_with(&r, f64::NAN, 0.26), Err(ModelError::BadParameters));
+        assert_eq!(a.lengths_m(), (0.18, 0.26));
+    }
+
+    #[test]
+    fn a_taut_structure_does_not_tip() {
+        // resting above the fold (0.217 m, every string taut, as a cable robot must to keep its
+        // shape) the remaining stroke tips nothing; at 0.18 m the paper's robot rolls
+        let taut = TipTable::derive_with(&Robot::paper(), 0.225, 0.26).unwrap();
+        let n = |t: &TipTable| (0..FACE_COUNT as FaceId).map(|f| moves(t, f).count()).sum::<usize>();
+        assert_eq!(n(&taut), 0);
+        assert!(n(paper()) > 100);
+    }
+
+    #[test]
+    #[ignore = "prints the table; run with -- --ignored --nocapture"]
     fn print_table() {
-        let t = TipTable::derive(&Robot::paper()).unwrap();
+        let t = paper();
         let fs = t.faces();
         for f in 0..20u8 {
             let n = fs.nodes(f);

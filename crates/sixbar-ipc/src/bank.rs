@@ -277,7 +277,8 @@ impl IpcBank<'_> {
     }
 
     /// Sends a [`CommandMode::Hold`] frame repeating the last targets (if any command was
-    /// sent): a firmware that shuts down asks the plant to brake now.
+    /// sent): a firmware that shuts down asks the plant to brake now. Returns whether it sent
+    /// one. See [`IpcBank::send_hold_and_wait`] before the process exits.
     pub fn send_hold(&mut self) -> Result<bool, IpcError> {
         let Some(cmd) = self.last_command else {
             return Ok(false);
@@ -289,6 +290,35 @@ impl IpcBank<'_> {
         self.ports.commands.send(&frame)?;
         self.next_sequence += 1;
         Ok(true)
+    }
+
+    /// [`IpcBank::send_hold`], then waits up to `ack` for a sensor frame that answers it: a
+    /// publisher that goes away takes its unread frames with it, so a firmware that exits must
+    /// not leave before the plant has read the Hold. Returns whether the plant acknowledged it.
+    pub fn send_hold_and_wait(&mut self, ack: Duration) -> Result<bool, IpcError> {
+        let seq = self.next_sequence;
+        if !self.send_hold()? {
+            return Ok(false);
+        }
+        self.awaiting = Some(seq);
+        self.answer = None;
+        let start = Instant::now();
+        loop {
+            self.drain()?;
+            if self
+                .answer
+                .take()
+                .is_some_and(|f| f.answers_sequence >= seq)
+            {
+                return Ok(true);
+            }
+            let elapsed = start.elapsed();
+            if elapsed >= ack {
+                return Ok(false);
+            }
+            self.waiter
+                .wait((ack - elapsed).min(Duration::from_millis(10)))?;
+        }
     }
 
     fn frame(&self, cmd: &BankCommand) -> ActuatorCommandFrame {

@@ -192,23 +192,262 @@ fn print(name: &str, r: &Run) {
     }
 }
 
+fn heading(deg: f64) -> Goal {
+    Goal::heading_deg(deg).unwrap()
+}
+
+/// The fastest STEP the actuators allow: 1.5 x 80 mm / 2.4 s = 50 mm/s, the plant's servo speed
+/// and the controller's rate limit.
+fn fast() -> RollingConfig {
+    RollingConfig { window_us: 2_400_000, ..Default::default() }
+}
+
+/// Ground-truth progress of every action along the heading (m).
+fn progress_per_action(r: &Run, deg: f64) -> Vec<f64> {
+    let (c, s) = (deg.to_radians().cos(), deg.to_radians().sin());
+    let mut prev = r.start_com;
+    r.events
+        .iter()
+        .map(|(_, com)| {
+            let p = (com[0] - prev[0]) * c + (com[1] - prev[1]) * s;
+            prev = *com;
+            p
+        })
+        .collect()
+}
+
+fn assert_every_tip_forward(name: &str, r: &Run, deg: f64, min_actions: usize) {
+    print(name, r);
+    assert!(r.events.len() >= min_actions, "{name}: {} actions", r.events.len());
+    for (e, _) in &r.events {
+        assert_eq!(e.result, Confirmation::Confirmed, "{name}: {e:?}");
+    }
+    for (k, p) in progress_per_action(r, deg).iter().enumerate() {
+        assert!(*p > 0.05, "{name}: action {k} progressed {p:.3} m along {deg} deg");
+    }
+    assert!(!matches!(r.state, State::Fault(_)), "{name}: {:?}", r.state);
+}
+
 #[test]
-#[ignore = "exploration; run with --release -- --ignored --nocapture"]
-fn explore() {
-    let h: f64 = std::env::var("HEADING").ok().and_then(|s| s.parse().ok()).unwrap_or(45.0);
-    let secs: f64 = std::env::var("SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(60.0);
-    let win: u64 = std::env::var("WIN").ok().and_then(|s| s.parse().ok()).unwrap_or(5_000_000);
-    let early = std::env::var("EARLY").is_ok();
-    let law = if std::env::var("LAW").as_deref() == Ok("t") { StringLaw::TensionOnly } else { StringLaw::Bidirectional };
+fn every_tip_goes_forward_along_the_diagonal_headings() {
+    for deg in [45.0, 135.0, 225.0, 315.0] {
+        let r = run(&Setup { goal: heading(deg), heading_deg: Some(deg), rolling: fast(), seconds: 16.5, ..Default::default() });
+        assert_every_tip_forward(&format!("heading {deg}"), &r, deg, 3);
+        // the odometry (IMU-measured rolls) follows the ground truth
+        let last = r.events.last().unwrap().1;
+        let truth = [last[0] - r.start_com[0], last[1] - r.start_com[1]];
+        let err = ((r.estimate[0] - truth[0]).powi(2) + (r.estimate[1] - truth[1]).powi(2)).sqrt();
+        assert!(err < 0.06, "heading {deg}: estimate {:?} truth {truth:?}", r.estimate);
+    }
+}
+
+#[test]
+fn a_point_goal_is_reached() {
+    // 0.35 m away along +x+y: two to three tips, then the gait stops
     let s = Setup {
-        goal: Goal::heading_deg(h).unwrap(),
-        heading_deg: Some(h),
-        seconds: secs,
-        law,
-        rolling: RollingConfig { window_us: win, early_retract: early, ..Default::default() },
+        goal: Goal::point(0.25, 0.25, 0.1).unwrap(),
+        heading_deg: None,
+        rolling: fast(),
+        seconds: 30.0,
         ..Default::default()
     };
     let r = run(&s);
-    print(&format!("heading {h}"), &r);
-    let _ = Confirmation::Confirmed;
+    print("point (0.25, 0.25)", &r);
+    assert_eq!(r.state, State::Ready, "the gait finished and the bars retracted");
+    let last = r.events.last().unwrap().1;
+    let d = [last[0] - r.start_com[0] - 0.25, last[1] - r.start_com[1] - 0.25];
+    assert!((d[0] * d[0] + d[1] * d[1]).sqrt() < 0.15, "ended {d:?} from the point");
+}
+
+#[test]
+fn keeps_rolling_under_contact_and_imu_noise() {
+    // every contact bit flips with probability 2 % per 1 ms reading, the IMU orientation is off
+    // by up to 3 degrees per axis and the rate by up to 0.03 rad/s, all independently per tick
+    let noise = Noise { flip: 0.02, tilt_rad: 0.05, rate_rad_s: 0.03 };
+    let r = run(&Setup { noise: Some(noise), rolling: fast(), seconds: 22.0, ..Default::default() });
+    print("noisy, heading 45", &r);
+    let progress: f64 = progress_per_action(&r, 45.0).iter().sum();
+    assert!(r.events.len() >= 3, "{} actions", r.events.len());
+    assert!(progress > 0.3, "{progress:.3} m along the heading");
+    assert!(r.events.iter().filter(|(e, _)| e.result == Confirmation::Confirmed).count() >= 3);
+}
+
+#[test]
+fn rolls_from_other_resting_faces() {
+    // a closed face (n1, n5, n11) and the other wing of the default rhombus (n7, n11, n12)
+    for face in [[0, 4, 10], [6, 10, 11]] {
+        let r = run(&Setup { face: Some(face), rolling: fast(), seconds: 11.5, ..Default::default() });
+        assert_every_tip_forward(&format!("from {face:?}"), &r, 45.0, 2);
+    }
+}
+
+#[test]
+fn rolls_with_friction_varied_by_30_percent() {
+    for k in [0.7, 1.3] {
+        let p = RobotParams::default();
+        let params = RobotParams { static_friction: p.static_friction * k, dynamic_friction: p.dynamic_friction * k, ..p };
+        let r = run(&Setup { params, rolling: fast(), seconds: 11.5, ..Default::default() });
+        assert_every_tip_forward(&format!("friction x{k}"), &r, 45.0, 2);
+    }
+}
+
+// ---- the model against the plant ------------------------------------------------------------
+
+/// Runs one action open loop from `face` (STEP extension over `window_s`, STEP retraction, 2 s
+/// of rest) and returns the face sensed at the end.
+fn plant_outcome(face: [usize; 3], action: usize, window_s: f64) -> Option<sixbar_control::faces::FaceId> {
+    use sixbar_control::step;
+    use sixbar_control::tipmodel::ACTIONS;
+    let cfg = PlantConfig { rest_face: Some(face), ..Default::default() };
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    p.settle();
+    let mask = ACTIONS[action];
+    let total = (2.0 * window_s + 2.0) * 1e3;
+    for k in 0..total as u64 {
+        let t = k as f64 * 1e-3;
+        let l = if t < window_s {
+            step(t, 0.0, 0.18, window_s, 0.26).unwrap()
+        } else {
+            step(t - window_s, 0.0, 0.26, window_s, 0.18).unwrap()
+        };
+        let cmd = core::array::from_fn(|b| if mask & (1 << b) != 0 { l as f32 } else { 0.18 });
+        p.apply_command(&sixbar_hal::BankCommand { target_length_m: cmd }).unwrap();
+        p.advance(1000);
+    }
+    let r = p.readings();
+    table().faces().sense(r.ground_contact, r.imu.orientation_wxyz).map(|s| s.face)
+}
+
+fn agreement(faces: &[[usize; 3]], actions: &[usize]) -> (usize, usize, Vec<String>) {
+    let t = table();
+    let fs = t.faces();
+    let (mut agree, mut total, mut bad) = (0, 0, Vec::new());
+    for &face in faces {
+        let f = fs.find(face).unwrap();
+        for &a in actions {
+            let Some(o) = t.outcome(f, a) else { continue };
+            let got = plant_outcome(face, a, 5.0);
+            total += 1;
+            if got.is_some_and(|g| fs.same_rhombus(g, o.end_face)) {
+                agree += 1;
+            } else {
+                bad.push(format!("face {face:?} action {a}: model {} plant {got:?}", o.end_face));
+            }
+        }
+    }
+    (agree, total, bad)
+}
+
+#[test]
+fn the_model_predicts_the_plants_big_tips() {
+    // the moves the gait relies on: from the default rhombus its bar with either wing bar, and
+    // the three single-bar rolls of a closed face
+    let (agree, total, bad) = agreement(&[[4, 10, 11]], &[14, 17]);
+    let (a2, t2, bad2) = agreement(&[[0, 4, 10]], &[0, 2, 5]);
+    assert_eq!((agree + a2, total + t2), (5, 5), "{bad:?} {bad2:?}");
+}
+
+#[test]
+#[ignore = "all 20 faces x 21 actions (about 8 min of simulated time); --release -- --ignored --nocapture"]
+fn model_against_plant_survey() {
+    let faces: Vec<[usize; 3]> = (0..20u8).map(|f| table().faces().nodes(f)).collect();
+    let actions: Vec<usize> = (0..sixbar_control::tipmodel::ACTION_COUNT).collect();
+    let (agree, total, bad) = agreement(&faces, &actions);
+    println!("model vs plant, end rhombus: {agree}/{total} agree");
+    // only the moving predictions
+    let t = table();
+    let fs = t.faces();
+    let mut moving = (0, 0);
+    for &face in &faces {
+        let f = fs.find(face).unwrap();
+        for &a in &actions {
+            if let Some(o) = t.outcome(f, a) {
+                if !fs.same_rhombus(o.end_face, f) {
+                    moving.1 += 1;
+                    if !bad.iter().any(|b| b.starts_with(&format!("face {face:?} action {a}:"))) {
+                        moving.0 += 1;
+                    }
+                }
+            }
+        }
+    }
+    println!("predicted rolls confirmed by the plant: {}/{}", moving.0, moving.1);
+    for b in &bad {
+        println!("  {b}");
+    }
+}
+
+// ---- sweeps for docs/gaits.md ----------------------------------------------------------------
+
+fn sweep_line(name: &str, r: &Run) {
+    let m = &r.metrics;
+    let n = r.events.len();
+    let conf = r.events.iter().filter(|(e, _)| e.result == Confirmation::Confirmed).count();
+    println!(
+        "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {conf}/{n} | {:.4} | {:.2} | {:.0} |",
+        m.along_heading_m, m.lateral_drift_final_m, m.lateral_drift_max_m, m.path_length_m, m.tip_overs,
+        m.body_lengths_per_s, m.stroke_per_distance, m.peak_actuator_force_n
+    );
+}
+
+#[test]
+#[ignore = "60 s runs for docs/gaits.md; --release -- --ignored --nocapture"]
+fn sweep_headings_and_speeds() {
+    for (label, cfg) in [
+        ("5 s STEP", RollingConfig::default()),
+        ("5 s STEP, early retract", RollingConfig { early_retract: true, ..Default::default() }),
+        ("2.4 s STEP", fast()),
+    ] {
+        for deg in [0.0, 30.0, 45.0, 90.0, 135.0, 200.0] {
+            let r = run(&Setup { goal: heading(deg), heading_deg: Some(deg), rolling: cfg, seconds: 60.0, ..Default::default() });
+            sweep_line(&format!("{label}, {deg} deg"), &r);
+        }
+    }
+}
+
+#[test]
+#[ignore = "every resting face, friction, noise, string laws; --release -- --ignored --nocapture"]
+fn sweep_robustness() {
+    let faces: Vec<[usize; 3]> = (0..20u8).map(|f| table().faces().nodes(f)).collect();
+    for face in faces {
+        let r = run(&Setup { face: Some(face), rolling: fast(), seconds: 60.0, ..Default::default() });
+        sweep_line(&format!("face {:?}", face.map(|i| i + 1)), &r);
+    }
+    for k in [0.7, 0.85, 1.15, 1.3] {
+        let p = RobotParams::default();
+        let params = RobotParams { static_friction: p.static_friction * k, dynamic_friction: p.dynamic_friction * k, ..p };
+        let r = run(&Setup { params, rolling: fast(), seconds: 60.0, ..Default::default() });
+        sweep_line(&format!("friction x{k}"), &r);
+    }
+    for (flip, tilt) in [(0.01, 0.02), (0.02, 0.05), (0.05, 0.1)] {
+        let noise = Noise { flip, tilt_rad: tilt, rate_rad_s: 0.03 };
+        let r = run(&Setup { noise: Some(noise), rolling: fast(), seconds: 60.0, ..Default::default() });
+        sweep_line(&format!("noise flip {flip} tilt {tilt} rad"), &r);
+    }
+    let r = run(&Setup { law: StringLaw::TensionOnly, rolling: fast(), seconds: 60.0, ..Default::default() });
+    sweep_line("tension-only", &r);
+    print("tension-only", &r);
+}
+
+#[test]
+#[ignore = "exploration; run with --release -- --ignored --nocapture"]
+fn explore() {
+    let env = |k: &str| std::env::var(k).ok();
+    let h: f64 = env("HEADING").and_then(|s| s.parse().ok()).unwrap_or(45.0);
+    let secs: f64 = env("SECS").and_then(|s| s.parse().ok()).unwrap_or(60.0);
+    let win: u64 = env("WIN").and_then(|s| s.parse().ok()).unwrap_or(5_000_000);
+    let law = if env("LAW").as_deref() == Some("t") { StringLaw::TensionOnly } else { StringLaw::Bidirectional };
+    let s = Setup {
+        goal: heading(h),
+        heading_deg: Some(h),
+        seconds: secs,
+        law,
+        rolling: RollingConfig { window_us: win, early_retract: env("EARLY").is_some(), ..Default::default() },
+        noise: env("NOISE").map(|s| {
+            let v: Vec<f64> = s.split(',').map(|x| x.parse().unwrap()).collect();
+            Noise { flip: v[0], tilt_rad: v[1], rate_rad_s: v[2] }
+        }),
+        ..Default::default()
+    };
+    print(&format!("heading {h}"), &run(&s));
 }

@@ -73,6 +73,9 @@ pub struct Args {
         value_name = "US"
     )]
     realtime_periods_us: Vec<u32>,
+    /// Run the real-time loop's firmware and plant under SCHED_FIFO at this priority (1-99).
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(i32).range(1..=99))]
+    rt_priority: Option<i32>,
     /// Start of the iceoryx2 file prefixes of this run [default: `sxb<pid>`].
     #[arg(long)]
     prefix: Option<String>,
@@ -199,6 +202,7 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
         cpu_echo: args.cpu_echo,
         realtime_periods_us: args.realtime_periods_us.clone(),
         realtime_duration_s,
+        realtime_priority: args.rt_priority,
         launcher: Launcher {
             exe: exe.clone(),
             args: vec!["bench".into(), "--role".into(), "echo".into()],

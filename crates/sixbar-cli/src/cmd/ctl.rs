@@ -83,6 +83,8 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
     let node = Endpoint::open(ipc, "sixbar-ctl")?;
     let commands = node.rx::<ActuatorCommandFrame>()?;
     let tx = node.tx::<OperatorFrame>()?;
+    // only commands computed after ours arrived tell what it did: drop the ones queued so far
+    commands.latest()?;
     let delivered = tx.send(&OperatorFrame::new(sixbar_ipc::new_session_id(), 1, code))?;
     if delivered == 0 {
         bail!(
@@ -91,7 +93,9 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
             ipc.prefix()
         );
     }
-    // the firmware applies it at its next tick and reports the result in the command after
+    // the firmware applies it at the start of its next tick and reports the state after the tick
+    // in that tick's command; the first command after the send may come from a tick that began
+    // before it, the second cannot. The publisher (and with it the frame) must live until then.
     let deadline = Instant::now() + timeout;
     let mut seen = 0;
     let mut last = None;
