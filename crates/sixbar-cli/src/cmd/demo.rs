@@ -304,7 +304,7 @@ fn run_in(
         }
     );
     println!();
-    print_metrics(&metrics, &PAPER_CLAIMS);
+    super::simulate::print_metrics(&metrics, &PAPER_CLAIMS);
     println!();
     println!("{}", simulate::verdict(&metrics, &PAPER_CLAIMS));
     let rejected = &plant_report["commands"]["rejected"];
@@ -352,81 +352,4 @@ fn run_in(
         );
     }
     Ok(())
-}
-
-/// The metrics table of `sixbar simulate` (section 3.2, beside the paper's claims).
-fn print_metrics(m: &LocomotionMetrics, p: &PaperClaims) {
-    println!(
-        "  {:<34} {:>12} {:>12}",
-        "metric (section 3.2)", "measured", "paper"
-    );
-    let row = |name: &str, v: String, paper: String| println!("  {name:<34} {v:>12} {paper:>12}");
-    row(
-        "net COM displacement (m)",
-        format!("{:.4}", m.distance_m),
-        format!("{:.4}", p.distance_m),
-    );
-    row(
-        "direction (deg from +x)",
-        format!("{:.1}", m.direction_deg),
-        "-".into(),
-    );
-    row(
-        "path length (m)",
-        format!("{:.3}", m.path_length_m),
-        format!("{:.4}", p.distance_m),
-    );
-    row(
-        "mean speed (m/s)",
-        format!("{:.5}", m.mean_speed_m_s),
-        format!("{:.4}", p.mean_speed_m_s),
-    );
-    row(
-        &format!("speed (BL/s, BL = 2R = {:.4} m)", m.body_length_m),
-        format!("{:.4}", m.body_lengths_per_s),
-        format!("{:.3}", p.body_lengths_per_s),
-    );
-    row(
-        "speed (bar lengths/s)",
-        format!("{:.4}", m.bar_lengths_per_s),
-        format!("{:.4}", p.bar_lengths_per_s),
-    );
-    row(
-        "total actuator stroke (m)",
-        format!("{:.3}", m.total_stroke_m),
-        format!("{:.2}", p.total_stroke_m),
-    );
-    row(
-        "stroke per distance (m/m)",
-        format!("{:.2}", m.stroke_per_distance),
-        format!("{:.3}", p.stroke_per_distance),
-    );
-    row(
-        "tip-overs (resting-face changes)",
-        m.tip_overs.to_string(),
-        "-".into(),
-    );
-    row(
-        "peak contact force (N)",
-        format!("{:.1}", m.peak_contact_force_n),
-        "-".into(),
-    );
-    row(
-        "peak string tension (N)",
-        format!("{:.1}", m.peak_string_tension_n),
-        "-".into(),
-    );
-    row(
-        "peak actuator force (N)",
-        format!("{:.1}", m.peak_actuator_force_n),
-        "-".into(),
-    );
-    row(
-        "lateral drift, max / final (m)",
-        format!(
-            "{:.3}/{:.3}",
-            m.lateral_drift_max_m, m.lateral_drift_final_m
-        ),
-        "-".into(),
-    );
 }

@@ -100,6 +100,7 @@ impl PlantOptions {
             gait,
             robot: self.robot.clone(),
             bench: false,
+            rolling: simulate::RollingArgs::default(),
         })
     }
 

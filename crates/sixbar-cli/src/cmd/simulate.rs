@@ -57,6 +57,56 @@ pub struct Args {
     /// Measure physics steps per second and the real-time factor of the run (one core).
     #[arg(long)]
     pub bench: bool,
+    /// The closed-loop rolling gait (`--gait rolling`) and the heading of the metrics.
+    #[command(flatten)]
+    pub rolling: RollingArgs,
+}
+
+/// Options of the closed-loop rolling gait (`--gait rolling`, `docs/gaits.md`).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct RollingArgs {
+    /// Commanded heading (degrees from world +x towards +y) of `--gait rolling` (default 45);
+    /// with any gait also the reference line of "along heading" and the lateral drift.
+    #[arg(long, value_name = "DEG")]
+    pub heading: Option<f64>,
+    /// `--gait rolling`: roll to this point instead (metres from the start, `X,Y`) and stop
+    /// within `--goto-tolerance`.
+    #[arg(long, value_name = "X,Y", value_parser = parse_point, allow_hyphen_values = true)]
+    pub goto: Option<[f64; 2]>,
+    /// `--gait rolling`: stop this close to the `--goto` point (metres).
+    #[arg(long, default_value_t = 0.1, value_name = "METRES")]
+    pub goto_tolerance: f64,
+    /// `--gait rolling`: STEP window of one extension (seconds). 5 is the paper's 80 mm in 5 s
+    /// (peak 24 mm/s); 2.4 the fastest the 50 mm/s actuators and rate limit allow.
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    pub window: f64,
+    /// `--gait rolling`: start retracting as soon as the expected tip is sensed.
+    #[arg(long)]
+    pub early_retract: bool,
+}
+
+/// `X,Y` in metres.
+fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [x, y] = v.as_slice() else {
+        return Err(format!("expected X,Y in metres, got `{s}`"));
+    };
+    let p = |t: &str| {
+        t.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{t}` is not a finite number"))
+    };
+    Ok([p(x)?, p(y)?])
+}
+
+/// The rolling gait's settings, validated.
+#[derive(Clone, Copy, Debug)]
+pub struct RollingSetup {
+    /// Gait configuration.
+    pub config: sixbar_control::RollingConfig,
+    /// Where to go.
+    pub goal: sixbar_control::Goal,
 }
 
 fn parse_law(s: &str) -> Result<StringLaw, String> {
@@ -113,6 +163,10 @@ pub struct Setup {
     pub duration_us: u64,
     /// CSV sample period (us).
     pub every_us: u64,
+    /// `--gait rolling`: the closed-loop gait runs instead of `gait`.
+    pub rolling: Option<RollingSetup>,
+    /// Reference heading of the metrics (rad), if any.
+    pub heading_rad: Option<f64>,
 }
 
 impl Setup {
@@ -141,7 +195,12 @@ impl Setup {
             extended_length_m: p.bar_max_length_m as f32,
             ..ScheduleParams::default()
         };
+        let is_rolling = args.gait.as_deref() == Some(Path::new("rolling"));
         let (schedule, gait_name) = match &args.gait {
+            _ if is_rolling => (
+                Schedule::new(sched, Schedule::paper_table4().windows())?,
+                "rolling".to_string(),
+            ),
             None => (
                 Schedule::new(sched, Schedule::paper_table4().windows())?,
                 "Table 4".to_string(),
@@ -160,6 +219,40 @@ impl Setup {
             control_period_us: plant.control_period_us,
             ..ControllerConfig::default()
         };
+        let ra = &args.rolling;
+        if let Some(h) = ra.heading
+            && !h.is_finite()
+        {
+            bail!("--heading must be a finite number of degrees, got {h}");
+        }
+        let rolling = if is_rolling {
+            let window_us = micros("window", ra.window)?;
+            let config = sixbar_control::RollingConfig {
+                retracted_m: p.bar_length_m as f32,
+                extended_m: p.bar_max_length_m as f32,
+                window_us,
+                early_retract: ra.early_retract,
+                ..sixbar_control::RollingConfig::default()
+            };
+            let goal = match ra.goto {
+                Some([x, y]) => sixbar_control::Goal::point(x, y, ra.goto_tolerance).ok_or_else(|| {
+                    anyhow::anyhow!("--goto-tolerance must be > 0, got {}", ra.goto_tolerance)
+                })?,
+                None => sixbar_control::Goal::heading_deg(ra.heading.unwrap_or(45.0))
+                    .ok_or_else(|| anyhow::anyhow!("invalid --heading"))?,
+            };
+            Some(RollingSetup { config, goal })
+        } else {
+            if ra.goto.is_some() || ra.early_retract {
+                bail!("--goto and --early-retract need --gait rolling");
+            }
+            None
+        };
+        let heading_rad = match rolling.map(|r| r.goal) {
+            Some(sixbar_control::Goal::Heading { unit }) => Some(unit[1].atan2(unit[0])),
+            Some(sixbar_control::Goal::Point { xy_m, .. }) => Some(xy_m[1].atan2(xy_m[0])),
+            None => ra.heading.map(f64::to_radians),
+        };
         Ok(Self {
             robot,
             plant,
@@ -168,6 +261,8 @@ impl Setup {
             gait_name,
             duration_us,
             every_us,
+            rolling,
+            heading_rad,
         })
     }
 }
@@ -181,6 +276,16 @@ pub struct Recorder {
     end_us: Option<u64>,
     /// The latest state seen before the gait started: the state at the gait start once it does.
     before: Option<Snapshot>,
+}
+
+impl Recorder {
+    /// Measures progress and drift against this heading (rad from +x towards +y).
+    pub fn with_heading(mut self, heading_rad: Option<f64>) -> Self {
+        if let Some(h) = heading_rad {
+            self.metrics = self.metrics.with_heading(h);
+        }
+        self
+    }
 }
 
 impl Recorder {
@@ -280,24 +385,146 @@ pub struct Outcome {
     pub paper: PaperClaims,
     /// CSV rows written.
     pub csv_rows: u64,
+    /// The rolling gait's own account (`--gait rolling`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rolling: Option<RollingReport>,
     /// Wall time of the lockstep loop (s) and physics steps in it.
     #[serde(skip)]
     pub wall_s: f64,
     #[serde(skip)]
     /// Physics substeps of the lockstep loop.
     pub physics_steps: u64,
+    /// The rolling gait's counters and odometry after the last tick (internal).
+    #[serde(skip)]
+    rolling_stats: Option<(sixbar_control::RollingStats, [f64; 2])>,
+}
+
+/// What the rolling gait reports about a run.
+#[derive(Serialize, Clone, Debug)]
+pub struct RollingReport {
+    /// Commanded heading (deg), or the direction of the `--goto` point.
+    pub heading_deg: f64,
+    /// The `--goto` point (m), if any.
+    pub goto_m: Option<[f64; 2]>,
+    /// STEP window of one extension (s).
+    pub window_s: f64,
+    /// Peak bar speed the gait commands (STEP: 1.5 x stroke / window), m/s.
+    pub peak_bar_speed_m_s: f64,
+    /// The plant actuators' speed limit, m/s.
+    pub actuator_speed_limit_m_s: f64,
+    /// The controller's rate limit, m/s.
+    pub controller_rate_limit_m_s: f64,
+    /// Early retraction on.
+    pub early_retract: bool,
+    /// Actions started.
+    pub actions: u32,
+    /// Tips onto the predicted rhombus.
+    pub confirmed: u32,
+    /// Tips onto another face.
+    pub unexpected: u32,
+    /// Actions that tipped nothing.
+    pub missed: u32,
+    /// The gait's odometry at the end (m, from the start).
+    pub position_estimate_m: [f64; 2],
+    /// Each completed action: gait time (s), bars (`L1+L6`), start, predicted and sensed face
+    /// (paper names), verdict.
+    pub events: Vec<RollingEventReport>,
+}
+
+/// One completed action of the rolling gait.
+#[derive(Serialize, Clone, Debug)]
+pub struct RollingEventReport {
+    /// Gait time of the confirmation (s).
+    pub t_s: f64,
+    /// Bars extended.
+    pub bars: String,
+    /// Face before.
+    pub start: String,
+    /// Face the model predicted.
+    pub expected: String,
+    /// Face sensed after.
+    pub sensed: String,
+    /// `Confirmed`, `Unexpected` or `Missed`.
+    pub result: String,
 }
 
 /// Settles the plant and runs controller and plant in lockstep for the gait duration.
 pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
+    let Some(rs) = setup.rolling else {
+        return simulate_with(setup, out, setup.gait, |_| None);
+    };
+    let table = sixbar_control::TipTable::derive(&setup.robot)
+        .map_err(|e| anyhow::anyhow!("deriving the rolling gait's face/action table: {e}"))?;
+    let gait = sixbar_control::RollingGait::new(&table, rs.config, rs.goal)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let faces = *table.faces();
+    let name = move |f: u8| face_name(&faces.nodes(f));
+    let mut events: Vec<RollingEventReport> = Vec::new();
+    let mut last = None;
+    let mut o = simulate_with(setup, out, gait, |g: &sixbar_control::RollingGait<'_>| {
+        let e = g.last_event();
+        if e != last {
+            if let Some(e) = e {
+                events.push(RollingEventReport {
+                    t_s: e.confirmed_us as f64 * 1e-6,
+                    bars: (0..6)
+                        .filter(|b| e.bars & (1 << b) != 0)
+                        .map(|b| format!("L{}", b + 1))
+                        .collect::<Vec<_>>()
+                        .join("+"),
+                    start: name(e.start),
+                    expected: name(e.expected),
+                    sensed: name(e.sensed),
+                    result: format!("{:?}", e.result),
+                });
+            }
+            last = e;
+        }
+        Some((g.stats(), g.position_estimate_m()))
+    })?;
+    let (stats, pos) = o.rolling_stats.take().unwrap_or_default();
+    let c = &rs.config;
+    let (heading_deg, goto_m) = match rs.goal {
+        sixbar_control::Goal::Heading { unit } => (unit[1].atan2(unit[0]).to_degrees(), None),
+        sixbar_control::Goal::Point { xy_m, .. } => (xy_m[1].atan2(xy_m[0]).to_degrees(), Some(xy_m)),
+    };
+    o.rolling = Some(RollingReport {
+        heading_deg,
+        goto_m,
+        window_s: c.window_us as f64 * 1e-6,
+        peak_bar_speed_m_s: 1.5 * f64::from(c.extended_m - c.retracted_m) / (c.window_us as f64 * 1e-6),
+        actuator_speed_limit_m_s: setup.plant.actuator.max_speed_m_s,
+        controller_rate_limit_m_s: f64::from(setup.controller.max_rate_m_per_s),
+        early_retract: c.early_retract,
+        actions: stats.actions,
+        confirmed: stats.confirmed,
+        unexpected: stats.unexpected,
+        missed: stats.missed,
+        position_estimate_m: pos,
+        events,
+    });
+    Ok(o)
+}
+
+/// [`simulate`] for any gait; `inspect` sees the gait after every tick (the rolling gait's
+/// counters and odometry).
+fn simulate_with<G: sixbar_control::Gait>(
+    setup: &Setup,
+    out: Option<&Path>,
+    gait: G,
+    mut inspect: impl FnMut(&G) -> Option<(sixbar_control::RollingStats, [f64; 2])>,
+) -> anyhow::Result<Outcome> {
     let mut plant =
         Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
     let settle = plant.settle();
-    let mut ctrl = Controller::new(setup.controller, setup.gait)
+    let mut ctrl = Controller::new(setup.controller, gait)
         .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
+    let mut rolling_stats = None;
     ctrl.handle(plant.time_us(), sixbar_control::OperatorCommand::Start)
         .map_err(|e| anyhow::anyhow!("start refused: {e}"))?;
-    let rec = std::cell::RefCell::new(Recorder::new(&setup.robot, out, setup.every_us)?);
+    let rec = std::cell::RefCell::new(
+        Recorder::new(&setup.robot, out, setup.every_us)?.with_heading(setup.heading_rad),
+    );
     let period = setup.plant.control_period_us;
     // homing first: allow up to 10 s of it on top of the gait
     let max_periods = (setup.duration_us + 10_000_000) / period + 1;
@@ -312,6 +539,9 @@ pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
                 return Ok(None);
             }
             let out = ctrl.tick(t, Ok(r));
+            if let Some(s) = inspect(ctrl.gait()) {
+                rolling_stats = Some(s);
+            }
             if let State::Fault(reason) = out.state {
                 return Err(format!(
                     "controller fault at {:.3} s: {reason}",
@@ -357,6 +587,8 @@ pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
         metrics,
         paper: PAPER_CLAIMS,
         csv_rows,
+        rolling: None,
+        rolling_stats,
         wall_s,
         physics_steps,
     })
@@ -446,11 +678,58 @@ fn print_table(o: &Outcome, setup: &Setup) {
         s.slack_strings
     );
     println!();
+    print_metrics(m, p);
+    if let Some(r) = &o.rolling {
+        row(
+            &format!("along heading {:.0} deg (m)", r.heading_deg),
+            format!("{:.3}", m.along_heading_m),
+            "-".into(),
+        );
+        println!();
+        println!(
+            "rolling gait: STEP window {:.2} s (peak bar speed {:.1} mm/s; actuator limit {:.0} mm/s, controller rate limit {:.0} mm/s){}",
+            r.window_s,
+            r.peak_bar_speed_m_s * 1e3,
+            r.actuator_speed_limit_m_s * 1e3,
+            r.controller_rate_limit_m_s * 1e3,
+            if r.early_retract { ", early retraction" } else { "" }
+        );
+        println!(
+            "  {} actions: {} tips confirmed onto the predicted face, {} onto another face, {} missed; odometry ({:.3}, {:.3}) m",
+            r.actions, r.confirmed, r.unexpected, r.missed, r.position_estimate_m[0], r.position_estimate_m[1]
+        );
+        for e in &r.events {
+            println!(
+                "  {:>6.1} s  {:<6} {} -> {} (predicted {}) {}",
+                e.t_s, e.bars, e.start, e.sensed, e.expected, e.result
+            );
+        }
+        if o.lockstep.commands_rejected > 0 {
+            println!("note: the plant refused {} commands", o.lockstep.commands_rejected);
+        }
+        return;
+    }
+    println!();
+    println!("{}", verdict(m, p));
+    if o.lockstep.commands_rejected > 0 {
+        println!(
+            "note: the plant refused {} commands",
+            o.lockstep.commands_rejected
+        );
+    }
+}
+
+/// One row of the metrics table: name, measured value, the paper's value.
+fn row(name: &str, v: String, paper: String) {
+    println!("  {name:<34} {v:>12} {paper:>12}");
+}
+
+/// The metrics table (section 3.2, measured beside the paper's claims); `demo` prints the same.
+pub fn print_metrics(m: &LocomotionMetrics, p: &PaperClaims) {
     println!(
         "  {:<34} {:>12} {:>12}",
         "metric (section 3.2)", "measured", "paper"
     );
-    let row = |name: &str, v: String, paper: String| println!("  {name:<34} {v:>12} {paper:>12}");
     row(
         "net COM displacement (m)",
         format!("{:.4}", m.distance_m),
@@ -519,14 +798,6 @@ fn print_table(o: &Outcome, setup: &Setup) {
         ),
         "-".into(),
     );
-    println!();
-    println!("{}", verdict(m, p));
-    if o.lockstep.commands_rejected > 0 {
-        println!(
-            "note: the plant refused {} commands",
-            o.lockstep.commands_rejected
-        );
-    }
 }
 
 /// Runs `sixbar simulate`.
