@@ -96,7 +96,9 @@ impl FaceSet {
         let mut partner: [FaceId; FACE_COUNT] = core::array::from_fn(|k| k as FaceId);
         for (b, &(s, e)) in BARS.iter().enumerate() {
             let strung = |x: usize, y: usize| {
-                CORRECTED_STRINGS.iter().any(|&(p, q)| (p, q) == (x, y) || (q, p) == (x, y))
+                CORRECTED_STRINGS
+                    .iter()
+                    .any(|&(p, q)| (p, q) == (x, y) || (q, p) == (x, y))
             };
             let mut rhombus = (1u16 << s) | (1u16 << e);
             let mut wings = 0;
@@ -157,12 +159,14 @@ impl FaceSet {
     pub fn find(&self, nodes: [usize; 3]) -> Option<FaceId> {
         let mut want = nodes;
         want.sort_unstable();
-        self.nodes.iter().position(|f| {
-            let mut s = f.map(usize::from);
-            s.sort_unstable();
-            s == want
-        })
-        .map(|k| k as FaceId)
+        self.nodes
+            .iter()
+            .position(|f| {
+                let mut s = f.map(usize::from);
+                s.sort_unstable();
+                s == want
+            })
+            .map(|k| k as FaceId)
     }
 
     /// Whether `a` and `b` are the same face or the two faces of one rhombus.
@@ -173,7 +177,11 @@ impl FaceSet {
     /// The nodes of `f`'s rhombus as a bit set (three bits for a closed face).
     pub fn region_bits(&self, f: FaceId) -> u16 {
         let mut bits = 0u16;
-        for n in self.nodes(f).iter().chain(self.nodes(self.partner(f)).iter()) {
+        for n in self
+            .nodes(f)
+            .iter()
+            .chain(self.nodes(self.partner(f)).iter())
+        {
             bits |= 1 << n;
         }
         bits
@@ -181,7 +189,11 @@ impl FaceSet {
 
     /// The face whose outward normal is closest to `down_body` (a unit vector in the body frame),
     /// among the faces allowed by `allowed(face)`; with its alignment (cosine).
-    pub fn closest_to_down(&self, down_body: V3, allowed: impl Fn(FaceId) -> bool) -> Option<(FaceId, f64)> {
+    pub fn closest_to_down(
+        &self,
+        down_body: V3,
+        allowed: impl Fn(FaceId) -> bool,
+    ) -> Option<(FaceId, f64)> {
         let mut best: Option<(FaceId, f64)> = None;
         for k in 0..FACE_COUNT as FaceId {
             if !allowed(k) {
@@ -210,7 +222,11 @@ impl FaceSet {
             }
             if let Some(face) = self.find(n) {
                 let alignment = down.map(|d| dot(self.normal(face), d));
-                return Some(Sensed { face, by: SensedBy::Contacts, alignment });
+                return Some(Sensed {
+                    face,
+                    by: SensedBy::Contacts,
+                    alignment,
+                });
             }
         }
         let down = down?;
@@ -218,11 +234,19 @@ impl FaceSet {
             // faces whose rhombus contains every touching cap
             let fits = |f: FaceId| contact & !self.region_bits(f) == 0;
             if let Some((face, c)) = self.closest_to_down(down, fits) {
-                return Some(Sensed { face, by: SensedBy::ContactsAndImu, alignment: Some(c) });
+                return Some(Sensed {
+                    face,
+                    by: SensedBy::ContactsAndImu,
+                    alignment: Some(c),
+                });
             }
         }
         let (face, c) = self.closest_to_down(down, |_| true)?;
-        Some(Sensed { face, by: SensedBy::Imu, alignment: Some(c) })
+        Some(Sensed {
+            face,
+            by: SensedBy::Imu,
+            alignment: Some(c),
+        })
     }
 }
 

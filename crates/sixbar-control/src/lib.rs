@@ -25,18 +25,18 @@
 extern crate std;
 
 mod config;
-pub mod faces;
-pub mod geom;
-pub mod shape;
-pub mod tipmodel;
 mod controller;
 pub mod digest;
+pub mod faces;
 pub mod gait;
+pub mod geom;
 pub mod profile;
 pub mod rolling;
 pub mod run;
 pub mod schedule;
+pub mod shape;
 mod state;
+pub mod tipmodel;
 
 #[cfg(test)]
 mod controller_tests;
@@ -46,8 +46,9 @@ pub use controller::{Controller, TickOutput, drive};
 pub use digest::{CommandDigest, Fnv1a, digest_commands};
 pub use gait::{Gait, GaitFault, GaitInput, GaitStep, Repeat, TimetableGait};
 pub use profile::{Profile, StepError, UnknownProfile, step, step5};
-pub use rolling::{Confirmation, Goal, RollEvent, RollingConfig, RollingError, RollingGait, RollingStats};
-pub use tipmodel::{ModelError, Outcome, TipTable};
+pub use rolling::{
+    Confirmation, Goal, RollEvent, RollingConfig, RollingError, RollingGait, RollingStats,
+};
 pub use run::{RunError, RunReport, run_on_mock};
 pub use schedule::{
     Action, MAX_WINDOWS, PAPER_TABLE4_TEXT, ParseError, ParseErrorKind, Schedule, ScheduleError,
@@ -56,3 +57,4 @@ pub use schedule::{
 pub use state::{
     Channel, FaultReason, OperatorCommand, Refusal, RefusalReason, State, StateKind, UnknownCommand,
 };
+pub use tipmodel::{ModelError, Outcome, TipTable};

@@ -15,10 +15,15 @@
 //!    updated.
 //! 3. **Plan** from the sensed face: every action of the table whose predicted end face is on
 //!    another rhombus is a candidate; its predicted displacement in the world is
-//!    `q * displacement_body` (`q` the IMU orientation). For a heading, the feasible tips are those
-//!    that make forward progress along it; among them the one that ends closest to the commanded
-//!    line (the line through the start point along the heading) wins, with a small bonus for
-//!    progress. For a point, the tip that ends closest to it.
+//!    `q * displacement_body` (`q` the IMU orientation). For a heading, the feasible tips are
+//!    those that do not go mostly backwards (progress along the heading above -0.6 of their
+//!    length); among them the one that ends closest to the commanded line (the line through the
+//!    start point along the heading) wins, each metre of progress given up against the most
+//!    forward tip counting as half a metre of deviation. The robot rolls on a square lattice
+//!    (every rhombus-to-rhombus tip is across its bar, and the bar of the next rhombus lies
+//!    along the tip): along the lattice diagonals every tip is forward; other headings are
+//!    followed by mixing tips, some of them sideways or slightly back. For a point, the tip that
+//!    ends closest to it.
 //! 4. **Extend** the action's bars from the retracted to the extended length with
 //!    `STEP(t, 0, L_r, T, L_e)` over [`RollingConfig::window_us`] (eq. 24). A change of rhombus
 //!    sensed during the extension is the tip; with [`RollingConfig::early_retract`] the bars start
@@ -117,6 +122,12 @@ pub struct RollingConfig {
     /// Start retracting as soon as the expected rhombus is sensed during an extension.
     /// Default false (always extend fully, as the paper's schedule does).
     pub early_retract: bool,
+    /// Overlap actions: as soon as the robot is sensed on the predicted rhombus (for twice
+    /// `debounce_us`, turning slower than `overlap_rate_rad_s`), plan the next action and start extending its bars while the
+    /// previous ones are still retracting. Default false.
+    pub overlap: bool,
+    /// Largest filtered IMU rate at which an overlapping plan is made (rad/s). Default 0.2.
+    pub overlap_rate_rad_s: f32,
     /// Stop after this many actions (0: never). Default 0.
     pub max_actions: u32,
     /// Fault when no face was sensed for this long (us). Default 5 s.
@@ -135,6 +146,8 @@ impl Default for RollingConfig {
             rest_rate_rad_s: 0.05,
             debounce_us: 80_000,
             early_retract: false,
+            overlap: false,
+            overlap_rate_rad_s: 0.2,
             max_actions: 0,
             lost_timeout_us: 5_000_000,
         }
@@ -209,6 +222,8 @@ pub struct RollingStats {
     pub missed: u32,
     /// Early retractions.
     pub early_retractions: u32,
+    /// Actions planned and started while the previous one was still retracting.
+    pub overlaps: u32,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -222,13 +237,41 @@ struct Plan {
     tip_us: Option<u64>,
 }
 
+/// One bar's current STEP: from `from_m` at `since_us` to `to_m` over `duration_us`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Segment {
+    from_m: f32,
+    to_m: f32,
+    since_us: u64,
+    duration_us: u64,
+}
+
+impl Segment {
+    const fn hold(l: f32) -> Self {
+        Self {
+            from_m: l,
+            to_m: l,
+            since_us: 0,
+            duration_us: 0,
+        }
+    }
+    fn done(&self, t: u64) -> bool {
+        t.saturating_sub(self.since_us) >= self.duration_us
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
-    /// From the lengths the gait started with to the resting length.
-    RampIn { since_us: u64, from_m: [f32; BAR_COUNT], duration_us: u64 },
-    Settle { since_us: u64 },
-    Extend { since_us: u64 },
-    Retract { since_us: u64, from_m: [f32; BAR_COUNT], duration_us: u64 },
+    /// Waiting for the first tick, which ramps the bars from where they are to the rest length.
+    Start,
+    /// Bars on their way to the rest length (ramp-in or retraction of the last action).
+    Retract,
+    /// At rest: waiting to read the face.
+    Settle {
+        since_us: u64,
+    },
+    /// The planned action's bars extending.
+    Extend,
     Done,
 }
 
@@ -254,7 +297,7 @@ pub struct RollingGait<'t> {
     failures: [[u8; ACTION_COUNT]; FACE_COUNT],
     stats: RollingStats,
     last_event: Option<RollEvent>,
-    last_command: [f32; BAR_COUNT],
+    segs: [Segment; BAR_COUNT],
 }
 
 impl<'t> RollingGait<'t> {
@@ -271,7 +314,7 @@ impl<'t> RollingGait<'t> {
             table,
             cfg,
             goal,
-            phase: Phase::Settle { since_us: 0 },
+            phase: Phase::Start,
             votes: [0.0; FACE_COUNT],
             leader: None,
             leader_since_us: 0,
@@ -285,7 +328,7 @@ impl<'t> RollingGait<'t> {
             failures: [[0; ACTION_COUNT]; FACE_COUNT],
             stats: RollingStats::default(),
             last_event: None,
-            last_command: [cfg.retracted_m; BAR_COUNT],
+            segs: [Segment::hold(cfg.retracted_m); BAR_COUNT],
         };
         g.restart();
         Ok(g)
@@ -323,7 +366,9 @@ impl<'t> RollingGait<'t> {
     /// The bars being extended now (bit mask), 0 when none.
     pub fn active_bars(&self) -> u8 {
         match (self.phase, self.plan) {
-            (Phase::Extend { .. } | Phase::Retract { .. }, Some(p)) => ACTIONS[usize::from(p.action)],
+            (Phase::Extend | Phase::Retract, Some(p)) => {
+                ACTIONS[usize::from(p.action) % ACTION_COUNT]
+            }
             _ => 0,
         }
     }
@@ -351,7 +396,10 @@ impl<'t> RollingGait<'t> {
             // first-order low-pass, 50 ms time constant at 1 kHz
             self.rate_filt += (rate - self.rate_filt) * 0.02;
         }
-        let sensed = self.faces().sense(r.ground_contact, r.imu.orientation_wxyz).map(|s| s.face);
+        let sensed = self
+            .faces()
+            .sense(r.ground_contact, r.imu.orientation_wxyz)
+            .map(|s| s.face);
         // exponentially weighted votes (time constant VOTE_TICKS readings); the leader must hold
         // a majority of the recent votes and keep it for `debounce_us` before it is the face
         for v in &mut self.votes {
@@ -376,7 +424,8 @@ impl<'t> RollingGait<'t> {
                 best = Some((k, region));
             }
         }
-        let leader = best.and_then(|(k, score)| (score > 0.6 * total && score > 0.5 * VOTE_TICKS).then_some(k));
+        let leader = best
+            .and_then(|(k, score)| (score > 0.6 * total && score > 0.5 * VOTE_TICKS).then_some(k));
         let same_region = match (leader, self.leader) {
             (Some(a), Some(b)) => self.same_rhombus(a, b),
             (None, None) => true,
@@ -424,11 +473,20 @@ impl<'t> RollingGait<'t> {
                 }
         };
         let any_robust = (0..ACTION_COUNT).any(|a| {
-            robust(a) && self.table.outcome(face, a).is_some_and(|o| !self.same_rhombus(o.end_face, face))
+            robust(a)
+                && self
+                    .table
+                    .outcome(face, a)
+                    .is_some_and(|o| !self.same_rhombus(o.end_face, face))
         });
         for (a, c) in cands.iter_mut().enumerate() {
-            let Some(o) = self.table.outcome(face, a) else { continue };
-            if self.same_rhombus(o.end_face, face) || self.failures[f][a] >= 2 || (any_robust && !robust(a)) {
+            let Some(o) = self.table.outcome(face, a) else {
+                continue;
+            };
+            if self.same_rhombus(o.end_face, face)
+                || self.failures[f][a] >= 2
+                || (any_robust && !robust(a))
+            {
                 continue;
             }
             let w = self.world_xy(q, o.displacement_body);
@@ -445,15 +503,17 @@ impl<'t> RollingGait<'t> {
             let (a, o, w) = *c;
             let after = [p[0] + w[0], p[1] + w[1]];
             let len = norm([w[0], w[1], 0.0]);
-            let penalty = 0.02 * f64::from(self.failures[f][a]) + if o.ambiguous { 0.005 } else { 0.0 };
+            let penalty =
+                0.02 * f64::from(self.failures[f][a]) + if o.ambiguous { 0.005 } else { 0.0 };
             let cost = match self.goal {
                 Goal::Heading { unit } => {
                     let progress = unit[0] * w[0] + unit[1] * w[1];
                     let lateral = -unit[1] * after[0] + unit[0] * after[1];
-                    if progress > 0.3 * len {
-                        lateral.abs() + 0.2 * (best_progress - progress)
+                    if progress > -0.6 * len {
+                        // feasible: not a tip mostly backwards; the distance from the line after
+                        // it, plus half the progress given up against the most forward tip
+                        lateral.abs() + 0.5 * (best_progress - progress)
                     } else {
-                        // not forward: only if nothing is (sideways or back, the least bad)
                         10.0 + lateral.abs() - progress
                     }
                 }
@@ -570,31 +630,188 @@ impl<'t> RollingGait<'t> {
         [self.cfg.retracted_m; BAR_COUNT]
     }
 
-    fn step(&self, window: u32, t_in: u64, target: [f32; BAR_COUNT]) -> GaitStep {
-        GaitStep::Continue {
-            target_length_m: target,
-            window,
-            time_in_window_us: t_in,
+    /// Starts a STEP of the bars of `mask` from where they are to `to_m`, at the gait's peak
+    /// rate (a full stroke takes `window_us`).
+    fn move_bars(&mut self, mask: u8, to_m: f32, t: u64) -> Result<(), GaitFault> {
+        let stroke = self.cfg.extended_m - self.cfg.retracted_m;
+        for b in 0..BAR_COUNT {
+            if mask & (1 << b) == 0 {
+                continue;
+            }
+            let from = self.value(b, t)?;
+            let frac = ((to_m - from).abs() / stroke).min(1.0);
+            let d = (self.cfg.window_us as f64 * f64::from(frac)) as u64;
+            self.segs[b] = Segment {
+                from_m: from,
+                to_m,
+                since_us: t,
+                duration_us: d,
+            };
+        }
+        Ok(())
+    }
+
+    fn value(&self, b: usize, t: u64) -> Result<f32, GaitFault> {
+        let s = self.segs[b % BAR_COUNT];
+        if s.done(t) {
+            return Ok(s.to_m);
+        }
+        let tau = t.saturating_sub(s.since_us) as f64;
+        self.cfg
+            .profile
+            .eval(
+                tau,
+                0.0,
+                f64::from(s.from_m),
+                s.duration_us as f64,
+                f64::from(s.to_m),
+            )
+            .map(|v| v as f32)
+            .map_err(|_| GaitFault::Code(FAULT_PROFILE))
+    }
+
+    fn command(&self, t: u64) -> Result<[f32; BAR_COUNT], GaitFault> {
+        let mut out = [0.0f32; BAR_COUNT];
+        for (b, o) in out.iter_mut().enumerate() {
+            *o = self.value(b, t)?;
+        }
+        Ok(out)
+    }
+
+    fn all_done(&self, t: u64) -> bool {
+        self.segs.iter().all(|s| s.done(t))
+    }
+
+    /// Reads the face and chooses the next action: `Ok(true)` when it started extending,
+    /// `Ok(false)` when the gait is finished.
+    fn plan_next(&mut self, t: u64, face: FaceId, q: [f64; 4]) -> Result<bool, GaitFault> {
+        self.confirm(t, face);
+        let done_actions = self.cfg.max_actions != 0 && self.stats.actions >= self.cfg.max_actions;
+        if done_actions || self.goal_reached() {
+            return Ok(false);
+        }
+        let Some((a, o, w)) = self.choose(face, q) else {
+            // a point that no tip gets closer to is as close as the robot can get
+            return if matches!(self.goal, Goal::Point { .. }) {
+                Ok(false)
+            } else {
+                Err(GaitFault::Code(FAULT_NO_ACTION))
+            };
+        };
+        self.plan = Some(Plan {
+            action: a as u8,
+            start: face,
+            expected: o.end_face,
+            world_disp: w,
+            q,
+            started_us: t,
+            tip_us: None,
+        });
+        self.stats.actions += 1;
+        self.move_bars(ACTIONS[a % ACTION_COUNT], self.cfg.extended_m, t)?;
+        self.phase = Phase::Extend;
+        Ok(true)
+    }
+
+    /// The robot has left the start rhombus of the current plan (a tip), and is on a settled
+    /// reading of its new face.
+    fn tipped(&self) -> bool {
+        match (self.plan, self.face) {
+            (Some(p), Some(f)) => !self.same_rhombus(f, p.start),
+            _ => false,
         }
     }
 
-    fn start_retract(&mut self, t: u64) {
-        let lo = self.cfg.retracted_m;
-        let stroke = self.cfg.extended_m - lo;
-        let from = self.last_command;
-        let frac = from.iter().fold(0.0f32, |m, &l| m.max((l - lo) / stroke)).clamp(0.0, 1.0);
-        let d = (self.cfg.window_us as f64 * f64::from(frac)) as u64;
-        self.phase = Phase::Retract {
-            since_us: t,
-            from_m: from,
-            duration_us: d.max(1),
-        };
+    fn tick(&mut self, input: &GaitInput<'_>) -> Result<Option<[f32; BAR_COUNT]>, GaitFault> {
+        let t = input.gait_time_us;
+        if let Some(mut p) = self.plan
+            && p.tip_us.is_none()
+            && self.tipped()
+        {
+            p.tip_us = Some(t);
+            self.plan = Some(p);
+        }
+        match self.phase {
+            Phase::Done => return Ok(None),
+            Phase::Start => {
+                // from the commanded lengths at the gait's own peak rate
+                self.segs = input.last_command_m.map(Segment::hold);
+                self.move_bars(0b11_1111, self.cfg.retracted_m, t)?;
+                self.phase = Phase::Retract;
+            }
+            Phase::Retract => {
+                // only onto the predicted rhombus: a rhombus-to-rhombus roll passes over a closed
+                // face, which must not be mistaken for its end
+                let on_expected = match (self.plan, self.face) {
+                    (Some(p), Some(f)) => self.same_rhombus(f, p.expected),
+                    _ => false,
+                };
+                let overlap = self.cfg.overlap
+                    && on_expected
+                    && t.saturating_sub(self.face_since_us) >= 2 * self.cfg.debounce_us
+                    && self.rate_filt < f64::from(self.cfg.overlap_rate_rad_s);
+                if overlap && let (Some(face), Some(q)) = (self.face, self.q) {
+                    if !self.plan_next(t, face, q)? {
+                        self.phase = Phase::Done;
+                        return Ok(None);
+                    }
+                    self.stats.overlaps += 1;
+                } else if self.all_done(t) {
+                    self.phase = Phase::Settle { since_us: t };
+                }
+            }
+            Phase::Settle { since_us } => {
+                let waited = t.saturating_sub(since_us);
+                let still = self.rate_filt < f64::from(self.cfg.rest_rate_rad_s)
+                    && t.saturating_sub(self.face_since_us) >= self.cfg.debounce_us
+                    && matches!((self.leader, self.face), (Some(l), Some(f)) if self.same_rhombus(l, f));
+                let ready = waited >= self.cfg.settle_min_us
+                    && (still || waited >= self.cfg.settle_timeout_us);
+                if self.face.is_none()
+                    && t.saturating_sub(self.last_face_us) > self.cfg.lost_timeout_us
+                {
+                    return Err(GaitFault::Code(FAULT_NO_FACE));
+                }
+                if ready
+                    && let (Some(face), Some(q)) = (self.face, self.q)
+                    && !self.plan_next(t, face, q)?
+                {
+                    self.phase = Phase::Done;
+                    return Ok(None);
+                }
+            }
+            Phase::Extend => {
+                let Some(plan) = self.plan else {
+                    self.phase = Phase::Retract;
+                    return self.command(t).map(Some);
+                };
+                let mask = ACTIONS[usize::from(plan.action) % ACTION_COUNT];
+                let expected = self
+                    .face
+                    .is_some_and(|f| self.same_rhombus(f, plan.expected));
+                let extended = (0..BAR_COUNT)
+                    .filter(|b| mask & (1 << b) != 0)
+                    .all(|b| self.segs[b].done(t));
+                if self.cfg.early_retract && expected && !extended {
+                    self.stats.early_retractions += 1;
+                    self.move_bars(mask, self.cfg.retracted_m, t)?;
+                    self.phase = Phase::Retract;
+                } else if extended {
+                    // this tick commands the full extension exactly; retract from here on
+                    let top = self.command(t)?;
+                    self.move_bars(mask, self.cfg.retracted_m, t)?;
+                    self.phase = Phase::Retract;
+                    return Ok(Some(top));
+                }
+            }
+        }
+        self.command(t).map(Some)
     }
 }
 
 impl Gait for RollingGait<'_> {
     fn restart(&mut self) {
-        self.phase = Phase::RampIn { since_us: 0, from_m: [f32::NAN; BAR_COUNT], duration_us: 0 };
+        self.phase = Phase::Start;
         self.votes = [0.0; FACE_COUNT];
         self.leader = None;
         self.leader_since_us = 0;
@@ -607,126 +824,23 @@ impl Gait for RollingGait<'_> {
         self.failures = [[0; ACTION_COUNT]; FACE_COUNT];
         self.stats = RollingStats::default();
         self.last_event = None;
-        self.last_command = self.retracted();
+        self.segs = [Segment::hold(self.cfg.retracted_m); BAR_COUNT];
     }
 
     fn update(&mut self, input: &GaitInput<'_>) -> GaitStep {
-        let t = input.gait_time_us;
         self.sense(input);
-        let window = self.stats.actions;
-        let t_in = self.plan.map_or(0, |p| t.saturating_sub(p.started_us));
-        let target = match self.phase {
-            Phase::Done => return GaitStep::Finished { target_length_m: self.retracted() },
-            Phase::RampIn { since_us, from_m, duration_us } => {
-                if from_m[0].is_nan() {
-                    // first tick: ramp from the commanded lengths at the gait's own peak rate
-                    let from = *input.last_command_m;
-                    let stroke = self.cfg.extended_m - self.cfg.retracted_m;
-                    let frac = from.iter().fold(0.0f32, |m, &l| m.max((l - self.cfg.retracted_m).abs() / stroke));
-                    let d = (self.cfg.window_us as f64 * f64::from(frac.min(4.0))) as u64;
-                    self.phase = Phase::RampIn { since_us: t, from_m: from, duration_us: d };
-                    return self.update(input);
-                }
-                let tau = t.saturating_sub(since_us);
-                if tau >= duration_us {
-                    self.phase = Phase::Settle { since_us: t };
-                    self.retracted()
-                } else {
-                    let mut out = self.retracted();
-                    for (o, &f) in out.iter_mut().zip(from_m.iter()) {
-                        let v = self.cfg.profile.eval(
-                            tau as f64,
-                            0.0,
-                            f64::from(f),
-                            duration_us as f64,
-                            f64::from(self.cfg.retracted_m),
-                        );
-                        match v {
-                            Ok(v) => *o = v as f32,
-                            Err(_) => return GaitStep::Fault(GaitFault::Code(FAULT_PROFILE)),
-                        }
-                    }
-                    out
-                }
-            }
-            Phase::Settle { since_us } => {
-                let waited = t.saturating_sub(since_us);
-                let still = self.rate_filt < f64::from(self.cfg.rest_rate_rad_s)
-                    && t.saturating_sub(self.face_since_us) >= self.cfg.debounce_us
-                    && matches!((self.leader, self.face), (Some(l), Some(f)) if self.same_rhombus(l, f));
-                let ready = waited >= self.cfg.settle_min_us && (still || waited >= self.cfg.settle_timeout_us);
-                if self.face.is_none() && t.saturating_sub(self.last_face_us) > self.cfg.lost_timeout_us {
-                    return GaitStep::Fault(GaitFault::Code(FAULT_NO_FACE));
-                }
-                match (ready, self.face, self.q) {
-                    (true, Some(face), Some(q)) => {
-                        self.confirm(t, face);
-                        let done_actions = self.cfg.max_actions != 0 && self.stats.actions >= self.cfg.max_actions;
-                        if done_actions || self.goal_reached() {
-                            self.phase = Phase::Done;
-                            return GaitStep::Finished { target_length_m: self.retracted() };
-                        }
-                        let Some((a, o, w)) = self.choose(face, q) else {
-                            if matches!(self.goal, Goal::Point { .. }) {
-                                // no tip gets closer: as close as the robot can get
-                                self.phase = Phase::Done;
-                                return GaitStep::Finished { target_length_m: self.retracted() };
-                            }
-                            return GaitStep::Fault(GaitFault::Code(FAULT_NO_ACTION));
-                        };
-                        self.plan = Some(Plan {
-                            action: a as u8,
-                            start: face,
-                            expected: o.end_face,
-                            world_disp: w,
-                            q,
-                            started_us: t,
-                            tip_us: None,
-                        });
-                        self.stats.actions += 1;
-                        self.phase = Phase::Extend { since_us: t };
-                        self.retracted()
-                    }
-                    _ => self.retracted(),
-                }
-            }
-            Phase::Extend { since_us } => {
-                let Some(mut plan) = self.plan else {
-                    self.phase = Phase::Settle { since_us: t };
-                    return self.step(window, t_in, self.retracted());
-                };
-                let tau = t.saturating_sub(since_us);
-                if plan.tip_us.is_none() && self.face.is_some_and(|f| !self.same_rhombus(f, plan.start)) {
-                    plan.tip_us = Some(t);
-                    self.plan = Some(plan);
-                }
-                let tipped_as_expected = self.face.is_some_and(|f| self.same_rhombus(f, plan.expected));
-                if self.cfg.early_retract && tipped_as_expected && tau < self.cfg.window_us {
-                    self.stats.early_retractions += 1;
-                    self.start_retract(t);
-                    return self.update_retract(t, window, t_in);
-                }
-                let mask = ACTIONS[usize::from(plan.action) % ACTION_COUNT];
-                if tau >= self.cfg.window_us {
-                    // fully extended (exactly): retract from here on
-                    let top = core::array::from_fn(|b| {
-                        if mask & (1 << b) != 0 { self.cfg.extended_m } else { self.cfg.retracted_m }
-                    });
-                    self.last_command = top;
-                    self.start_retract(t);
-                    return self.step(window, t_in, top);
-                }
-                let (lo, hi) = (f64::from(self.cfg.retracted_m), f64::from(self.cfg.extended_m));
-                let v = match self.cfg.profile.eval(tau as f64, 0.0, lo, self.cfg.window_us as f64, hi) {
-                    Ok(v) => v as f32,
-                    Err(_) => return GaitStep::Fault(GaitFault::Code(FAULT_PROFILE)),
-                };
-                core::array::from_fn(|b| if mask & (1 << b) != 0 { v } else { self.cfg.retracted_m })
-            }
-            Phase::Retract { .. } => return self.update_retract(t, window, t_in),
-        };
-        self.last_command = target;
-        self.step(window, t_in, target)
+        let t = input.gait_time_us;
+        match self.tick(input) {
+            Ok(Some(target)) => GaitStep::Continue {
+                target_length_m: target,
+                window: self.stats.actions,
+                time_in_window_us: self.plan.map_or(t, |p| t.saturating_sub(p.started_us)),
+            },
+            Ok(None) => GaitStep::Finished {
+                target_length_m: self.retracted(),
+            },
+            Err(f) => GaitStep::Fault(f),
+        }
     }
 
     fn length_range_m(&self) -> Option<(f32, f32)> {
@@ -735,31 +849,10 @@ impl Gait for RollingGait<'_> {
 
     fn peak_rate_m_per_s(&self) -> Option<f32> {
         let window_s = self.cfg.window_us as f32 * 1.0e-6;
-        Some(self.cfg.profile.peak_slope_factor() * (self.cfg.extended_m - self.cfg.retracted_m) / window_s)
-    }
-}
-
-impl RollingGait<'_> {
-    fn update_retract(&mut self, t: u64, window: u32, t_in: u64) -> GaitStep {
-        let Phase::Retract { since_us, from_m, duration_us } = self.phase else {
-            return self.step(window, t_in, self.last_command);
-        };
-        let tau = t.saturating_sub(since_us);
-        let lo = f64::from(self.cfg.retracted_m);
-        let mut target = self.retracted();
-        for (out, &from) in target.iter_mut().zip(from_m.iter()) {
-            if from > self.cfg.retracted_m {
-                match self.cfg.profile.eval(tau as f64, 0.0, f64::from(from), duration_us as f64, lo) {
-                    Ok(v) => *out = v as f32,
-                    Err(_) => return GaitStep::Fault(GaitFault::Code(FAULT_PROFILE)),
-                }
-            }
-        }
-        if tau >= duration_us {
-            self.phase = Phase::Settle { since_us: t };
-        }
-        self.last_command = target;
-        self.step(window, t_in, target)
+        Some(
+            self.cfg.profile.peak_slope_factor() * (self.cfg.extended_m - self.cfg.retracted_m)
+                / window_s,
+        )
     }
 }
 
@@ -787,7 +880,10 @@ mod tests {
         let c = cross(n, down);
         let w = 1.0 + dot(n, down);
         let s = libm::sqrt(w * w + dot(c, c));
-        let mut r = BankReadings { time_us, ..Default::default() };
+        let mut r = BankReadings {
+            time_us,
+            ..Default::default()
+        };
         r.imu.orientation_wxyz = [w / s, c[0] / s, c[1] / s, c[2] / s].map(|v| v as f32);
         r.ground_contact = fs.nodes(f).iter().fold(0, |b, &i| b | (1 << i));
         for a in &mut r.actuators {
@@ -797,13 +893,28 @@ mod tests {
         r
     }
 
-    fn input<'a>(t: u64, r: &'a BankReadings, last: &'a [f32; 6], cfg: &'a ControllerConfig) -> GaitInput<'a> {
-        GaitInput { gait_time_us: t, readings: r, fresh: true, last_command_m: last, config: cfg }
+    fn input<'a>(
+        t: u64,
+        r: &'a BankReadings,
+        last: &'a [f32; 6],
+        cfg: &'a ControllerConfig,
+    ) -> GaitInput<'a> {
+        GaitInput {
+            gait_time_us: t,
+            readings: r,
+            fresh: true,
+            last_command_m: last,
+            config: cfg,
+        }
     }
 
     /// Runs the gait on readings from `face_at(t)` every ms until `until_us`; returns the
     /// commands.
-    fn drive(g: &mut RollingGait<'_>, until_us: u64, face_at: impl Fn(u64) -> FaceId) -> std::vec::Vec<(u64, GaitStep)> {
+    fn drive(
+        g: &mut RollingGait<'_>,
+        until_us: u64,
+        face_at: impl Fn(u64) -> FaceId,
+    ) -> std::vec::Vec<(u64, GaitStep)> {
         let cfg = ControllerConfig::default();
         let mut last = [0.18f32; 6];
         let mut out = std::vec::Vec::new();
@@ -811,7 +922,11 @@ mod tests {
         while t <= until_us {
             let r = resting_on(face_at(t), t);
             let s = g.update(&input(t, &r, &last, &cfg));
-            if let GaitStep::Continue { target_length_m, .. } | GaitStep::Finished { target_length_m } = s {
+            if let GaitStep::Continue {
+                target_length_m, ..
+            }
+            | GaitStep::Finished { target_length_m } = s
+            {
                 last = target_length_m;
             }
             out.push((t, s));
@@ -832,14 +947,23 @@ mod tests {
         let fs = table().faces();
         for deg in [0.0, 45.0, 90.0, 180.0, 270.0] {
             let goal = Goal::heading_deg(deg).unwrap();
-            let Goal::Heading { unit } = goal else { unreachable!() };
+            let Goal::Heading { unit } = goal else {
+                unreachable!()
+            };
             let mut g = RollingGait::new(table(), RollingConfig::default(), goal).unwrap();
             g.restart();
             let f = default_face();
             let steps = drive(&mut g, 1_500_000, |_| f);
             // after the settle time it extends some bars, the others stay retracted
             let (_, last) = steps.last().unwrap();
-            let GaitStep::Continue { target_length_m, window, .. } = *last else { panic!("{last:?}") };
+            let GaitStep::Continue {
+                target_length_m,
+                window,
+                ..
+            } = *last
+            else {
+                panic!("{last:?}")
+            };
             assert_eq!(window, 1);
             let bars = g.active_bars();
             assert_ne!(bars, 0);
@@ -864,7 +988,10 @@ mod tests {
     #[test]
     fn a_missed_tip_is_detected_penalised_and_replanned() {
         let goal = Goal::heading_deg(90.0).unwrap();
-        let cfg = RollingConfig { window_us: 2_400_000, ..Default::default() };
+        let cfg = RollingConfig {
+            window_us: 2_400_000,
+            ..Default::default()
+        };
         let mut g = RollingGait::new(table(), cfg, goal).unwrap();
         let f = default_face();
         // the robot never tips
@@ -886,7 +1013,11 @@ mod tests {
     #[test]
     fn an_unexpected_face_is_reported_and_the_next_plan_starts_there() {
         let goal = Goal::heading_deg(90.0).unwrap();
-        let cfg = RollingConfig { window_us: 2_400_000, max_actions: 2, ..Default::default() };
+        let cfg = RollingConfig {
+            window_us: 2_400_000,
+            max_actions: 2,
+            ..Default::default()
+        };
         let mut g = RollingGait::new(table(), cfg, goal).unwrap();
         let f = default_face();
         // plan once to learn the expected face, then land on a face of another rhombus instead
@@ -894,22 +1025,38 @@ mod tests {
         let expected = g.plan.unwrap().expected;
         let fs = table().faces();
         let other = (0..FACE_COUNT as FaceId)
-            .find(|&k| fs.bar(k).is_some() && !fs.same_rhombus(k, expected) && !fs.same_rhombus(k, f))
+            .find(|&k| {
+                fs.bar(k).is_some() && !fs.same_rhombus(k, expected) && !fs.same_rhombus(k, f)
+            })
             .unwrap();
         let mut g = RollingGait::new(table(), cfg, goal).unwrap();
-        let steps = drive(&mut g, 20_000_000, |t| if t < 2_000_000 { f } else { other });
+        let steps = drive(
+            &mut g,
+            20_000_000,
+            |t| if t < 2_000_000 { f } else { other },
+        );
         let st = g.stats();
         assert_eq!(st.unexpected, 1, "{st:?}");
         let e = g.last_event().unwrap();
-        assert!(matches!(e.result, Confirmation::Unexpected | Confirmation::Missed));
+        assert!(matches!(
+            e.result,
+            Confirmation::Unexpected | Confirmation::Missed
+        ));
         // the second action was planned from the sensed face
-        assert!(steps.iter().any(|(_, s)| matches!(s, GaitStep::Continue { window: 2, .. })));
+        assert!(
+            steps
+                .iter()
+                .any(|(_, s)| matches!(s, GaitStep::Continue { window: 2, .. }))
+        );
         assert!(matches!(steps.last().unwrap().1, GaitStep::Finished { .. }));
     }
 
     #[test]
     fn commands_follow_step_within_the_stroke_and_the_rate() {
-        let cfg = RollingConfig { window_us: 2_400_000, ..Default::default() };
+        let cfg = RollingConfig {
+            window_us: 2_400_000,
+            ..Default::default()
+        };
         let mut g = RollingGait::new(table(), cfg, Goal::heading_deg(45.0).unwrap()).unwrap();
         let peak = g.peak_rate_m_per_s().unwrap();
         assert!((peak - 0.05).abs() < 1e-6, "1.5 x 80 mm / 2.4 s");
@@ -919,26 +1066,50 @@ mod tests {
         let mut prev = [0.18f32; 6];
         let mut reached_top = false;
         for (_, s) in &steps {
-            let GaitStep::Continue { target_length_m, .. } = s else { continue };
+            let GaitStep::Continue {
+                target_length_m, ..
+            } = s
+            else {
+                continue;
+            };
             for (b, &l) in target_length_m.iter().enumerate() {
                 assert!((0.18..=0.26).contains(&l), "{l}");
-                assert!((l - prev[b]).abs() <= peak * 1e-3 * 1.001 + 1e-7, "{} -> {l}", prev[b]);
+                assert!(
+                    (l - prev[b]).abs() <= peak * 1e-3 * 1.001 + 1e-7,
+                    "{} -> {l}",
+                    prev[b]
+                );
                 reached_top |= l == 0.26;
             }
             prev = *target_length_m;
         }
-        assert!(reached_top, "a full extension reaches exactly the extended length");
+        assert!(
+            reached_top,
+            "a full extension reaches exactly the extended length"
+        );
     }
 
     #[test]
     fn a_point_goal_finishes_and_no_face_faults() {
         // already there: finishes at the first plan
-        let mut g = RollingGait::new(table(), RollingConfig::default(), Goal::point(0.01, 0.0, 0.05).unwrap()).unwrap();
+        let mut g = RollingGait::new(
+            table(),
+            RollingConfig::default(),
+            Goal::point(0.01, 0.0, 0.05).unwrap(),
+        )
+        .unwrap();
         let f = default_face();
         let steps = drive(&mut g, 2_000_000, |_| f);
-        assert!(matches!(steps.last().unwrap().1, GaitStep::Finished { target_length_m } if target_length_m == [0.18; 6]));
+        assert!(
+            matches!(steps.last().unwrap().1, GaitStep::Finished { target_length_m } if target_length_m == [0.18; 6])
+        );
         // no IMU and no contacts: a fault after the timeout, not a guess
-        let mut g = RollingGait::new(table(), RollingConfig::default(), Goal::heading_deg(0.0).unwrap()).unwrap();
+        let mut g = RollingGait::new(
+            table(),
+            RollingConfig::default(),
+            Goal::heading_deg(0.0).unwrap(),
+        )
+        .unwrap();
         let cfg = ControllerConfig::default();
         let last = [0.18f32; 6];
         let mut r = BankReadings::default();
@@ -956,17 +1127,37 @@ mod tests {
         assert_eq!(e, GaitFault::Code(FAULT_NO_FACE));
         assert!((5000..5100).contains(&k));
         // bad configurations are refused
-        let bad = RollingConfig { retracted_m: 0.3, ..Default::default() };
-        assert_eq!(RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(), Some(RollingError::BadLengths));
-        let bad = RollingConfig { window_us: 0, ..Default::default() };
-        assert_eq!(RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(), Some(RollingError::ZeroWindow));
+        let bad = RollingConfig {
+            retracted_m: 0.3,
+            ..Default::default()
+        };
+        assert_eq!(
+            RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(),
+            Some(RollingError::BadLengths)
+        );
+        let bad = RollingConfig {
+            window_us: 0,
+            ..Default::default()
+        };
+        assert_eq!(
+            RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(),
+            Some(RollingError::ZeroWindow)
+        );
         assert_eq!(Goal::heading_deg(f64::NAN), None);
         assert_eq!(Goal::point(0.0, 0.0, 0.0), None);
     }
 
     #[test]
     fn runs_inside_the_controller() {
-        let g = RollingGait::new(table(), RollingConfig { max_actions: 1, ..Default::default() }, Goal::heading_deg(90.0).unwrap()).unwrap();
+        let g = RollingGait::new(
+            table(),
+            RollingConfig {
+                max_actions: 1,
+                ..Default::default()
+            },
+            Goal::heading_deg(90.0).unwrap(),
+        )
+        .unwrap();
         let mut c = Controller::new(ControllerConfig::default(), g).unwrap();
         c.handle(0, OperatorCommand::Start).unwrap();
         let f = default_face();
@@ -995,8 +1186,62 @@ mod tests {
     }
 
     #[test]
+    fn overlap_starts_the_next_action_while_the_last_bars_retract() {
+        let goal = Goal::heading_deg(90.0).unwrap();
+        let cfg = RollingConfig {
+            window_us: 2_400_000,
+            overlap: true,
+            max_actions: 2,
+            ..Default::default()
+        };
+        let mut g = RollingGait::new(table(), cfg, goal).unwrap();
+        let f = default_face();
+        drive(&mut g, 400_000, |_| f);
+        let first = g.plan.unwrap();
+        let first_bars = ACTIONS[usize::from(first.action)];
+        // the robot lands on the predicted face 2 s into the first action
+        let mut g = RollingGait::new(table(), cfg, goal).unwrap();
+        let steps = drive(&mut g, 8_000_000, |t| {
+            if t < first.started_us + 2_000_000 {
+                f
+            } else {
+                first.expected
+            }
+        });
+        assert_eq!(g.stats().overlaps, 1, "{:?}", g.stats());
+        assert_eq!(g.stats().confirmed, 1);
+        // some tick of the second action extends a bar while a bar of the first still retracts
+        let mut prev = [0.18f32; 6];
+        let mut overlapped = false;
+        for (_, s) in &steps {
+            if let GaitStep::Continue {
+                target_length_m: l,
+                window,
+                ..
+            } = s
+            {
+                if *window == 2 {
+                    let rising = (0..6).any(|b| l[b] > prev[b]);
+                    let falling = (0..6).any(|b| first_bars & (1 << b) != 0 && l[b] < prev[b]);
+                    overlapped |= rising && falling;
+                }
+                prev = *l;
+            }
+        }
+        assert!(overlapped);
+    }
+
+    #[test]
     fn controller_refuses_a_rolling_gait_faster_than_its_rate_limit() {
-        let g = RollingGait::new(table(), RollingConfig { window_us: 2_000_000, ..Default::default() }, Goal::heading_deg(0.0).unwrap()).unwrap();
+        let g = RollingGait::new(
+            table(),
+            RollingConfig {
+                window_us: 2_000_000,
+                ..Default::default()
+            },
+            Goal::heading_deg(0.0).unwrap(),
+        )
+        .unwrap();
         assert!(Controller::new(ControllerConfig::default(), g).is_err());
     }
 }

@@ -29,7 +29,6 @@ const MEMBERS: usize = STRING_COUNT + BAR_COUNT;
 /// Bar penalty relative to the string stiffness.
 const BAR_WEIGHT: f64 = 1.0e6;
 
-
 /// Why no shape was found.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ShapeError {
@@ -146,7 +145,11 @@ pub fn solve(
             // geometric stiffness only of stretched strings (positive, stabilising); for the
             // bars (held by the penalty) and compressed strings it is dropped (Gauss-Newton), which
             // keeps the matrix positive semi-definite; both terms vanish at a zero-energy shape
-            let geo = if m < STRING_COUNT && r > 0.0 { r / l } else { 0.0 };
+            let geo = if m < STRING_COUNT && r > 0.0 {
+                r / l
+            } else {
+                0.0
+            };
             for a in 0..3 {
                 g[3 * i + a] += w * r * u[a];
                 g[3 * j + a] -= w * r * u[a];
@@ -299,7 +302,10 @@ mod tests {
     #[test]
     fn bad_inputs_are_refused() {
         let mut x = table2();
-        assert_eq!(solve(&mut x, &[0.18; 6], f64::NAN), Err(ShapeError::BadInput));
+        assert_eq!(
+            solve(&mut x, &[0.18; 6], f64::NAN),
+            Err(ShapeError::BadInput)
+        );
         assert_eq!(solve(&mut x, &[0.0; 6], 0.13), Err(ShapeError::BadInput));
         x[3][1] = f64::INFINITY;
         assert_eq!(solve(&mut x, &[0.18; 6], 0.13), Err(ShapeError::BadInput));

@@ -86,10 +86,16 @@ impl From<FaceError> for ModelError {
 impl core::fmt::Display for ModelError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            Self::BadParameters => f.write_str("robot parameters give no usable stroke or string rest length"),
-            Self::Shape(ShapeError::BadInput) => f.write_str("form finding: non-finite or non-positive input"),
+            Self::BadParameters => {
+                f.write_str("robot parameters give no usable stroke or string rest length")
+            }
+            Self::Shape(ShapeError::BadInput) => {
+                f.write_str("form finding: non-finite or non-positive input")
+            }
             Self::Shape(ShapeError::NoConvergence) => f.write_str("form finding did not converge"),
-            Self::Faces(FaceError::DegenerateHull) => f.write_str("the rest shape has no 20-face convex hull"),
+            Self::Faces(FaceError::DegenerateHull) => {
+                f.write_str("the rest shape has no 20-face convex hull")
+            }
             Self::Faces(FaceError::BarNotOnHull { bar }) => {
                 write!(f, "bar L{} is not an edge of two hull faces", bar + 1)
             }
@@ -172,12 +178,29 @@ fn place(x: &Shape, face: [usize; 3], anchors: &[(usize, [f64; 2])]) -> Option<P
             ss += dp[0] * dq[1] - dp[1] * dq[0];
         }
         let h = libm::sqrt(cc * cc + ss * ss);
-        let (cs, sn) = if h > 1e-18 { (cc / h, ss / h) } else { (1.0, 0.0) };
-        (cs, sn, qc[0] - (cs * pc[0] - sn * pc[1]), qc[1] - (sn * pc[0] + cs * pc[1]))
+        let (cs, sn) = if h > 1e-18 {
+            (cc / h, ss / h)
+        } else {
+            (1.0, 0.0)
+        };
+        (
+            cs,
+            sn,
+            qc[0] - (cs * pc[0] - sn * pc[1]),
+            qc[1] - (sn * pc[0] + cs * pc[1]),
+        )
     };
     let m: M3 = [
-        [cs * e1[0] - sn * e2[0], cs * e1[1] - sn * e2[1], cs * e1[2] - sn * e2[2]],
-        [sn * e1[0] + cs * e2[0], sn * e1[1] + cs * e2[1], sn * e1[2] + cs * e2[2]],
+        [
+            cs * e1[0] - sn * e2[0],
+            cs * e1[1] - sn * e2[1],
+            cs * e1[2] - sn * e2[2],
+        ],
+        [
+            sn * e1[0] + cs * e2[0],
+            sn * e1[1] + cs * e2[1],
+            sn * e1[2] + cs * e2[2],
+        ],
         e3,
     ];
     Some(Pose { m, t: [tx, ty, tz] })
@@ -210,8 +233,18 @@ fn edge_distances(pose: &Pose, x: &Shape, face: [usize; 3], g: V3) -> Option<[f6
 /// into two triangles in a deterministic way.
 fn hull_of(x: &Shape) -> Option<Hull> {
     const JITTER: [[i8; 3]; 12] = [
-        [3, -1, 4], [-1, 5, -9], [2, 6, -5], [-3, 5, 8], [-9, 7, 9], [3, -2, 3],
-        [8, -4, 6], [-2, 6, 4], [-3, 3, -8], [3, 2, 7], [-9, 5, 0], [2, -8, 8],
+        [3, -1, 4],
+        [-1, 5, -9],
+        [2, 6, -5],
+        [-3, 5, 8],
+        [-9, 7, 9],
+        [3, -2, 3],
+        [8, -4, 6],
+        [-2, 6, 4],
+        [-3, 3, -8],
+        [3, 2, 7],
+        [-9, 5, 0],
+        [2, -8, 8],
     ];
     Hull::of_any(&to_matrix(x)).or_else(|| {
         let mut y = *x;
@@ -235,7 +268,12 @@ fn sorted3(n: [usize; 3]) -> [usize; 3] {
 }
 
 /// One quasi-static run of an action from a start face (module docs).
-fn simulate(faces: &FaceSet, xs: &[Shape; PATH_STEPS + 1], hs: &[Hull; PATH_STEPS + 1], start: FaceId) -> Option<Outcome> {
+fn simulate(
+    faces: &FaceSet,
+    xs: &[Shape; PATH_STEPS + 1],
+    hs: &[Hull; PATH_STEPS + 1],
+    start: FaceId,
+) -> Option<Outcome> {
     let rest = &xs[0];
     let mut sup = faces.nodes(start);
     let mut pose = place(rest, sup, &[])?;
@@ -281,7 +319,11 @@ fn simulate(faces: &FaceSet, xs: &[Shape; PATH_STEPS + 1], hs: &[Hull; PATH_STEP
                     nk += 1;
                 }
             }
-            pose = if sup == before || nk < 2 { place(x, sup, &anchors)? } else { place(x, sup, &kept[..nk])? };
+            pose = if sup == before || nk < 2 {
+                place(x, sup, &anchors)?
+            } else {
+                place(x, sup, &kept[..nk])?
+            };
         }
         prev = k;
         let g = centre_of_mass(x);
@@ -311,7 +353,10 @@ fn simulate(faces: &FaceSet, xs: &[Shape; PATH_STEPS + 1], hs: &[Hull; PATH_STEP
                 return None;
             }
             let (p, q) = (sup[(worst + 1) % 3], sup[(worst + 2) % 3]);
-            let next = hull.faces().iter().find(|f| f.contains(p) && f.contains(q) && sorted3(f.0) != sorted3(sup))?;
+            let next = hull
+                .faces()
+                .iter()
+                .find(|f| f.contains(p) && f.contains(q) && sorted3(f.0) != sorted3(sup))?;
             let anchors = [p, q].map(|i| {
                 let gp = pose.apply(x[i]);
                 (i, [gp[0], gp[1]])
@@ -334,7 +379,8 @@ fn simulate(faces: &FaceSet, xs: &[Shape; PATH_STEPS + 1], hs: &[Hull; PATH_STEP
     let ext = extended_support.map(usize::from);
     let extended_face = faces.find(ext).or_else(|| {
         let bits = ext.iter().fold(0u16, |b, &i| b | (1 << i));
-        (0..FACE_COUNT as FaceId).find(|&f| faces.bar(f).is_some() && bits & !faces.region_bits(f) == 0)
+        (0..FACE_COUNT as FaceId)
+            .find(|&f| faces.bar(f).is_some() && bits & !faces.region_bits(f) == 0)
     });
     Some(Outcome {
         first_tip_step,
@@ -359,7 +405,11 @@ impl TipTable {
 
     /// As [`derive`](Self::derive) with the actions running between `retracted_m` (all bars at
     /// rest) and `extended_m`.
-    pub fn derive_with(robot: &Robot, retracted_m: f64, extended_m: f64) -> Result<Self, ModelError> {
+    pub fn derive_with(
+        robot: &Robot,
+        retracted_m: f64,
+        extended_m: f64,
+    ) -> Result<Self, ModelError> {
         let l0 = robot.params().string_rest_length_m();
         let fine = |v: f64| v.is_finite() && v > 0.0;
         if !(fine(l0) && fine(retracted_m) && fine(extended_m) && extended_m > retracted_m) {
@@ -378,14 +428,19 @@ impl TipTable {
         let faces = FaceSet::from_shape(&rest)?;
         let mut outcome = [[None; ACTION_COUNT]; FACE_COUNT];
         let mut xs = [rest; PATH_STEPS + 1];
-        let rest_hull = Hull::of(&to_matrix(&rest)).ok_or(ModelError::Faces(FaceError::DegenerateHull))?;
+        let rest_hull =
+            Hull::of(&to_matrix(&rest)).ok_or(ModelError::Faces(FaceError::DegenerateHull))?;
         let mut hs = [rest_hull; PATH_STEPS + 1];
         for (a, &mask) in ACTIONS.iter().enumerate() {
             let mut ok = true;
             for k in 1..=PATH_STEPS {
                 let u = k as f64 / PATH_STEPS as f64;
                 let lens: [f64; BAR_COUNT] = core::array::from_fn(|b| {
-                    if mask & (1 << b) != 0 { retracted_m + (extended_m - retracted_m) * u } else { retracted_m }
+                    if mask & (1 << b) != 0 {
+                        retracted_m + (extended_m - retracted_m) * u
+                    } else {
+                        retracted_m
+                    }
                 });
                 xs[k] = xs[k - 1];
                 if solve(&mut xs[k], &lens, l0).is_err() {
@@ -407,7 +462,13 @@ impl TipTable {
                 row[a] = simulate(&faces, &xs, &hs, f as FaceId);
             }
         }
-        Ok(Self { faces, rest, outcome, retracted_m, extended_m })
+        Ok(Self {
+            faces,
+            rest,
+            outcome,
+            retracted_m,
+            extended_m,
+        })
     }
 
     /// The faces.
@@ -436,8 +497,8 @@ impl TipTable {
 mod tests {
     use super::*;
     extern crate std;
-    use std::println;
     use crate::geom::dot;
+    use std::println;
 
     #[test]
     fn actions_are_the_singles_then_the_pairs() {
@@ -474,7 +535,9 @@ mod tests {
                 // a closed face rolls across one of its edges onto a rhombus; a rhombus rolls
                 // over a wing vertex onto the next rhombus
                 match fs.bar(f) {
-                    None => assert_eq!((shared, fs.bar(o.end_face).is_some()), (2, true), "{f} {a}"),
+                    None => {
+                        assert_eq!((shared, fs.bar(o.end_face).is_some()), (2, true), "{f} {a}")
+                    }
                     Some(_) => assert_eq!(shared, 1, "{f} {a}"),
                 }
                 assert!(o.tips >= 1 && o.first_tip_step.is_some());
@@ -513,8 +576,14 @@ mod tests {
         let a = TipTable::derive(&Robot::paper()).unwrap();
         assert_eq!(&a, paper());
         let r = Robot::paper();
-        assert_eq!(TipTable::derive_with(&r, 0.2, 0.18), Err(ModelError::BadParameters));
-        assert_eq!(TipTable::derive_with(&r, f64::NAN, 0.26), Err(ModelError::BadParameters));
+        assert_eq!(
+            TipTable::derive_with(&r, 0.2, 0.18),
+            Err(ModelError::BadParameters)
+        );
+        assert_eq!(
+            TipTable::derive_with(&r, f64::NAN, 0.26),
+            Err(ModelError::BadParameters)
+        );
         assert_eq!(a.lengths_m(), (0.18, 0.26));
     }
 
@@ -523,7 +592,11 @@ mod tests {
         // resting above the fold (0.217 m, every string taut, as a cable robot must to keep its
         // shape) the remaining stroke tips nothing; at 0.18 m the paper's robot rolls
         let taut = TipTable::derive_with(&Robot::paper(), 0.225, 0.26).unwrap();
-        let n = |t: &TipTable| (0..FACE_COUNT as FaceId).map(|f| moves(t, f).count()).sum::<usize>();
+        let n = |t: &TipTable| {
+            (0..FACE_COUNT as FaceId)
+                .map(|f| moves(t, f).count())
+                .sum::<usize>()
+        };
         assert_eq!(n(&taut), 0);
         assert!(n(paper()) > 100);
     }
@@ -535,7 +608,13 @@ mod tests {
         let fs = t.faces();
         for f in 0..20u8 {
             let n = fs.nodes(f);
-            println!("face {f} n{},n{},n{} bar {:?}", n[0] + 1, n[1] + 1, n[2] + 1, fs.bar(f).map(|b| b + 1));
+            println!(
+                "face {f} n{},n{},n{} bar {:?}",
+                n[0] + 1,
+                n[1] + 1,
+                n[2] + 1,
+                fs.bar(f).map(|b| b + 1)
+            );
             for a in 0..ACTION_COUNT {
                 if let Some(o) = t.outcome(f, a) {
                     let e = fs.nodes(o.end_face);

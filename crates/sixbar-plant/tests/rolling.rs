@@ -8,8 +8,8 @@
 use std::sync::OnceLock;
 
 use sixbar_control::{
-    Confirmation, Controller, ControllerConfig, Goal, OperatorCommand, RollEvent, RollingConfig, RollingGait,
-    State, TipTable,
+    Confirmation, Controller, ControllerConfig, Goal, OperatorCommand, RollEvent, RollingConfig,
+    RollingGait, State, TipTable,
 };
 use sixbar_hal::BankReadings;
 use sixbar_model::{Robot, RobotParams};
@@ -51,7 +51,11 @@ fn add_noise(r: &mut BankReadings, n: &Noise, rng: &mut Rng) {
         }
     }
     // small rotation: q <- q * (1, e/2)
-    let e = [rng.sym() * n.tilt_rad, rng.sym() * n.tilt_rad, rng.sym() * n.tilt_rad];
+    let e = [
+        rng.sym() * n.tilt_rad,
+        rng.sym() * n.tilt_rad,
+        rng.sym() * n.tilt_rad,
+    ];
     let q = r.imu.orientation_wxyz.map(f64::from);
     let d = [1.0, 0.5 * e[0], 0.5 * e[1], 0.5 * e[2]];
     let m = [
@@ -102,7 +106,11 @@ impl Default for Setup {
 }
 
 fn run(s: &Setup) -> Run {
-    let cfg = PlantConfig { string_law: s.law, rest_face: s.face, ..Default::default() };
+    let cfg = PlantConfig {
+        string_law: s.law,
+        rest_face: s.face,
+        ..Default::default()
+    };
     let mut plant = Plant::new(Robot::new(s.params).unwrap(), cfg).unwrap();
     plant.settle();
     let gait = RollingGait::new(table(), s.rolling, s.goal).unwrap();
@@ -147,7 +155,13 @@ fn run(s: &Setup) -> Run {
             break;
         }
     }
-    Run { metrics: rec.finish(), events, start_com, state, estimate: ctrl.gait().position_estimate_m() }
+    Run {
+        metrics: rec.finish(),
+        events,
+        start_com,
+        state,
+        estimate: ctrl.gait().position_estimate_m(),
+    }
 }
 
 fn print(name: &str, r: &Run) {
@@ -180,7 +194,8 @@ fn print(name: &str, r: &Run) {
             e.result,
             e.started_us as f64 * 1e-6,
             e.confirmed_us as f64 * 1e-6,
-            e.tip_sensed_us.map(|t| (t as f64 * 1e-6 * 10.0).round() / 10.0),
+            e.tip_sensed_us
+                .map(|t| (t as f64 * 1e-6 * 10.0).round() / 10.0),
             com[0] - r.start_com[0],
             com[1] - r.start_com[1],
             com[0] - prev[0],
@@ -196,10 +211,22 @@ fn heading(deg: f64) -> Goal {
     Goal::heading_deg(deg).unwrap()
 }
 
-/// The fastest STEP the actuators allow: 1.5 x 80 mm / 2.4 s = 50 mm/s, the plant's servo speed
-/// and the controller's rate limit.
+/// The fastest gait the actuators allow: STEP windows of 2.4 s (peak 1.5 x 80 mm / 2.4 s =
+/// 50 mm/s, the plant's servo speed and the controller's rate limit) and overlapping actions.
 fn fast() -> RollingConfig {
-    RollingConfig { window_us: 2_400_000, ..Default::default() }
+    RollingConfig {
+        window_us: 2_400_000,
+        overlap: true,
+        ..Default::default()
+    }
+}
+
+/// 2.4 s windows without overlap.
+fn short_windows() -> RollingConfig {
+    RollingConfig {
+        window_us: 2_400_000,
+        ..Default::default()
+    }
 }
 
 /// Ground-truth progress of every action along the heading (m).
@@ -218,12 +245,19 @@ fn progress_per_action(r: &Run, deg: f64) -> Vec<f64> {
 
 fn assert_every_tip_forward(name: &str, r: &Run, deg: f64, min_actions: usize) {
     print(name, r);
-    assert!(r.events.len() >= min_actions, "{name}: {} actions", r.events.len());
+    assert!(
+        r.events.len() >= min_actions,
+        "{name}: {} actions",
+        r.events.len()
+    );
     for (e, _) in &r.events {
         assert_eq!(e.result, Confirmation::Confirmed, "{name}: {e:?}");
     }
     for (k, p) in progress_per_action(r, deg).iter().enumerate() {
-        assert!(*p > 0.05, "{name}: action {k} progressed {p:.3} m along {deg} deg");
+        assert!(
+            *p > 0.05,
+            "{name}: action {k} progressed {p:.3} m along {deg} deg"
+        );
     }
     assert!(!matches!(r.state, State::Fault(_)), "{name}: {:?}", r.state);
 }
@@ -231,14 +265,34 @@ fn assert_every_tip_forward(name: &str, r: &Run, deg: f64, min_actions: usize) {
 #[test]
 fn every_tip_goes_forward_along_the_diagonal_headings() {
     for deg in [45.0, 135.0, 225.0, 315.0] {
-        let r = run(&Setup { goal: heading(deg), heading_deg: Some(deg), rolling: fast(), seconds: 16.5, ..Default::default() });
+        let r = run(&Setup {
+            goal: heading(deg),
+            heading_deg: Some(deg),
+            rolling: fast(),
+            seconds: 16.5,
+            ..Default::default()
+        });
         assert_every_tip_forward(&format!("heading {deg}"), &r, deg, 3);
         // the odometry (IMU-measured rolls) follows the ground truth
         let last = r.events.last().unwrap().1;
         let truth = [last[0] - r.start_com[0], last[1] - r.start_com[1]];
         let err = ((r.estimate[0] - truth[0]).powi(2) + (r.estimate[1] - truth[1]).powi(2)).sqrt();
-        assert!(err < 0.06, "heading {deg}: estimate {:?} truth {truth:?}", r.estimate);
+        assert!(
+            err < 0.06,
+            "heading {deg}: estimate {:?} truth {truth:?}",
+            r.estimate
+        );
     }
+}
+
+#[test]
+fn at_the_papers_actuator_speed_every_tip_goes_forward() {
+    // 80 mm over a 5 s STEP window (peak 24 mm/s): two actions of about 10 s
+    let r = run(&Setup {
+        seconds: 21.5,
+        ..Default::default()
+    });
+    assert_every_tip_forward("5 s STEP, heading 45", &r, 45.0, 2);
 }
 
 #[test]
@@ -253,30 +307,60 @@ fn a_point_goal_is_reached() {
     };
     let r = run(&s);
     print("point (0.25, 0.25)", &r);
-    assert_eq!(r.state, State::Ready, "the gait finished and the bars retracted");
+    assert_eq!(
+        r.state,
+        State::Ready,
+        "the gait finished and the bars retracted"
+    );
     let last = r.events.last().unwrap().1;
-    let d = [last[0] - r.start_com[0] - 0.25, last[1] - r.start_com[1] - 0.25];
-    assert!((d[0] * d[0] + d[1] * d[1]).sqrt() < 0.15, "ended {d:?} from the point");
+    let d = [
+        last[0] - r.start_com[0] - 0.25,
+        last[1] - r.start_com[1] - 0.25,
+    ];
+    assert!(
+        (d[0] * d[0] + d[1] * d[1]).sqrt() < 0.15,
+        "ended {d:?} from the point"
+    );
 }
 
 #[test]
 fn keeps_rolling_under_contact_and_imu_noise() {
     // every contact bit flips with probability 2 % per 1 ms reading, the IMU orientation is off
     // by up to 3 degrees per axis and the rate by up to 0.03 rad/s, all independently per tick
-    let noise = Noise { flip: 0.02, tilt_rad: 0.05, rate_rad_s: 0.03 };
-    let r = run(&Setup { noise: Some(noise), rolling: fast(), seconds: 22.0, ..Default::default() });
+    let noise = Noise {
+        flip: 0.02,
+        tilt_rad: 0.05,
+        rate_rad_s: 0.03,
+    };
+    let r = run(&Setup {
+        noise: Some(noise),
+        rolling: fast(),
+        seconds: 22.0,
+        ..Default::default()
+    });
     print("noisy, heading 45", &r);
     let progress: f64 = progress_per_action(&r, 45.0).iter().sum();
     assert!(r.events.len() >= 3, "{} actions", r.events.len());
     assert!(progress > 0.3, "{progress:.3} m along the heading");
-    assert!(r.events.iter().filter(|(e, _)| e.result == Confirmation::Confirmed).count() >= 3);
+    assert!(
+        r.events
+            .iter()
+            .filter(|(e, _)| e.result == Confirmation::Confirmed)
+            .count()
+            >= 3
+    );
 }
 
 #[test]
 fn rolls_from_other_resting_faces() {
     // a closed face (n1, n5, n11) and the other wing of the default rhombus (n7, n11, n12)
     for face in [[0, 4, 10], [6, 10, 11]] {
-        let r = run(&Setup { face: Some(face), rolling: fast(), seconds: 11.5, ..Default::default() });
+        let r = run(&Setup {
+            face: Some(face),
+            rolling: fast(),
+            seconds: 11.5,
+            ..Default::default()
+        });
         assert_every_tip_forward(&format!("from {face:?}"), &r, 45.0, 2);
     }
 }
@@ -285,8 +369,17 @@ fn rolls_from_other_resting_faces() {
 fn rolls_with_friction_varied_by_30_percent() {
     for k in [0.7, 1.3] {
         let p = RobotParams::default();
-        let params = RobotParams { static_friction: p.static_friction * k, dynamic_friction: p.dynamic_friction * k, ..p };
-        let r = run(&Setup { params, rolling: fast(), seconds: 11.5, ..Default::default() });
+        let params = RobotParams {
+            static_friction: p.static_friction * k,
+            dynamic_friction: p.dynamic_friction * k,
+            ..p
+        };
+        let r = run(&Setup {
+            params,
+            rolling: fast(),
+            seconds: 11.5,
+            ..Default::default()
+        });
         assert_every_tip_forward(&format!("friction x{k}"), &r, 45.0, 2);
     }
 }
@@ -295,10 +388,17 @@ fn rolls_with_friction_varied_by_30_percent() {
 
 /// Runs one action open loop from `face` (STEP extension over `window_s`, STEP retraction, 2 s
 /// of rest) and returns the face sensed at the end.
-fn plant_outcome(face: [usize; 3], action: usize, window_s: f64) -> Option<sixbar_control::faces::FaceId> {
+fn plant_outcome(
+    face: [usize; 3],
+    action: usize,
+    window_s: f64,
+) -> Option<sixbar_control::faces::FaceId> {
     use sixbar_control::step;
     use sixbar_control::tipmodel::ACTIONS;
-    let cfg = PlantConfig { rest_face: Some(face), ..Default::default() };
+    let cfg = PlantConfig {
+        rest_face: Some(face),
+        ..Default::default()
+    };
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     p.settle();
     let mask = ACTIONS[action];
@@ -311,11 +411,17 @@ fn plant_outcome(face: [usize; 3], action: usize, window_s: f64) -> Option<sixba
             step(t - window_s, 0.0, 0.26, window_s, 0.18).unwrap()
         };
         let cmd = core::array::from_fn(|b| if mask & (1 << b) != 0 { l as f32 } else { 0.18 });
-        p.apply_command(&sixbar_hal::BankCommand { target_length_m: cmd }).unwrap();
+        p.apply_command(&sixbar_hal::BankCommand {
+            target_length_m: cmd,
+        })
+        .unwrap();
         p.advance(1000);
     }
     let r = p.readings();
-    table().faces().sense(r.ground_contact, r.imu.orientation_wxyz).map(|s| s.face)
+    table()
+        .faces()
+        .sense(r.ground_contact, r.imu.orientation_wxyz)
+        .map(|s| s.face)
 }
 
 fn agreement(faces: &[[usize; 3]], actions: &[usize]) -> (usize, usize, Vec<String>) {
@@ -331,7 +437,10 @@ fn agreement(faces: &[[usize; 3]], actions: &[usize]) -> (usize, usize, Vec<Stri
             if got.is_some_and(|g| fs.same_rhombus(g, o.end_face)) {
                 agree += 1;
             } else {
-                bad.push(format!("face {face:?} action {a}: model {} plant {got:?}", o.end_face));
+                bad.push(format!(
+                    "face {face:?} action {a}: model {} plant {got:?}",
+                    o.end_face
+                ));
             }
         }
     }
@@ -364,14 +473,20 @@ fn model_against_plant_survey() {
             if let Some(o) = t.outcome(f, a) {
                 if !fs.same_rhombus(o.end_face, f) {
                     moving.1 += 1;
-                    if !bad.iter().any(|b| b.starts_with(&format!("face {face:?} action {a}:"))) {
+                    if !bad
+                        .iter()
+                        .any(|b| b.starts_with(&format!("face {face:?} action {a}:")))
+                    {
                         moving.0 += 1;
                     }
                 }
             }
         }
     }
-    println!("predicted rolls confirmed by the plant: {}/{}", moving.0, moving.1);
+    println!(
+        "predicted rolls confirmed by the plant: {}/{}",
+        moving.0, moving.1
+    );
     for b in &bad {
         println!("  {b}");
     }
@@ -382,11 +497,21 @@ fn model_against_plant_survey() {
 fn sweep_line(name: &str, r: &Run) {
     let m = &r.metrics;
     let n = r.events.len();
-    let conf = r.events.iter().filter(|(e, _)| e.result == Confirmation::Confirmed).count();
+    let conf = r
+        .events
+        .iter()
+        .filter(|(e, _)| e.result == Confirmation::Confirmed)
+        .count();
     println!(
         "| {name} | {:.3} | {:.3} | {:.3} | {:.3} | {} | {conf}/{n} | {:.4} | {:.2} | {:.0} |",
-        m.along_heading_m, m.lateral_drift_final_m, m.lateral_drift_max_m, m.path_length_m, m.tip_overs,
-        m.body_lengths_per_s, m.stroke_per_distance, m.peak_actuator_force_n
+        m.along_heading_m,
+        m.lateral_drift_final_m,
+        m.lateral_drift_max_m,
+        m.path_length_m,
+        m.tip_overs,
+        m.body_lengths_per_s,
+        m.stroke_per_distance,
+        m.peak_actuator_force_n
     );
 }
 
@@ -395,11 +520,24 @@ fn sweep_line(name: &str, r: &Run) {
 fn sweep_headings_and_speeds() {
     for (label, cfg) in [
         ("5 s STEP", RollingConfig::default()),
-        ("5 s STEP, early retract", RollingConfig { early_retract: true, ..Default::default() }),
-        ("2.4 s STEP", fast()),
+        (
+            "5 s STEP, early retract",
+            RollingConfig {
+                early_retract: true,
+                ..Default::default()
+            },
+        ),
+        ("2.4 s STEP", short_windows()),
+        ("2.4 s STEP, overlap", fast()),
     ] {
         for deg in [0.0, 30.0, 45.0, 90.0, 135.0, 200.0] {
-            let r = run(&Setup { goal: heading(deg), heading_deg: Some(deg), rolling: cfg, seconds: 60.0, ..Default::default() });
+            let r = run(&Setup {
+                goal: heading(deg),
+                heading_deg: Some(deg),
+                rolling: cfg,
+                seconds: 60.0,
+                ..Default::default()
+            });
             sweep_line(&format!("{label}, {deg} deg"), &r);
         }
     }
@@ -410,21 +548,49 @@ fn sweep_headings_and_speeds() {
 fn sweep_robustness() {
     let faces: Vec<[usize; 3]> = (0..20u8).map(|f| table().faces().nodes(f)).collect();
     for face in faces {
-        let r = run(&Setup { face: Some(face), rolling: fast(), seconds: 60.0, ..Default::default() });
+        let r = run(&Setup {
+            face: Some(face),
+            rolling: fast(),
+            seconds: 60.0,
+            ..Default::default()
+        });
         sweep_line(&format!("face {:?}", face.map(|i| i + 1)), &r);
     }
     for k in [0.7, 0.85, 1.15, 1.3] {
         let p = RobotParams::default();
-        let params = RobotParams { static_friction: p.static_friction * k, dynamic_friction: p.dynamic_friction * k, ..p };
-        let r = run(&Setup { params, rolling: fast(), seconds: 60.0, ..Default::default() });
+        let params = RobotParams {
+            static_friction: p.static_friction * k,
+            dynamic_friction: p.dynamic_friction * k,
+            ..p
+        };
+        let r = run(&Setup {
+            params,
+            rolling: fast(),
+            seconds: 60.0,
+            ..Default::default()
+        });
         sweep_line(&format!("friction x{k}"), &r);
     }
     for (flip, tilt) in [(0.01, 0.02), (0.02, 0.05), (0.05, 0.1)] {
-        let noise = Noise { flip, tilt_rad: tilt, rate_rad_s: 0.03 };
-        let r = run(&Setup { noise: Some(noise), rolling: fast(), seconds: 60.0, ..Default::default() });
+        let noise = Noise {
+            flip,
+            tilt_rad: tilt,
+            rate_rad_s: 0.03,
+        };
+        let r = run(&Setup {
+            noise: Some(noise),
+            rolling: fast(),
+            seconds: 60.0,
+            ..Default::default()
+        });
         sweep_line(&format!("noise flip {flip} tilt {tilt} rad"), &r);
     }
-    let r = run(&Setup { law: StringLaw::TensionOnly, rolling: fast(), seconds: 60.0, ..Default::default() });
+    let r = run(&Setup {
+        law: StringLaw::TensionOnly,
+        rolling: fast(),
+        seconds: 60.0,
+        ..Default::default()
+    });
     sweep_line("tension-only", &r);
     print("tension-only", &r);
 }
@@ -436,16 +602,30 @@ fn explore() {
     let h: f64 = env("HEADING").and_then(|s| s.parse().ok()).unwrap_or(45.0);
     let secs: f64 = env("SECS").and_then(|s| s.parse().ok()).unwrap_or(60.0);
     let win: u64 = env("WIN").and_then(|s| s.parse().ok()).unwrap_or(5_000_000);
-    let law = if env("LAW").as_deref() == Some("t") { StringLaw::TensionOnly } else { StringLaw::Bidirectional };
+    let law = if env("LAW").as_deref() == Some("t") {
+        StringLaw::TensionOnly
+    } else {
+        StringLaw::Bidirectional
+    };
     let s = Setup {
         goal: heading(h),
         heading_deg: Some(h),
         seconds: secs,
         law,
-        rolling: RollingConfig { window_us: win, early_retract: env("EARLY").is_some(), ..Default::default() },
+        rolling: RollingConfig {
+            window_us: win,
+            early_retract: env("EARLY").is_some(),
+            overlap: env("OVERLAP").is_some(),
+            overlap_rate_rad_s: env("ORATE").and_then(|s| s.parse().ok()).unwrap_or(0.5),
+            ..Default::default()
+        },
         noise: env("NOISE").map(|s| {
             let v: Vec<f64> = s.split(',').map(|x| x.parse().unwrap()).collect();
-            Noise { flip: v[0], tilt_rad: v[1], rate_rad_s: v[2] }
+            Noise {
+                flip: v[0],
+                tilt_rad: v[1],
+                rate_rad_s: v[2],
+            }
         }),
         ..Default::default()
     };

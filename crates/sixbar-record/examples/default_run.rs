@@ -28,7 +28,13 @@ fn main() -> ExitCode {
     match record(&path, seconds) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            let mut msg = e.to_string();
+            let mut source = e.source();
+            while let Some(s) = source {
+                msg = format!("{msg}: {s}");
+                source = s.source();
+            }
+            eprintln!("error: {msg}");
             ExitCode::from(2)
         }
     }

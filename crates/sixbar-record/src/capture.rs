@@ -84,20 +84,28 @@ pub fn run_header(
     controller: &ControllerConfig,
     gait: &TimetableGait,
 ) -> Header {
+    let mut h = base_header(source, robot, plant, gait.schedule().to_string());
+    if let Ok(v) = serde_json::to_value(ControllerSetup::of(controller, gait)) {
+        h.extra.insert(CONTROLLER_KEY.into(), v);
+    }
+    h
+}
+
+/// The header of a run whose gait is not a timetable (e.g. a closed-loop gait): everything but
+/// the controller setup, so the log can be exported and reported but `sixbar replay` says it
+/// cannot rebuild the controller. `gait` describes the gait for people.
+pub fn base_header(source: &str, robot: &RobotParams, plant: &PlantConfig, gait: String) -> Header {
     let mut h = Header {
         tool: concat!("sixbar ", env!("CARGO_PKG_VERSION")).into(),
         source: source.into(),
         robot: *robot,
-        gait_table: gait.schedule().to_string(),
+        gait_table: gait,
         string_law: plant.string_law.to_string(),
         dt_s: plant.dt_s,
         control_period_us: plant.control_period_us,
         rest_face: plant.rest_face,
         ..Header::default()
     };
-    if let Ok(v) = serde_json::to_value(ControllerSetup::of(controller, gait)) {
-        h.extra.insert(CONTROLLER_KEY.into(), v);
-    }
     if let Ok(v) = serde_json::to_value(plant) {
         h.extra.insert(PLANT_KEY.into(), v);
     }

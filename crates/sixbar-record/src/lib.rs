@@ -41,7 +41,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
     /// The log file could not be created.
-    #[error("cannot create log {}: {source}", path.display())]
+    #[error("cannot create log {}", path.display())]
     Create {
         /// The path that was asked for.
         path: PathBuf,
@@ -49,7 +49,7 @@ pub enum RecordError {
         source: std::io::Error,
     },
     /// Writing to the log failed (disk full, I/O error).
-    #[error("writing the log: {0}")]
+    #[error("writing the log")]
     Io(#[from] std::io::Error),
     /// A record could not be encoded.
     #[error("encoding a log frame: {0}")]

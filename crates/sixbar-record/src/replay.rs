@@ -8,7 +8,7 @@
 
 use crate::capture::{ControllerSetup, operator_command, state_code};
 use crate::run::{Record, RunLog};
-use sixbar_control::{CommandDigest, Controller, TimetableGait};
+use sixbar_control::{CommandDigest, Controller, ControllerConfig, Gait};
 use sixbar_hal::{BAR_COUNT, BankCommand, BankReadings, ErrorKind};
 use sixbar_msgs::SensorFrame;
 use std::collections::BTreeMap;
@@ -139,17 +139,17 @@ enum Input {
 /// Replays `log` (see the [module docs](self)). `Err` when the controller cannot be rebuilt.
 pub fn replay(log: &RunLog) -> Result<ReplayReport, String> {
     let (setup, gait) = ControllerSetup::from_header(&log.header)?;
-    replay_with(log, setup, gait)
+    replay_with(log, setup.config, gait)
 }
 
-/// Replays with an explicit controller setup (e.g. to test a changed controller against an
-/// old log).
-pub fn replay_with(
+/// Replays with an explicit controller and gait, any [`Gait`] (a closed-loop one, or a changed
+/// controller tested against an old log).
+pub fn replay_with<G: Gait>(
     log: &RunLog,
-    setup: ControllerSetup,
-    gait: TimetableGait,
+    config: ControllerConfig,
+    gait: G,
 ) -> Result<ReplayReport, String> {
-    let mut ctrl = Controller::new(setup.config, gait)
+    let mut ctrl = Controller::new(config, gait)
         .map_err(|e| format!("the log's controller configuration is invalid: {e}"))?;
     let mut report = ReplayReport {
         commands: 0,

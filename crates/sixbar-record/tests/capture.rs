@@ -102,15 +102,7 @@ fn a_different_controller_diverges_at_the_first_tick_it_acts_differently() {
     assert_eq!(setup.config, ControllerConfig::default());
     // The same table with the quintic STEP5 instead of the cubic STEP.
     let step5 = TimetableGait::new(*gait.schedule(), sixbar_control::Profile::Step5);
-    let report = replay_with(
-        &log,
-        ControllerSetup {
-            profile: sixbar_control::Profile::Step5,
-            ..setup
-        },
-        step5,
-    )
-    .unwrap();
+    let report = replay_with(&log, setup.config, step5).unwrap();
     let Some(Divergence::Command { index, .. }) = report.first_divergence.clone() else {
         panic!("no divergence: {report:?}");
     };

@@ -83,6 +83,10 @@ pub struct RollingArgs {
     /// `--gait rolling`: start retracting as soon as the expected tip is sensed.
     #[arg(long)]
     pub early_retract: bool,
+    /// `--gait rolling`: start the next action as soon as the robot is on the predicted face,
+    /// while the previous bars are still retracting (the fastest gait, with `--window 2.4`).
+    #[arg(long)]
+    pub overlap: bool,
 }
 
 /// `X,Y` in metres.
@@ -232,6 +236,8 @@ impl Setup {
                 extended_m: p.bar_max_length_m as f32,
                 window_us,
                 early_retract: ra.early_retract,
+                overlap: ra.overlap,
+                overlap_rate_rad_s: 0.2,
                 ..sixbar_control::RollingConfig::default()
             };
             let goal = match ra.goto {
@@ -243,8 +249,8 @@ impl Setup {
             };
             Some(RollingSetup { config, goal })
         } else {
-            if ra.goto.is_some() || ra.early_retract {
-                bail!("--goto and --early-retract need --gait rolling");
+            if ra.goto.is_some() || ra.early_retract || ra.overlap {
+                bail!("--goto, --early-retract and --overlap need --gait rolling");
             }
             None
         };
@@ -416,6 +422,10 @@ pub struct RollingReport {
     pub controller_rate_limit_m_s: f64,
     /// Early retraction on.
     pub early_retract: bool,
+    /// Overlapping actions on.
+    pub overlap: bool,
+    /// Actions started while the previous one was still retracting.
+    pub overlaps: u32,
     /// Actions started.
     pub actions: u32,
     /// Tips onto the predicted rhombus.
@@ -496,6 +506,8 @@ pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
         actuator_speed_limit_m_s: setup.plant.actuator.max_speed_m_s,
         controller_rate_limit_m_s: f64::from(setup.controller.max_rate_m_per_s),
         early_retract: c.early_retract,
+        overlap: c.overlap,
+        overlaps: stats.overlaps,
         actions: stats.actions,
         confirmed: stats.confirmed,
         unexpected: stats.unexpected,
@@ -692,7 +704,12 @@ fn print_table(o: &Outcome, setup: &Setup) {
             r.peak_bar_speed_m_s * 1e3,
             r.actuator_speed_limit_m_s * 1e3,
             r.controller_rate_limit_m_s * 1e3,
-            if r.early_retract { ", early retraction" } else { "" }
+            match (r.early_retract, r.overlap) {
+                (true, true) => ", early retraction, overlapping actions",
+                (true, false) => ", early retraction",
+                (false, true) => ", overlapping actions",
+                (false, false) => "",
+            }
         );
         println!(
             "  {} actions: {} tips confirmed onto the predicted face, {} onto another face, {} missed; odometry ({:.3}, {:.3}) m",

@@ -38,7 +38,7 @@ pub enum ReportError {
         message: String,
     },
     /// Writing a file failed.
-    #[error("writing {}: {source}", path.display())]
+    #[error("writing {}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
