@@ -24,7 +24,6 @@
 
 #![warn(missing_docs)]
 
-mod map;
 
 use anyhow::{Context, bail};
 pub use clap::Parser;
@@ -279,7 +278,7 @@ impl Firmware<'_> {
     ) -> Result<TickOutput, IpcError> {
         for c in ports.operator_commands()? {
             match c {
-                Ok(code) => self.handle(now_us, map::operator_command(code), "operator"),
+                Ok(code) => self.handle(now_us, code.into(), "operator"),
                 Err(r) => {
                     self.operator.invalid += 1;
                     self.log(now_us, format_args!("operator frame refused: {r}"));
@@ -291,8 +290,8 @@ impl Firmware<'_> {
         let readings = bank.read().map_err(|e| e.kind());
         let mut out = self.ctrl.tick(now_us, readings.as_ref().map_err(|k| *k));
         bank.set_controller_state(
-            map::state_code(&out.state),
-            map::fault_code(&out.state),
+            sixbar_msgs::control::state_code(&out.state),
+            sixbar_msgs::control::fault_code(&out.state),
             out.gait_time_us.is_some(),
         );
         if out.command_valid

@@ -207,6 +207,8 @@ pub struct RollEvent {
     pub tip_sensed_us: Option<u64>,
     /// Position estimate after it (m, relative to the start).
     pub position_m: [f64; 2],
+    /// The displacement the table predicted for it, in the world (m).
+    pub predicted_m: [f64; 2],
 }
 
 /// Counters of a run.
@@ -225,6 +227,9 @@ pub struct RollingStats {
     /// Actions planned and started while the previous one was still retracting.
     pub overlaps: u32,
 }
+
+/// A candidate action: index into [`ACTIONS`], its outcome, its world displacement (m).
+type Candidate = (usize, Outcome, [f64; 2]);
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Plan {
@@ -457,10 +462,10 @@ impl<'t> RollingGait<'t> {
     }
 
     /// Chooses the next action from `face` (module docs); `None` if nothing moves the robot.
-    fn choose(&self, face: FaceId, q: [f64; 4]) -> Option<(usize, Outcome, [f64; 2])> {
+    fn choose(&self, face: FaceId, q: [f64; 4]) -> Option<Candidate> {
         let f = usize::from(face) % FACE_COUNT;
         let p = self.position;
-        let mut cands: [Option<(usize, Outcome, [f64; 2])>; ACTION_COUNT] = [None; ACTION_COUNT];
+        let mut cands: [Option<Candidate>; ACTION_COUNT] = [None; ACTION_COUNT];
         let mut best_progress = f64::NEG_INFINITY;
         let partner = self.faces().partner(face);
         // on a rhombus the sensed wing may be wrong (the robot can rest almost on the bar):
@@ -498,7 +503,7 @@ impl<'t> RollingGait<'t> {
                 best_progress = best_progress.max(unit[0] * w[0] + unit[1] * w[1]);
             }
         }
-        let mut best: Option<(f64, (usize, Outcome, [f64; 2]))> = None;
+        let mut best: Option<(f64, Candidate)> = None;
         for c in cands.iter().flatten() {
             let (a, o, w) = *c;
             let after = [p[0] + w[0], p[1] + w[1]];
@@ -586,6 +591,7 @@ impl<'t> RollingGait<'t> {
             confirmed_us: now,
             tip_sensed_us: plan.tip_us,
             position_m: self.position,
+            predicted_m: plan.world_disp,
         });
     }
 

@@ -70,13 +70,14 @@ fn energy(x: &Shape, rest: &[f64; MEMBERS]) -> f64 {
 
 /// In-place Cholesky solve of `a y = b` (`a` symmetric positive definite, only its lower
 /// triangle is used and overwritten). Returns `false` if `a` is not positive definite.
+#[allow(clippy::needless_range_loop)] // textbook index form of the factorisation
 fn cholesky_solve(a: &mut [[f64; N]; N], b: &mut [f64; N]) -> bool {
     for j in 0..N {
         let mut d = a[j][j];
         for k in 0..j {
             d -= a[j][k] * a[j][k];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if !(d.is_finite() && d > 0.0) {
             return false;
         }
         let d = libm::sqrt(d);
@@ -136,7 +137,7 @@ pub fn solve(
             let (i, j) = member(m);
             let d = sub(x[i], x[j]);
             let l = norm(d);
-            if !(l > 1e-12) {
+            if l.is_nan() || l <= 1e-12 {
                 return Err(ShapeError::NoConvergence);
             }
             let u = scale(d, 1.0 / l);
@@ -215,7 +216,7 @@ pub fn solve(
             bar_error_m = bar_error_m.max(r.abs());
         }
     }
-    if !converged || !(bar_error_m < 1e-6) {
+    if !converged || bar_error_m.is_nan() || bar_error_m >= 1e-6 {
         return Err(ShapeError::NoConvergence);
     }
     Ok(ShapeReport {

@@ -216,7 +216,7 @@ fn edge_distances(pose: &Pose, x: &Shape, face: [usize; 3], g: V3) -> Option<[f6
         let (a, b, c) = (p[k], p[(k + 1) % 3], p[(k + 2) % 3]);
         let e = [c[0] - b[0], c[1] - b[1]];
         let len = libm::sqrt(e[0] * e[0] + e[1] * e[1]);
-        if !(len > 1e-12) {
+        if len.is_nan() || len <= 1e-12 {
             return None;
         }
         let side = |r: V3| (e[0] * (r[1] - b[1]) - e[1] * (r[0] - b[0])) / len;
@@ -615,12 +615,12 @@ mod tests {
                 n[2] + 1,
                 fs.bar(f).map(|b| b + 1)
             );
-            for a in 0..ACTION_COUNT {
+            for (a, mask) in ACTIONS.iter().enumerate() {
                 if let Some(o) = t.outcome(f, a) {
                     let e = fs.nodes(o.end_face);
                     println!(
                         "   {:#08b} tip@{:?} ext{:?} end n{},n{},n{} tips {} d={:.3},{:.3},{:.3} |d|={:.3} margin {:.4} amb {}",
-                        ACTIONS[a],
+                        mask,
                         o.first_tip_step,
                         o.extended_support.map(|i| i + 1),
                         e[0] + 1,
@@ -635,7 +635,7 @@ mod tests {
                         o.ambiguous
                     );
                 } else {
-                    println!("   {:#08b} none", ACTIONS[a]);
+                    println!("   {mask:#08b} none");
                 }
             }
         }

@@ -28,6 +28,8 @@
 #![warn(missing_docs)]
 
 mod check;
+#[cfg(feature = "control")]
+pub mod control;
 mod command;
 mod operator;
 mod sensor;

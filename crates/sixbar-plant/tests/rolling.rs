@@ -185,7 +185,7 @@ fn print(name: &str, r: &Run) {
     let mut prev = r.start_com;
     for (e, com) in &r.events {
         println!(
-            "   #{} L{:06b} {:>2}->{:>2} (exp {:>2}) {:?} t={:.1}..{:.1}s tip@{:?} com ({:+.3},{:+.3}) d=({:+.3},{:+.3}) est ({:+.3},{:+.3})",
+            "   #{} L{:06b} {:>2}->{:>2} (exp {:>2}) {:?} t={:.1}..{:.1}s tip@{:?} com ({:+.3},{:+.3}) d=({:+.3},{:+.3}) pred ({:+.3},{:+.3}) est ({:+.3},{:+.3})",
             e.index,
             e.bars,
             e.start,
@@ -200,6 +200,8 @@ fn print(name: &str, r: &Run) {
             com[1] - r.start_com[1],
             com[0] - prev[0],
             com[1] - prev[1],
+            e.predicted_m[0],
+            e.predicted_m[1],
             e.position_m[0],
             e.position_m[1],
         );
@@ -470,15 +472,15 @@ fn model_against_plant_survey() {
     for &face in &faces {
         let f = fs.find(face).unwrap();
         for &a in &actions {
-            if let Some(o) = t.outcome(f, a) {
-                if !fs.same_rhombus(o.end_face, f) {
-                    moving.1 += 1;
-                    if !bad
-                        .iter()
-                        .any(|b| b.starts_with(&format!("face {face:?} action {a}:")))
-                    {
-                        moving.0 += 1;
-                    }
+            if let Some(o) = t.outcome(f, a)
+                && !fs.same_rhombus(o.end_face, f)
+            {
+                moving.1 += 1;
+                if !bad
+                    .iter()
+                    .any(|b| b.starts_with(&format!("face {face:?} action {a}:")))
+                {
+                    moving.0 += 1;
                 }
             }
         }
@@ -619,6 +621,10 @@ fn explore() {
             overlap_rate_rad_s: env("ORATE").and_then(|s| s.parse().ok()).unwrap_or(0.5),
             ..Default::default()
         },
+        face: env("FACE").map(|s| {
+            let v: Vec<usize> = s.split(',').map(|x| x.parse::<usize>().unwrap() - 1).collect();
+            [v[0], v[1], v[2]]
+        }),
         noise: env("NOISE").map(|s| {
             let v: Vec<f64> = s.split(',').map(|x| x.parse().unwrap()).collect();
             Noise {

@@ -18,15 +18,13 @@ use crate::run::Record;
 use crate::{Header, RecordError, RecordStats, Recorder, RecorderConfig};
 use serde::{Deserialize, Serialize};
 use sixbar_control::{
-    ControllerConfig, FaultReason, OperatorCommand, Profile, Repeat, Schedule, ScheduleParams,
-    State, TickOutput, TimetableGait,
+    ControllerConfig, OperatorCommand, Profile, Repeat, Schedule, ScheduleParams, TickOutput,
+    TimetableGait,
 };
 use sixbar_hal::{BankReadings, ErrorKind};
 use sixbar_model::RobotParams;
-use sixbar_msgs::{
-    ActuatorCommandFrame, CommandMode, ControllerFault, ControllerStateCode, OperatorCode,
-    OperatorFrame, SensorFrame, TelemetryFrame,
-};
+use sixbar_msgs::control::{fault_code, state_code};
+use sixbar_msgs::{ActuatorCommandFrame, CommandMode, OperatorFrame, SensorFrame, TelemetryFrame};
 use sixbar_plant::{Plant, PlantConfig, Snapshot};
 use std::cell::RefCell;
 use std::path::Path;
@@ -110,58 +108,6 @@ pub fn base_header(source: &str, robot: &RobotParams, plant: &PlantConfig, gait:
         h.extra.insert(PLANT_KEY.into(), v);
     }
     h
-}
-
-/// The wire codes of a controller state and of its fault reason.
-pub fn state_code(state: &State) -> (ControllerStateCode, ControllerFault) {
-    let code = match state {
-        State::Idle => ControllerStateCode::Idle,
-        State::Homing => ControllerStateCode::Homing,
-        State::Ready => ControllerStateCode::Ready,
-        State::Running { .. } => ControllerStateCode::Running,
-        State::Paused { .. } => ControllerStateCode::Paused,
-        State::Stopping => ControllerStateCode::Stopping,
-        State::Fault(_) => ControllerStateCode::Fault,
-    };
-    let fault = match state {
-        State::Fault(reason) => match reason {
-            FaultReason::EmergencyStop => ControllerFault::EmergencyStop,
-            FaultReason::Actuator { .. } => ControllerFault::Actuator,
-            FaultReason::CommandRejected { .. } => ControllerFault::CommandRejected,
-            FaultReason::TrackingError { .. } => ControllerFault::TrackingError,
-            FaultReason::SensorTimeout { .. } => ControllerFault::SensorTimeout,
-            FaultReason::NonFiniteReading(_) => ControllerFault::NonFiniteReading,
-            FaultReason::HomingTimeout | FaultReason::StopTimeout => ControllerFault::RampTimeout,
-            FaultReason::Gait(_) => ControllerFault::Gait,
-            FaultReason::ClockWentBackwards { .. } => ControllerFault::Other,
-        },
-        _ => ControllerFault::None,
-    };
-    (code, fault)
-}
-
-/// The wire code of an operator command.
-pub fn operator_code(cmd: OperatorCommand) -> OperatorCode {
-    match cmd {
-        OperatorCommand::Start => OperatorCode::Start,
-        OperatorCommand::Pause => OperatorCode::Pause,
-        OperatorCommand::Resume => OperatorCode::Resume,
-        OperatorCommand::Stop => OperatorCode::Stop,
-        OperatorCommand::EmergencyStop => OperatorCode::EmergencyStop,
-        OperatorCommand::Reset => OperatorCode::Reset,
-    }
-}
-
-/// The controller command of a wire operator code.
-pub fn operator_command(code: OperatorCode) -> OperatorCommand {
-    match code {
-        OperatorCode::Start => OperatorCommand::Start,
-        OperatorCode::Pause => OperatorCommand::Pause,
-        OperatorCode::Resume => OperatorCommand::Resume,
-        OperatorCode::Stop => OperatorCommand::Stop,
-        OperatorCode::EmergencyStop => OperatorCommand::EmergencyStop,
-        OperatorCode::Reset => OperatorCommand::Reset,
-    }
 }
 
 /// The telemetry frame of a plant snapshot: the ground truth as observers receive it.
@@ -256,7 +202,7 @@ impl RunCapture {
     pub fn operator(&self, now_us: u64, cmd: OperatorCommand, accepted: bool) {
         let mut g = self.inner.borrow_mut();
         g.operator_seq += 1;
-        let frame = OperatorFrame::new(self.session, g.operator_seq, operator_code(cmd));
+        let frame = OperatorFrame::new(self.session, g.operator_seq, cmd.into());
         g.recorder.record(Record::Operator {
             time_us: now_us,
             frame,
@@ -284,7 +230,7 @@ impl RunCapture {
             }
         }
         g.command_seq += 1;
-        let (state, fault) = state_code(&out.state);
+        let (state, fault) = (state_code(&out.state), fault_code(&out.state));
         let mut c = ActuatorCommandFrame::track(
             self.session,
             g.command_seq,

@@ -6,7 +6,8 @@
 //! recorded since the previous command; failing that (an observer that received the frames out
 //! of order), the sensor frame that answers the previous command by sequence number.
 
-use crate::capture::{ControllerSetup, operator_command, state_code};
+use crate::capture::ControllerSetup;
+use sixbar_msgs::control::state_code;
 use crate::run::{Record, RunLog};
 use sixbar_control::{CommandDigest, Controller, ControllerConfig, Gait};
 use sixbar_hal::{BAR_COUNT, BankCommand, BankReadings, ErrorKind};
@@ -185,7 +186,7 @@ pub fn replay_with<G: Gait>(
                     continue;
                 };
                 report.operators += 1;
-                let ok = ctrl.handle(*time_us, operator_command(code)).is_ok();
+                let ok = ctrl.handle(*time_us, code.into()).is_ok();
                 if ok != *accepted && report.first_divergence.is_none() {
                     report.first_divergence = Some(Divergence::Operator {
                         time_us: *time_us,
@@ -246,7 +247,7 @@ pub fn replay_with<G: Gait>(
                             recorded_m: c.target_length_m,
                             replayed_m: out.command.target_length_m,
                             recorded_state: c.controller_state().name(),
-                            replayed_state: state_code(&out.state).0.name(),
+                            replayed_state: state_code(&out.state).name(),
                         });
                     }
                 }

@@ -470,23 +470,14 @@ pub fn telemetry_frame(
     commands_applied: u64,
     flags: PlantFlags,
 ) -> TelemetryFrame {
-    let mut t = TelemetryFrame::new(session, sequence);
-    t.time_us = s.time_us;
-    t.answers_sequence = gate.last_sequence();
+    let mut t = sixbar_record::capture::telemetry_from_snapshot(
+        s,
+        session,
+        sequence,
+        gate.last_sequence(),
+    );
     t.commands_applied = commands_applied;
-    t.node_position_m = s.nodes_m;
-    t.node_velocity_m_s = s.velocities_m_s;
-    t.center_of_mass_m = s.com_m;
-    t.center_of_mass_velocity_m_s = s.com_velocity_m_s;
-    t.bar_length_m = s.bar_lengths_m;
-    t.actuator_force_n = s.actuator_forces_n;
-    t.string_tension_n = s.string_tensions_n;
-    t.contact_normal_n = s.contact_normal_n;
-    t.contact_friction_n = s.contact_friction_n;
-    t.kinetic_energy_j = s.kinetic_energy_j;
-    t.potential_energy_j = s.potential_energy_j;
     t.rejections = gate.counters();
-    t.ground_contact = s.ground_contact;
     t.flags = flags.0;
     t
 }

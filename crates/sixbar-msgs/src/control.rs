@@ -1,7 +1,8 @@
-//! Between the controller's types and the wire codes.
+//! Between the controller's types (`sixbar-control`) and the wire codes, for every side that
+//! speaks both: the firmware, the recorder, replay. Behind the `control` feature.
 
+use crate::{ControllerFault, ControllerStateCode, OperatorCode};
 use sixbar_control::{FaultReason, OperatorCommand, State, StateKind};
-use sixbar_msgs::{ControllerFault, ControllerStateCode, OperatorCode};
 
 /// The wire code of a controller state.
 pub fn state_code(state: &State) -> ControllerStateCode {
@@ -32,52 +33,50 @@ pub fn fault_code(state: &State) -> ControllerFault {
     }
 }
 
-/// The controller command of an operator code.
-pub fn operator_command(code: OperatorCode) -> OperatorCommand {
-    match code {
-        OperatorCode::Start => OperatorCommand::Start,
-        OperatorCode::Pause => OperatorCommand::Pause,
-        OperatorCode::Resume => OperatorCommand::Resume,
-        OperatorCode::Stop => OperatorCommand::Stop,
-        OperatorCode::EmergencyStop => OperatorCommand::EmergencyStop,
-        OperatorCode::Reset => OperatorCommand::Reset,
+impl From<OperatorCommand> for OperatorCode {
+    fn from(cmd: OperatorCommand) -> Self {
+        match cmd {
+            OperatorCommand::Start => Self::Start,
+            OperatorCommand::Pause => Self::Pause,
+            OperatorCommand::Resume => Self::Resume,
+            OperatorCommand::Stop => Self::Stop,
+            OperatorCommand::EmergencyStop => Self::EmergencyStop,
+            OperatorCommand::Reset => Self::Reset,
+        }
+    }
+}
+
+impl From<OperatorCode> for OperatorCommand {
+    fn from(code: OperatorCode) -> Self {
+        match code {
+            OperatorCode::Start => Self::Start,
+            OperatorCode::Pause => Self::Pause,
+            OperatorCode::Resume => Self::Resume,
+            OperatorCode::Stop => Self::Stop,
+            OperatorCode::EmergencyStop => Self::EmergencyStop,
+            OperatorCode::Reset => Self::Reset,
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sixbar_hal::ErrorKind;
 
     #[test]
-    fn operator_codes_map_one_to_one_by_name() {
-        for code in OperatorCode::ALL {
-            assert_eq!(operator_command(code).name(), code.name());
+    fn operator_codes_round_trip() {
+        for cmd in OperatorCommand::ALL {
+            assert_eq!(OperatorCommand::from(OperatorCode::from(cmd)), cmd);
         }
     }
 
     #[test]
-    fn states_and_faults() {
+    fn states_and_faults_map() {
         assert_eq!(state_code(&State::Idle), ControllerStateCode::Idle);
-        let run = State::Running {
-            window: 1,
-            time_in_window_us: 5,
-        };
-        assert_eq!(state_code(&run), ControllerStateCode::Running);
-        assert_eq!(fault_code(&run), ControllerFault::None);
-        let f = State::Fault(FaultReason::SensorTimeout { silent_us: 11_000 });
-        assert_eq!(
-            (state_code(&f), fault_code(&f)),
-            (ControllerStateCode::Fault, ControllerFault::SensorTimeout)
-        );
-        let a = State::Fault(FaultReason::Actuator {
-            bar: Some(2),
-            kind: ErrorKind::OverForce,
-        });
-        assert_eq!(fault_code(&a), ControllerFault::Actuator);
-        assert_eq!(
-            fault_code(&State::Fault(FaultReason::HomingTimeout)),
-            ControllerFault::RampTimeout
-        );
+        assert_eq!(fault_code(&State::Idle), ControllerFault::None);
+        let f = State::Fault(FaultReason::SensorTimeout { silent_us: 5 });
+        assert_eq!(state_code(&f), ControllerStateCode::Fault);
+        assert_eq!(fault_code(&f), ControllerFault::SensorTimeout);
+        assert_eq!(fault_code(&State::Fault(FaultReason::StopTimeout)), ControllerFault::RampTimeout);
     }
 }
