@@ -24,7 +24,6 @@
 
 #![warn(missing_docs)]
 
-
 use anyhow::{Context, bail};
 pub use clap::Parser;
 use clap::ValueEnum;

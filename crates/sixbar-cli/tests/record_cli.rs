@@ -167,3 +167,40 @@ fn files_that_are_not_logs_are_refused_clearly() {
         text(&out.stderr)
     );
 }
+
+#[test]
+fn simulate_record_then_replay_is_bit_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("sim.log");
+    let out = sixbar(&[
+        "simulate",
+        "--duration",
+        "2",
+        "--json",
+        "--record",
+        log.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("0 lost"),
+        "{}",
+        text(&out.stderr)
+    );
+    let replay = sixbar(&["replay", log.to_str().unwrap()]);
+    assert!(
+        replay.status.success(),
+        "{}{}",
+        text(&replay.stdout),
+        text(&replay.stderr)
+    );
+    let stdout = text(&replay.stdout);
+    assert!(stdout.contains("identical: 2000 of 2000"), "{stdout}");
+    // the demo refuses --record with a clear message instead of silently not recording
+    let demo = sixbar(&["demo", "--duration", "1", "--record", log.to_str().unwrap()]);
+    assert!(!demo.status.success());
+    assert!(
+        text(&demo.stderr).contains("--record is not available"),
+        "{}",
+        text(&demo.stderr)
+    );
+}

@@ -9,8 +9,9 @@
 //! 2. **Confirm** the previous action against the [`TipTable`] prediction: the sensed face is on
 //!    the predicted rhombus ([`Confirmation::Confirmed`]), on another one
 //!    ([`Confirmation::Unexpected`]: re-plan from where the robot is), or still on the start
-//!    rhombus (a missed tip, [`Confirmation::Missed`]: that action is penalised from that face and
-//!    another is tried). The position estimate (odometry: the predicted ground displacement of
+//!    rhombus (a missed tip, [`Confirmation::Missed`]). A missed or unexpected action is penalised
+//!    from its start face (after three failures it is not tried from there again), so the next
+//!    plan tries another. The position estimate (odometry: the predicted ground displacement of
 //!    each completed tip, rotated into the world with the IMU orientation at its start) is
 //!    updated.
 //! 3. **Plan** from the sensed face: every action of the table whose predicted end face is on
@@ -45,6 +46,10 @@ use crate::geom::{V3, norm, rotate, unit_quat};
 use crate::profile::Profile;
 use crate::tipmodel::{ACTION_COUNT, ACTIONS, Outcome, TipTable};
 use sixbar_hal::BAR_COUNT;
+
+/// An action that missed or went astray this often from a face is not tried from it again
+/// (each confirmed tip of that action from that face forgives one).
+const MAX_FAILURES: u8 = 3;
 
 /// Readings over which the face votes decay (1/e), 20 ms at 1 kHz.
 const VOTE_TICKS: f32 = 20.0;
@@ -489,7 +494,7 @@ impl<'t> RollingGait<'t> {
                 continue;
             };
             if self.same_rhombus(o.end_face, face)
-                || self.failures[f][a] >= 2
+                || self.failures[f][a] >= MAX_FAILURES
                 || (any_robust && !robust(a))
             {
                 continue;
@@ -509,7 +514,7 @@ impl<'t> RollingGait<'t> {
             let after = [p[0] + w[0], p[1] + w[1]];
             let len = norm([w[0], w[1], 0.0]);
             let penalty =
-                0.02 * f64::from(self.failures[f][a]) + if o.ambiguous { 0.005 } else { 0.0 };
+                0.04 * f64::from(self.failures[f][a]) + if o.ambiguous { 0.005 } else { 0.0 };
             let cost = match self.goal {
                 Goal::Heading { unit } => {
                     let progress = unit[0] * w[0] + unit[1] * w[1];
@@ -1012,7 +1017,7 @@ mod tests {
         // the position estimate did not move, and the same action is not tried a third time
         assert_eq!(g.position_estimate_m(), [0.0, 0.0]);
         let fi = usize::from(f);
-        assert!(g.failures[fi].iter().all(|&n| n <= 2));
+        assert!(g.failures[fi].iter().all(|&n| n <= MAX_FAILURES));
         assert!(g.failures[fi].iter().filter(|&&n| n > 0).count() >= 2);
     }
 

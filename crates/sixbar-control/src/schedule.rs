@@ -692,7 +692,11 @@ mod tests {
         assert_eq!(s.extended_before(3), 0b01_0010);
         assert_eq!(s.resting_length_m(3, 1), 0.26);
         assert_eq!(s.resting_length_m(3, 0), 0.18);
-        assert_eq!(s.resting_length_m(3, 8), 0.18, "bad bar index: retracted, no panic");
+        assert_eq!(
+            s.resting_length_m(3, 8),
+            0.18,
+            "bad bar index: retracted, no panic"
+        );
     }
 
     #[test]

@@ -143,7 +143,11 @@ impl Status {
 
     /// Sets or clears the bits of `mask`.
     pub const fn with(self, mask: u8, on: bool) -> Self {
-        if on { Self(self.0 | mask) } else { Self(self.0 & !mask) }
+        if on {
+            Self(self.0 | mask)
+        } else {
+            Self(self.0 & !mask)
+        }
     }
 
     /// The fault this status reports, if any (over-force wins over an end stop).
@@ -262,7 +266,10 @@ pub struct ArrayBank<A> {
 impl<A> ArrayBank<A> {
     /// Wraps six actuators.
     pub fn new(actuators: [A; BAR_COUNT]) -> Self {
-        Self { actuators, now_us: 0 }
+        Self {
+            actuators,
+            now_us: 0,
+        }
     }
 }
 
@@ -275,7 +282,10 @@ where
     A: LinearActuator + ForceSensor + StatusSensor,
 {
     fn read(&mut self) -> Result<BankReadings, Self::Error> {
-        let mut r = BankReadings { time_us: self.now_us, ..BankReadings::default() };
+        let mut r = BankReadings {
+            time_us: self.now_us,
+            ..BankReadings::default()
+        };
         for (a, out) in self.actuators.iter_mut().zip(r.actuators.iter_mut()) {
             *out = ActuatorReading {
                 length_m: a.measured_length_m()?,
@@ -287,7 +297,11 @@ where
     }
 
     fn command(&mut self, command: &BankCommand) -> Result<(), Self::Error> {
-        for (a, &l) in self.actuators.iter_mut().zip(command.target_length_m.iter()) {
+        for (a, &l) in self
+            .actuators
+            .iter_mut()
+            .zip(command.target_length_m.iter())
+        {
             a.set_target_length_m(l)?;
         }
         Ok(())
@@ -302,8 +316,14 @@ mod tests {
     fn status_bits_map_to_error_kinds() {
         let s = Status::default().with(Status::HOMED, true);
         assert_eq!(s.fault(), None);
-        assert_eq!(s.with(Status::FAULT | Status::OVER_FORCE, true).fault(), Some(ErrorKind::OverForce));
-        assert_eq!(s.with(Status::FAULT | Status::AT_MAX_STOP, true).fault(), Some(ErrorKind::EndStop));
+        assert_eq!(
+            s.with(Status::FAULT | Status::OVER_FORCE, true).fault(),
+            Some(ErrorKind::OverForce)
+        );
+        assert_eq!(
+            s.with(Status::FAULT | Status::AT_MAX_STOP, true).fault(),
+            Some(ErrorKind::EndStop)
+        );
         assert_eq!(Status(Status::FAULT).fault(), Some(ErrorKind::NotHomed));
         assert_eq!(s.with(Status::FAULT, true).fault(), Some(ErrorKind::Other));
         assert!(!s.with(Status::HOMED, false).has(Status::HOMED));
@@ -311,7 +331,10 @@ mod tests {
 
     #[test]
     fn contact_bits() {
-        let r = BankReadings { ground_contact: 0b1000_0000_0001, ..Default::default() };
+        let r = BankReadings {
+            ground_contact: 0b1000_0000_0001,
+            ..Default::default()
+        };
         assert!(r.touches_ground(0));
         assert!(r.touches_ground(11));
         assert!(!r.touches_ground(1));

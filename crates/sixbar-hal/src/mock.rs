@@ -21,7 +21,12 @@ pub struct IdealActuator {
 impl IdealActuator {
     /// An actuator at its retracted end stop.
     pub const fn new(min_length_m: f32, max_length_m: f32) -> Self {
-        Self { min_length_m, max_length_m, length_m: min_length_m, injected: None }
+        Self {
+            min_length_m,
+            max_length_m,
+            length_m: min_length_m,
+            injected: None,
+        }
     }
 
     /// Makes every following call fail with `kind` (`None` clears it).
@@ -111,7 +116,10 @@ impl ErrorType for MockBank {
 
 impl ActuatorBank for MockBank {
     fn read(&mut self) -> Result<BankReadings, ErrorKind> {
-        let mut bank = crate::ArrayBank { actuators: self.actuators, now_us: self.now_us };
+        let mut bank = crate::ArrayBank {
+            actuators: self.actuators,
+            now_us: self.now_us,
+        };
         let mut r = bank.read()?;
         r.ground_contact = self.ground_contact;
         Ok(r)
@@ -140,10 +148,17 @@ mod tests {
         assert_eq!(a.measured_length_m(), Ok(0.18));
         a.set_target_length_m(0.2).unwrap();
         assert_eq!(a.measured_length_m(), Ok(0.2));
-        assert_eq!(a.set_target_length_m(f32::NAN), Err(ErrorKind::InvalidCommand));
+        assert_eq!(
+            a.set_target_length_m(f32::NAN),
+            Err(ErrorKind::InvalidCommand)
+        );
         assert_eq!(a.set_target_length_m(0.3), Err(ErrorKind::InvalidCommand));
         assert_eq!(a.set_target_length_m(0.1), Err(ErrorKind::InvalidCommand));
-        assert_eq!(a.measured_length_m(), Ok(0.2), "a refused target changes nothing");
+        assert_eq!(
+            a.measured_length_m(),
+            Ok(0.2),
+            "a refused target changes nothing"
+        );
         a.inject_fault(Some(ErrorKind::OverForce));
         assert_eq!(a.measured_length_m(), Err(ErrorKind::OverForce));
         a.inject_fault(None);
@@ -153,7 +168,9 @@ mod tests {
     #[test]
     fn mock_bank_is_all_or_nothing() {
         let mut b = MockBank::default();
-        let ok = BankCommand { target_length_m: [0.2; BAR_COUNT] };
+        let ok = BankCommand {
+            target_length_m: [0.2; BAR_COUNT],
+        };
         b.command(&ok).unwrap();
         let mut bad = ok;
         bad.target_length_m[5] = f32::INFINITY;

@@ -42,7 +42,11 @@ impl Face {
 
 /// Column `i` of the node matrix, or the origin if there is no such node (never panics).
 fn column(nodes: &NodeMatrix, i: usize) -> Vec3 {
-    if i < NODE_COUNT { nodes.column(i).into_owned() } else { Vec3::zeros() }
+    if i < NODE_COUNT {
+        nodes.column(i).into_owned()
+    } else {
+        Vec3::zeros()
+    }
 }
 
 /// The hull faces of a node set, at most [`MAX_FACES`].
@@ -137,9 +141,14 @@ mod tests {
         let hull = Hull::of(r.nodes()).expect("general position");
         assert_eq!(hull.faces().len(), 20);
         let is_string = |a: usize, b: usize| {
-            CORRECTED_STRINGS.iter().any(|&(s, e)| (s, e) == (a, b) || (e, s) == (a, b))
+            CORRECTED_STRINGS
+                .iter()
+                .any(|&(s, e)| (s, e) == (a, b) || (e, s) == (a, b))
         };
-        let is_bar = |a: usize, b: usize| BARS.iter().any(|&(s, e)| (s, e) == (a, b) || (e, s) == (a, b));
+        let is_bar = |a: usize, b: usize| {
+            BARS.iter()
+                .any(|&(s, e)| (s, e) == (a, b) || (e, s) == (a, b))
+        };
         let (mut closed, mut with_bar) = (0, 0);
         for f in hull.faces() {
             let [a, b, c] = f.0;
@@ -147,7 +156,11 @@ mod tests {
             let s = edges.iter().filter(|&&(x, y)| is_string(x, y)).count();
             let bb = edges.iter().filter(|&&(x, y)| is_bar(x, y)).count();
             assert_eq!(s + bb, 3, "every hull edge is a string or a bar: {f:?}");
-            if bb == 0 { closed += 1 } else { with_bar += 1 }
+            if bb == 0 {
+                closed += 1
+            } else {
+                with_bar += 1
+            }
             // outward: the centroid of the robot (origin) is behind every face
             assert!(f.normal(r.nodes()).dot(&f.centroid(r.nodes())) > 0.0);
         }
@@ -174,7 +187,10 @@ mod tests {
         // a cube has coplanar hull points: refused by both
         let mut cube = NodeMatrix::zeros();
         for k in 0..8 {
-            cube.set_column(k, &Vec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, ((k >> 2) & 1) as f64));
+            cube.set_column(
+                k,
+                &Vec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, ((k >> 2) & 1) as f64),
+            );
         }
         for k in 8..NODE_COUNT {
             cube.set_column(k, &Vec3::new(0.5, 0.5, 0.3 + 0.1 * (k - 8) as f64));

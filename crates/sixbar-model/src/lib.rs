@@ -11,9 +11,9 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod hull;
 mod params;
 mod robot;
-pub mod hull;
 
 pub use params::{ParamError, RobotParams};
 pub use robot::{

@@ -94,7 +94,10 @@ impl fmt::Display for ParamError {
                 f,
                 "bar_max_length_m ({max_m} m) must be at least bar_length_m ({min_m} m)"
             ),
-            Self::FrictionOrder { static_mu, dynamic_mu } => write!(
+            Self::FrictionOrder {
+                static_mu,
+                dynamic_mu,
+            } => write!(
                 f,
                 "dynamic_friction ({dynamic_mu}) must not exceed static_friction ({static_mu})"
             ),
@@ -103,7 +106,10 @@ impl fmt::Display for ParamError {
                 "string_preload_n ({preload_n} N) leaves no positive rest length (max {max_n} N)"
             ),
             Self::RadiusTooLarge(r) => {
-                write!(f, "bar_radius_m ({r} m) is too large: bars of one plane would touch")
+                write!(
+                    f,
+                    "bar_radius_m ({r} m) is too large: bars of one plane would touch"
+                )
             }
         }
     }
@@ -168,7 +174,10 @@ impl RobotParams {
         }
         let max_preload = self.string_stiffness_n_per_m * self.initial_string_length_m();
         if self.string_preload_n >= max_preload {
-            return Err(ParamError::PreloadTooLarge { preload_n: self.string_preload_n, max_n: max_preload });
+            return Err(ParamError::PreloadTooLarge {
+                preload_n: self.string_preload_n,
+                max_n: max_preload,
+            });
         }
         if 2.0 * self.bar_radius_m >= self.bar_spacing_m {
             return Err(ParamError::RadiusTooLarge(self.bar_radius_m));
@@ -234,19 +243,34 @@ mod tests {
         let ok = RobotParams::default();
         let mut p = ok;
         p.bar_mass_kg = -0.1;
-        assert_eq!(p.validate(), Err(ParamError::NotPositive("bar_mass_kg", -0.1)));
+        assert_eq!(
+            p.validate(),
+            Err(ParamError::NotPositive("bar_mass_kg", -0.1))
+        );
         let mut p = ok;
         p.string_stiffness_n_per_m = f64::NAN;
-        assert_eq!(p.validate(), Err(ParamError::NotFinite("string_stiffness_n_per_m")));
+        assert_eq!(
+            p.validate(),
+            Err(ParamError::NotFinite("string_stiffness_n_per_m"))
+        );
         let mut p = ok;
         p.bar_max_length_m = 0.1;
-        assert!(matches!(p.validate(), Err(ParamError::StrokeOutsideBar { .. })));
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::StrokeOutsideBar { .. })
+        ));
         let mut p = ok;
         p.dynamic_friction = 1.0;
-        assert!(matches!(p.validate(), Err(ParamError::FrictionOrder { .. })));
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::FrictionOrder { .. })
+        ));
         let mut p = ok;
         p.string_preload_n = 1e6;
-        assert!(matches!(p.validate(), Err(ParamError::PreloadTooLarge { .. })));
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::PreloadTooLarge { .. })
+        ));
         let mut p = ok;
         p.gravity_m_per_s2 = f64::INFINITY;
         assert!(matches!(p.validate(), Err(ParamError::NotFinite(_))));

@@ -16,9 +16,30 @@ pub const BARS: [(usize, usize); BAR_COUNT] = [(0, 1), (2, 3), (4, 5), (6, 7), (
 /// Table 1 of the paper exactly as printed (0-based). Eight entries join nodes that are far apart
 /// (232.8 mm instead of 134.9 mm) and `S16` repeats `S2`; kept only so the tests can show what is wrong with it.
 pub const PAPER_TABLE1_STRINGS: [(usize, usize); STRING_COUNT] = [
-    (4, 3), (4, 1), (4, 10), (5, 9), (5, 8), (6, 11), (2, 9), (8, 7),
-    (0, 10), (0, 6), (6, 2), (7, 0), (2, 7), (8, 1), (1, 10), (4, 1),
-    (8, 0), (9, 7), (5, 3), (11, 3), (4, 11), (11, 2), (6, 10), (9, 3),
+    (4, 3),
+    (4, 1),
+    (4, 10),
+    (5, 9),
+    (5, 8),
+    (6, 11),
+    (2, 9),
+    (8, 7),
+    (0, 10),
+    (0, 6),
+    (6, 2),
+    (7, 0),
+    (2, 7),
+    (8, 1),
+    (1, 10),
+    (4, 1),
+    (8, 0),
+    (9, 7),
+    (5, 3),
+    (11, 3),
+    (4, 11),
+    (11, 2),
+    (6, 10),
+    (9, 3),
 ];
 
 /// The corrected string network (0-based (start, end) pairs), in the order of Table 1.
@@ -29,15 +50,37 @@ pub const PAPER_TABLE1_STRINGS: [(usize, usize); STRING_COUNT] = [
 /// wrong end of the XQY bar (n1 <-> n2, n3 <-> n4), and `S16`, a duplicate of `S2`, becomes the one
 /// string left over, n6-n1. See `docs/paper-errata.md`.
 pub const CORRECTED_STRINGS: [(usize, usize); STRING_COUNT] = [
-    (4, 2), (4, 0), (4, 10), (5, 9), (5, 8), (6, 11), (2, 9), (8, 7),
-    (0, 10), (1, 6), (6, 3), (7, 1), (3, 7), (8, 1), (1, 10), (5, 0),
-    (8, 0), (9, 7), (5, 2), (11, 3), (4, 11), (11, 2), (6, 10), (9, 3),
+    (4, 2),
+    (4, 0),
+    (4, 10),
+    (5, 9),
+    (5, 8),
+    (6, 11),
+    (2, 9),
+    (8, 7),
+    (0, 10),
+    (1, 6),
+    (6, 3),
+    (7, 1),
+    (3, 7),
+    (8, 1),
+    (1, 10),
+    (5, 0),
+    (8, 0),
+    (9, 7),
+    (5, 2),
+    (11, 3),
+    (4, 11),
+    (11, 2),
+    (6, 10),
+    (9, 3),
 ];
 
 /// The paper's 1-based node name, e.g. `node_name(0) == "n1"`.
 pub fn node_name(index: usize) -> &'static str {
-    const NAMES: [&str; NODE_COUNT] =
-        ["n1", "n2", "n3", "n4", "n5", "n6", "n7", "n8", "n9", "n10", "n11", "n12"];
+    const NAMES: [&str; NODE_COUNT] = [
+        "n1", "n2", "n3", "n4", "n5", "n6", "n7", "n8", "n9", "n10", "n11", "n12",
+    ];
     NAMES.get(index).copied().unwrap_or("n?")
 }
 
@@ -57,12 +100,18 @@ impl Robot {
     /// Builds the robot in the symmetric pose of eq. (1)-(8) / Table 2 (bars retracted).
     pub fn new(params: RobotParams) -> Result<Self, ParamError> {
         params.validate()?;
-        Ok(Self { params, nodes: table2_nodes(params.bar_spacing_m, params.bar_length_m) })
+        Ok(Self {
+            params,
+            nodes: table2_nodes(params.bar_spacing_m, params.bar_length_m),
+        })
     }
 
     /// The paper's robot (Tables 2-3).
     pub fn paper() -> Self {
-        Self { params: RobotParams::default(), nodes: table2_nodes(0.2, 0.18) }
+        Self {
+            params: RobotParams::default(),
+            nodes: table2_nodes(0.2, 0.18),
+        }
     }
 
     /// Parameters the robot was built from.
@@ -78,7 +127,11 @@ impl Robot {
     /// Position of node `i` (0-based) in the Table 2 pose; the origin for an index past the
     /// last node (there are [`NODE_COUNT`]), so that no input can panic.
     pub fn node(&self, i: usize) -> Vec3 {
-        if i < NODE_COUNT { self.nodes.column(i).into_owned() } else { Vec3::zeros() }
+        if i < NODE_COUNT {
+            self.nodes.column(i).into_owned()
+        } else {
+            Vec3::zeros()
+        }
     }
 
     /// Bars as node-index pairs (eq. 9).
@@ -136,7 +189,10 @@ pub fn table2_nodes(d: f64, l: f64) -> NodeMatrix {
     NodeMatrix::from_fn(|r, c| cols[c][r])
 }
 
-fn incidence<const M: usize>(pairs: &[(usize, usize); M], start_sign: f64) -> SMatrix<f64, M, NODE_COUNT> {
+fn incidence<const M: usize>(
+    pairs: &[(usize, usize); M],
+    start_sign: f64,
+) -> SMatrix<f64, M, NODE_COUNT> {
     let mut c = SMatrix::<f64, M, NODE_COUNT>::zeros();
     // The pairs are constants inside the matrix; `get_mut` keeps a panic path out of the image.
     for (k, &(s, e)) in pairs.iter().enumerate() {
@@ -211,7 +267,10 @@ mod tests {
         ];
         for (i, p) in table2_mm.iter().enumerate() {
             for (ax, want_mm) in p.iter().enumerate() {
-                assert!((r.nodes()[(ax, i)] * 1000.0 - want_mm).abs() < 1e-9, "node {i} axis {ax}");
+                assert!(
+                    (r.nodes()[(ax, i)] * 1000.0 - want_mm).abs() < 1e-9,
+                    "node {i} axis {ax}"
+                );
             }
         }
         assert_eq!(Robot::new(RobotParams::default()).unwrap(), r);
@@ -251,15 +310,33 @@ mod tests {
         let cs = r.string_connection();
         for k in 0..STRING_COUNT {
             let row = cs.row(k);
-            assert_eq!(row.iter().filter(|&&v| v == 1.0).count(), 1, "S{} +1", k + 1);
-            assert_eq!(row.iter().filter(|&&v| v == -1.0).count(), 1, "S{} -1", k + 1);
+            assert_eq!(
+                row.iter().filter(|&&v| v == 1.0).count(),
+                1,
+                "S{} +1",
+                k + 1
+            );
+            assert_eq!(
+                row.iter().filter(|&&v| v == -1.0).count(),
+                1,
+                "S{} -1",
+                k + 1
+            );
             assert_eq!(row.iter().filter(|&&v| v == 0.0).count(), NODE_COUNT - 2);
         }
         // node degrees: 4 strings and 1 bar each
         let cr = r.bar_connection();
         for n in 0..NODE_COUNT {
-            assert_eq!(cs.column(n).iter().filter(|v| **v != 0.0).count(), 4, "node {n}");
-            assert_eq!(cr.column(n).iter().filter(|v| **v != 0.0).count(), 1, "node {n}");
+            assert_eq!(
+                cs.column(n).iter().filter(|v| **v != 0.0).count(),
+                4,
+                "node {n}"
+            );
+            assert_eq!(
+                cr.column(n).iter().filter(|v| **v != 0.0).count(),
+                1,
+                "node {n}"
+            );
         }
         // no duplicate strings and no string along a bar or within a plane
         let s = sorted(&CORRECTED_STRINGS);
@@ -288,7 +365,13 @@ mod tests {
     #[test]
     fn corrected_table_is_the_derived_network_for_many_shapes() {
         let want = sorted(&CORRECTED_STRINGS);
-        for &(d, l) in &[(0.2, 0.18), (0.09, 0.18), (0.15, 0.30), (0.3, 0.2), (0.12, 0.26)] {
+        for &(d, l) in &[
+            (0.2, 0.18),
+            (0.09, 0.18),
+            (0.15, 0.30),
+            (0.3, 0.2),
+            (0.12, 0.26),
+        ] {
             let got = derive_strings(&table2_nodes(d, l)).expect("unambiguous");
             assert_eq!(got, want, "d={d} l={l}");
         }
@@ -302,13 +385,23 @@ mod tests {
             .iter()
             .filter(|&&(a, b)| good.binary_search(&(a.min(b), a.max(b))).is_err())
             .count();
-        assert_eq!(bad, 8, "eight Table 1 entries are not strings of the geometry");
-        assert_eq!(PAPER_TABLE1_STRINGS[1], PAPER_TABLE1_STRINGS[15], "S2 == S16");
+        assert_eq!(
+            bad, 8,
+            "eight Table 1 entries are not strings of the geometry"
+        );
+        assert_eq!(
+            PAPER_TABLE1_STRINGS[1], PAPER_TABLE1_STRINGS[15],
+            "S2 == S16"
+        );
         // the bad entries are long: 232.8 mm instead of 134.9 mm
         let (a, b) = PAPER_TABLE1_STRINGS[0];
         assert!(((r.node(a) - r.node(b)).norm() - 0.232_809).abs() < 1e-5);
         // every kept entry is identical to the paper
-        let kept = CORRECTED_STRINGS.iter().zip(PAPER_TABLE1_STRINGS.iter()).filter(|(c, p)| c == p).count();
+        let kept = CORRECTED_STRINGS
+            .iter()
+            .zip(PAPER_TABLE1_STRINGS.iter())
+            .filter(|(c, p)| c == p)
+            .count();
         assert_eq!(kept, 16);
     }
 

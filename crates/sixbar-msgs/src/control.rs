@@ -77,6 +77,9 @@ mod tests {
         let f = State::Fault(FaultReason::SensorTimeout { silent_us: 5 });
         assert_eq!(state_code(&f), ControllerStateCode::Fault);
         assert_eq!(fault_code(&f), ControllerFault::SensorTimeout);
-        assert_eq!(fault_code(&State::Fault(FaultReason::StopTimeout)), ControllerFault::RampTimeout);
+        assert_eq!(
+            fault_code(&State::Fault(FaultReason::StopTimeout)),
+            ControllerFault::RampTimeout
+        );
     }
 }

@@ -28,9 +28,9 @@
 #![warn(missing_docs)]
 
 mod check;
+mod command;
 #[cfg(feature = "control")]
 pub mod control;
-mod command;
 mod operator;
 mod sensor;
 mod telemetry;

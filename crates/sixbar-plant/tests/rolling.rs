@@ -622,7 +622,10 @@ fn explore() {
             ..Default::default()
         },
         face: env("FACE").map(|s| {
-            let v: Vec<usize> = s.split(',').map(|x| x.parse::<usize>().unwrap() - 1).collect();
+            let v: Vec<usize> = s
+                .split(',')
+                .map(|x| x.parse::<usize>().unwrap() - 1)
+                .collect();
             [v[0], v[1], v[2]]
         }),
         noise: env("NOISE").map(|s| {

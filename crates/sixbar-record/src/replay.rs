@@ -7,11 +7,11 @@
 //! of order), the sensor frame that answers the previous command by sequence number.
 
 use crate::capture::ControllerSetup;
-use sixbar_msgs::control::state_code;
 use crate::run::{Record, RunLog};
 use sixbar_control::{CommandDigest, Controller, ControllerConfig, Gait};
 use sixbar_hal::{BAR_COUNT, BankCommand, BankReadings, ErrorKind};
 use sixbar_msgs::SensorFrame;
+use sixbar_msgs::control::state_code;
 use std::collections::BTreeMap;
 use std::fmt;
 

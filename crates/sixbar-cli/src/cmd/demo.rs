@@ -118,6 +118,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bench measures the in-process loop: use `sixbar simulate --bench` (and `sixbar bench`)"
         );
     }
+    if args.sim.record.is_some() {
+        bail!(
+            "--record is not available for the two-process demo yet; the lockstep demo is \
+             bit-identical to `sixbar simulate`, so record that run: `sixbar simulate --record PATH` \
+             with the same options"
+        );
+    }
     let stop = termination_flag()?;
     let instance = args
         .instance

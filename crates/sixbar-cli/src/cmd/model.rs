@@ -21,8 +21,10 @@ pub fn load_robot(path: Option<&std::path::Path>) -> anyhow::Result<Robot> {
     let params = match path {
         None => RobotParams::default(),
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str::<RobotParams>(&text).with_context(|| format!("parsing {}", p.display()))?
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str::<RobotParams>(&text)
+                .with_context(|| format!("parsing {}", p.display()))?
         }
     };
     Robot::new(params).map_err(|e| anyhow::anyhow!("invalid robot parameters: {e}"))
@@ -75,12 +77,18 @@ fn elements(prefix: &str, pairs: &[(usize, usize)], lengths: &[f64]) -> Vec<Elem
 pub fn run(args: Args) -> anyhow::Result<()> {
     let robot = load_robot(args.robot.as_deref())?;
     let p = *robot.params();
-    let hull = Hull::of(robot.nodes()).map(|h| h.faces().iter().map(|f| f.sorted()).collect()).unwrap_or_default();
+    let hull = Hull::of(robot.nodes())
+        .map(|h| h.faces().iter().map(|f| f.sorted()).collect())
+        .unwrap_or_default();
     let out = ModelOut {
         nodes: (0..12)
             .map(|i| {
                 let n = robot.node(i);
-                NodeOut { index: i, name: node_name(i), position_m: [n.x, n.y, n.z] }
+                NodeOut {
+                    index: i,
+                    name: node_name(i),
+                    position_m: [n.x, n.y, n.z],
+                }
             })
             .collect(),
         bars: elements("L", robot.bars(), &robot.bar_lengths_m()),
@@ -96,14 +104,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         return Ok(());
     }
     println!("Nodes (Table 2 pose, metres; paper names are 1-based)");
-    println!("  {:>3} {:>4} {:>9} {:>9} {:>9}", "idx", "name", "x", "y", "z");
+    println!(
+        "  {:>3} {:>4} {:>9} {:>9} {:>9}",
+        "idx", "name", "x", "y", "z"
+    );
     for n in &out.nodes {
         let [x, y, z] = n.position_m;
         println!("  {:>3} {:>4} {x:>9.4} {y:>9.4} {z:>9.4}", n.index, n.name);
     }
-    for (title, list) in [("Bars (eq. 9)", &out.bars), ("Strings (corrected Table 1)", &out.strings)] {
+    for (title, list) in [
+        ("Bars (eq. 9)", &out.bars),
+        ("Strings (corrected Table 1)", &out.strings),
+    ] {
         println!("\n{title}");
-        println!("  {:>4} {:>9} {:>9} {:>11}", "name", "from", "to", "length (m)");
+        println!(
+            "  {:>4} {:>9} {:>9} {:>11}",
+            "name", "from", "to", "length (m)"
+        );
         for e in list {
             println!(
                 "  {:>4} {:>4} ({:>2}) {:>4} ({:>2}) {:>11.5}",
@@ -118,12 +135,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("  {k:<28} {v}");
         }
     }
-    println!("  {:<28} {:.6}", "string_rest_length_m", out.string_rest_length_m);
-    println!("  {:<28} {:.6}", "node_radius_m (eq. 25)", out.node_radius_m);
+    println!(
+        "  {:<28} {:.6}",
+        "string_rest_length_m", out.string_rest_length_m
+    );
+    println!(
+        "  {:<28} {:.6}",
+        "node_radius_m (eq. 25)", out.node_radius_m
+    );
     println!(
         "  {:<28} {:.3} m (2d - l; 0 for a symmetric self-equilibrium)",
         "equilibrium residual", out.symmetric_equilibrium_residual_m
     );
-    println!("\nConvex-hull faces (resting faces, 0-based): {}", out.hull_faces.len());
+    println!(
+        "\nConvex-hull faces (resting faces, 0-based): {}",
+        out.hull_faces.len()
+    );
     Ok(())
 }

@@ -100,6 +100,7 @@ impl PlantOptions {
             gait,
             robot: self.robot.clone(),
             bench: false,
+            record: None,
             rolling: simulate::RollingArgs::default(),
         })
     }
@@ -470,12 +471,8 @@ pub fn telemetry_frame(
     commands_applied: u64,
     flags: PlantFlags,
 ) -> TelemetryFrame {
-    let mut t = sixbar_record::capture::telemetry_from_snapshot(
-        s,
-        session,
-        sequence,
-        gate.last_sequence(),
-    );
+    let mut t =
+        sixbar_record::capture::telemetry_from_snapshot(s, session, sequence, gate.last_sequence());
     t.commands_applied = commands_applied;
     t.rejections = gate.counters();
     t.flags = flags.0;

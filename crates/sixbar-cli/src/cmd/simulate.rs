@@ -18,6 +18,7 @@ use sixbar_plant::trajectory::TrajectoryWriter;
 use sixbar_plant::{
     LockstepSummary, Plant, PlantConfig, SettleReport, Snapshot, StringLaw, face_name, run_lockstep,
 };
+use sixbar_record::capture::{RunCapture, base_header, run_header};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -57,6 +58,9 @@ pub struct Args {
     /// Measure physics steps per second and the real-time factor of the run (one core).
     #[arg(long)]
     pub bench: bool,
+    /// Record the run to a log for `sixbar replay`, `export` and `report` (docs/recording.md).
+    #[arg(long, value_name = "PATH")]
+    pub record: Option<PathBuf>,
     /// The closed-loop rolling gait (`--gait rolling`) and the heading of the metrics.
     #[command(flatten)]
     pub rolling: RollingArgs,
@@ -241,9 +245,11 @@ impl Setup {
                 ..sixbar_control::RollingConfig::default()
             };
             let goal = match ra.goto {
-                Some([x, y]) => sixbar_control::Goal::point(x, y, ra.goto_tolerance).ok_or_else(|| {
-                    anyhow::anyhow!("--goto-tolerance must be > 0, got {}", ra.goto_tolerance)
-                })?,
+                Some([x, y]) => {
+                    sixbar_control::Goal::point(x, y, ra.goto_tolerance).ok_or_else(|| {
+                        anyhow::anyhow!("--goto-tolerance must be > 0, got {}", ra.goto_tolerance)
+                    })?
+                }
                 None => sixbar_control::Goal::heading_deg(ra.heading.unwrap_or(45.0))
                     .ok_or_else(|| anyhow::anyhow!("invalid --heading"))?,
             };
@@ -459,9 +465,41 @@ pub struct RollingEventReport {
 }
 
 /// Settles the plant and runs controller and plant in lockstep for the gait duration.
-pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
+pub fn simulate(
+    setup: &Setup,
+    out: Option<&Path>,
+    record: Option<&Path>,
+) -> anyhow::Result<Outcome> {
+    let capture = match record {
+        None => None,
+        Some(path) => {
+            let (r, pl) = (setup.robot.params(), &setup.plant);
+            let header = match setup.rolling {
+                None => run_header("simulate", r, pl, &setup.controller, &setup.gait),
+                Some(_) => base_header("simulate", r, pl, "rolling (closed loop)".into()),
+            };
+            Some(
+                RunCapture::start(path, &header)
+                    .with_context(|| format!("starting the recorder at {}", path.display()))?,
+            )
+        }
+    };
+    let outcome = simulate_recorded(setup, out, capture.as_ref());
+    if let Some(c) = capture {
+        // finish the log even when the run failed: what was recorded stays readable
+        let stats = c.finish().context("finishing the recording")?;
+        eprintln!("{stats}");
+    }
+    outcome
+}
+
+fn simulate_recorded(
+    setup: &Setup,
+    out: Option<&Path>,
+    capture: Option<&RunCapture>,
+) -> anyhow::Result<Outcome> {
     let Some(rs) = setup.rolling else {
-        return simulate_with(setup, out, setup.gait, |_| None);
+        return simulate_with(setup, out, capture, setup.gait, |_| None);
     };
     let table = sixbar_control::TipTable::derive(&setup.robot)
         .map_err(|e| anyhow::anyhow!("deriving the rolling gait's face/action table: {e}"))?;
@@ -471,38 +509,47 @@ pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
     let name = move |f: u8| face_name(&faces.nodes(f));
     let mut events: Vec<RollingEventReport> = Vec::new();
     let mut last = None;
-    let mut o = simulate_with(setup, out, gait, |g: &sixbar_control::RollingGait<'_>| {
-        let e = g.last_event();
-        if e != last {
-            if let Some(e) = e {
-                events.push(RollingEventReport {
-                    t_s: e.confirmed_us as f64 * 1e-6,
-                    bars: (0..6)
-                        .filter(|b| e.bars & (1 << b) != 0)
-                        .map(|b| format!("L{}", b + 1))
-                        .collect::<Vec<_>>()
-                        .join("+"),
-                    start: name(e.start),
-                    expected: name(e.expected),
-                    sensed: name(e.sensed),
-                    result: format!("{:?}", e.result),
-                });
+    let mut o = simulate_with(
+        setup,
+        out,
+        capture,
+        gait,
+        |g: &sixbar_control::RollingGait<'_>| {
+            let e = g.last_event();
+            if e != last {
+                if let Some(e) = e {
+                    events.push(RollingEventReport {
+                        t_s: e.confirmed_us as f64 * 1e-6,
+                        bars: (0..6)
+                            .filter(|b| e.bars & (1 << b) != 0)
+                            .map(|b| format!("L{}", b + 1))
+                            .collect::<Vec<_>>()
+                            .join("+"),
+                        start: name(e.start),
+                        expected: name(e.expected),
+                        sensed: name(e.sensed),
+                        result: format!("{:?}", e.result),
+                    });
+                }
+                last = e;
             }
-            last = e;
-        }
-        Some((g.stats(), g.position_estimate_m()))
-    })?;
+            Some((g.stats(), g.position_estimate_m()))
+        },
+    )?;
     let (stats, pos) = o.rolling_stats.take().unwrap_or_default();
     let c = &rs.config;
     let (heading_deg, goto_m) = match rs.goal {
         sixbar_control::Goal::Heading { unit } => (unit[1].atan2(unit[0]).to_degrees(), None),
-        sixbar_control::Goal::Point { xy_m, .. } => (xy_m[1].atan2(xy_m[0]).to_degrees(), Some(xy_m)),
+        sixbar_control::Goal::Point { xy_m, .. } => {
+            (xy_m[1].atan2(xy_m[0]).to_degrees(), Some(xy_m))
+        }
     };
     o.rolling = Some(RollingReport {
         heading_deg,
         goto_m,
         window_s: c.window_us as f64 * 1e-6,
-        peak_bar_speed_m_s: 1.5 * f64::from(c.extended_m - c.retracted_m) / (c.window_us as f64 * 1e-6),
+        peak_bar_speed_m_s: 1.5 * f64::from(c.extended_m - c.retracted_m)
+            / (c.window_us as f64 * 1e-6),
         actuator_speed_limit_m_s: setup.plant.actuator.max_speed_m_s,
         controller_rate_limit_m_s: f64::from(setup.controller.max_rate_m_per_s),
         early_retract: c.early_retract,
@@ -523,6 +570,7 @@ pub fn simulate(setup: &Setup, out: Option<&Path>) -> anyhow::Result<Outcome> {
 fn simulate_with<G: sixbar_control::Gait>(
     setup: &Setup,
     out: Option<&Path>,
+    capture: Option<&RunCapture>,
     gait: G,
     mut inspect: impl FnMut(&G) -> Option<(sixbar_control::RollingStats, [f64; 2])>,
 ) -> anyhow::Result<Outcome> {
@@ -534,6 +582,13 @@ fn simulate_with<G: sixbar_control::Gait>(
     let mut rolling_stats = None;
     ctrl.handle(plant.time_us(), sixbar_control::OperatorCommand::Start)
         .map_err(|e| anyhow::anyhow!("start refused: {e}"))?;
+    if let Some(c) = capture {
+        c.operator(
+            plant.time_us(),
+            sixbar_control::OperatorCommand::Start,
+            true,
+        );
+    }
     let rec = std::cell::RefCell::new(
         Recorder::new(&setup.robot, out, setup.every_us)?.with_heading(setup.heading_rad),
     );
@@ -551,6 +606,9 @@ fn simulate_with<G: sixbar_control::Gait>(
                 return Ok(None);
             }
             let out = ctrl.tick(t, Ok(r));
+            if let Some(c) = capture {
+                c.tick(t, Ok(r), &out);
+            }
             if let Some(s) = inspect(ctrl.gait()) {
                 rolling_stats = Some(s);
             }
@@ -568,6 +626,9 @@ fn simulate_with<G: sixbar_control::Gait>(
             Ok(Some(out.command))
         },
         |p| {
+            if let Some(c) = capture {
+                c.plant(p);
+            }
             if io_error.is_none()
                 && let Err(e) = rec.borrow_mut().observe(p)
             {
@@ -713,7 +774,12 @@ fn print_table(o: &Outcome, setup: &Setup) {
         );
         println!(
             "  {} actions: {} tips confirmed onto the predicted face, {} onto another face, {} missed; odometry ({:.3}, {:.3}) m",
-            r.actions, r.confirmed, r.unexpected, r.missed, r.position_estimate_m[0], r.position_estimate_m[1]
+            r.actions,
+            r.confirmed,
+            r.unexpected,
+            r.missed,
+            r.position_estimate_m[0],
+            r.position_estimate_m[1]
         );
         for e in &r.events {
             println!(
@@ -722,7 +788,10 @@ fn print_table(o: &Outcome, setup: &Setup) {
             );
         }
         if o.lockstep.commands_rejected > 0 {
-            println!("note: the plant refused {} commands", o.lockstep.commands_rejected);
+            println!(
+                "note: the plant refused {} commands",
+                o.lockstep.commands_rejected
+            );
         }
         return;
     }
@@ -827,6 +896,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         } else {
             args.out.as_deref()
         },
+        args.record.as_deref(),
     )?;
     if args.bench {
         let sim_s = o.lockstep.periods as f64 * setup.plant.control_period_us as f64 * 1e-6;
