@@ -7,7 +7,7 @@ one. The sizes are checked at import time against the Rust constants below.
 
 import ctypes
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 NODE_COUNT = 12
 BAR_COUNT = 6
 STRING_COUNT = 24
@@ -70,7 +70,7 @@ class ActuatorCommandFrame(ctypes.Structure):
 
 
 class SensorFrame(ctypes.Structure):
-    """What the sensors measured, plant -> firmware (136 bytes)."""
+    """What the sensors measured, plant -> firmware (144 bytes)."""
 
     _fields_ = [
         ("header", Header),
@@ -85,6 +85,7 @@ class SensorFrame(ctypes.Structure):
         ("ground_contact", ctypes.c_uint16),
         ("flags", ctypes.c_uint32),
         ("rejected_commands", ctypes.c_uint32),
+        ("publish_monotonic_ns", ctypes.c_uint64),
     ]
 
     @staticmethod
@@ -141,7 +142,7 @@ EXPECTED = {
     Header: (16, 8),
     RejectionCounters: (24, 4),
     ActuatorCommandFrame: (64, 8),
-    SensorFrame: (136, 8),
+    SensorFrame: (144, 8),
     TelemetryFrame: (1384, 8),
     OperatorFrame: (24, 8),
 }

@@ -12,8 +12,10 @@
 //!   command), so the run is deterministic and as fast as the machine goes;
 //! * `--clock realtime`: ticks at absolute deadlines `k * period` of the monotonic clock
 //!   (`clock_nanosleep(TIMER_ABSTIME)`); each tick takes the plant's newest sensor frame.
-//!   Deadline misses, wake-up latency, period jitter, the age of the sensor data and the tick
-//!   cost are measured and reported.
+//!   Deadline misses, wake-up latency, period jitter, the age of the sensor data (the plant's
+//!   `CLOCK_MONOTONIC` publish stamp of the frame a command was computed from, to this
+//!   process's `CLOCK_MONOTONIC` when the command is sent) and the tick cost are measured and
+//!   reported.
 //!
 //! Faults: no sensor frame for `--sensor-timeout-ms` (default 10 ms) is a `Timeout` from the
 //! bank; the controller then enters `Fault(sensor timeout)` and holds the bars. When a new
@@ -35,7 +37,8 @@ use sixbar_hal::{ActuatorBank, Error as _};
 use sixbar_ipc::bank::{BankOptions, BankStats, FirmwarePorts, IpcBank, Pacing};
 use sixbar_ipc::cleanup::termination_flag;
 use sixbar_ipc::rt::{
-    Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack,
+    Latency, Pacer, PacerReport, Percentiles, monotonic_ns, set_realtime_priority,
+    tighten_timer_slack,
 };
 use sixbar_ipc::{IpcConfig, IpcError, WaitMode};
 use sixbar_msgs::CommandLimits;
@@ -185,7 +188,9 @@ struct OperatorStats {
 #[derive(Debug, serde::Serialize)]
 struct RealtimeReport {
     pacer: PacerReport,
-    /// Age of the sensor frame each tick's command was computed from.
+    /// Age of the sensor data each tick's command was computed from: the plant's publish stamp
+    /// of the frame to this process's `CLOCK_MONOTONIC` when the command was sent
+    /// ([`sensor_data_age`]). Frames without a stamp are not counted.
     data_age: Percentiles,
     /// Time from the wake-up to the command being sent.
     tick_cost: Percentiles,
@@ -238,6 +243,9 @@ struct Firmware<'a> {
     last_state: State,
     ticks: u64,
     gait_start_us: Option<u64>,
+    /// Sensor data age of the last step's command ([`sensor_data_age`]); `None` when it sent
+    /// none, its read failed or the frame carried no publish stamp.
+    data_age: Option<Duration>,
 }
 
 impl Firmware<'_> {
@@ -293,11 +301,19 @@ impl Firmware<'_> {
             sixbar_msgs::control::fault_code(&out.state),
             out.gait_time_us.is_some(),
         );
-        if out.command_valid
-            && let Err(e) = bank.command(&out.command)
-        {
-            self.ctrl.command_failed(now_us, e.kind());
-            out.state = self.ctrl.state();
+        self.data_age = None;
+        if out.command_valid {
+            match bank.command(&out.command) {
+                Ok(()) => {
+                    self.data_age = bank
+                        .last_read_publish_ns()
+                        .and_then(|published| sensor_data_age(published, monotonic_ns()));
+                }
+                Err(e) => {
+                    self.ctrl.command_failed(now_us, e.kind());
+                    out.state = self.ctrl.state();
+                }
+            }
         }
         self.ticks += 1;
         if out.gait_time_us.is_some() {
@@ -403,6 +419,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         plant_restarts: 0,
         faults: 0,
         ticks: 0,
+        data_age: None,
         gait_start_us: None,
     };
 
@@ -514,6 +531,18 @@ fn run_lockstep(
     Ok(now)
 }
 
+/// The age of sensor data published at `published_ns` when a command computed from it is sent
+/// at `sent_ns`, both `CLOCK_MONOTONIC` nanoseconds of the same machine (the plant stamps
+/// [`SensorFrame::publish_monotonic_ns`](sixbar_msgs::SensorFrame::publish_monotonic_ns) just
+/// before publishing). `None` for an unknown stamp (0) or one later than `sent_ns` (not the
+/// same clock).
+fn sensor_data_age(published_ns: u64, sent_ns: u64) -> Option<Duration> {
+    if published_ns == 0 {
+        return None;
+    }
+    sent_ns.checked_sub(published_ns).map(Duration::from_nanos)
+}
+
 /// Real time: ticks at absolute deadlines; controller time is the deadline.
 fn run_realtime(
     fw: &mut Firmware<'_>,
@@ -540,7 +569,7 @@ fn run_realtime(
         let woke = Instant::now();
         fw.step(ports, bank, now)?;
         tick_cost.record(woke.elapsed());
-        if let Some(age) = bank.last_read_age() {
+        if let Some(age) = fw.data_age {
             data_age.record(age);
         }
     }
@@ -552,4 +581,32 @@ fn run_realtime(
             tick_cost: tick_cost.percentiles(),
         },
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sensor_data_age_is_publish_to_send_on_one_clock() {
+        assert_eq!(
+            sensor_data_age(5_000_000_000, 5_000_042_500),
+            Some(Duration::from_nanos(42_500))
+        );
+        assert_eq!(sensor_data_age(7, 7), Some(Duration::ZERO));
+    }
+
+    #[test]
+    fn unstamped_or_future_frames_are_not_counted() {
+        assert_eq!(sensor_data_age(0, 5_000_000_000), None);
+        assert_eq!(sensor_data_age(5_000_000_001, 5_000_000_000), None);
+    }
+
+    #[test]
+    fn a_real_stamp_ages_forward() {
+        let published = monotonic_ns();
+        std::thread::sleep(Duration::from_millis(1));
+        let age = sensor_data_age(published, monotonic_ns()).expect("same clock");
+        assert!(age >= Duration::from_millis(1), "{age:?}");
+    }
 }

@@ -7,11 +7,14 @@
 //! * wake-up latency: how late each firmware wake-up was after its absolute deadline;
 //! * deadline misses: wake-ups after the *next* deadline (that period could not be on time);
 //! * tick cost: firmware wake-up to command sent (operator check, read, tick, publish);
-//! * sensor data age: as the firmware measures it, the time between the moment the bank took
-//!   the newest sensor frame from the subscriber and the read that used it: ~0 when a new
-//!   frame had arrived since the previous tick, about one period when none had (the plant
-//!   missed or the two clocks' phases drifted). The plant's own loop (physics step cost and
-//!   deadline misses) is reported next to it.
+//! * sensor data age: for each command the firmware sent, its `CLOCK_MONOTONIC` at the send
+//!   minus the plant's `CLOCK_MONOTONIC` stamp of the sensor frame the command was computed
+//!   from (`SensorFrame::publish_monotonic_ns`, set just before publishing; same machine, same
+//!   clock): plant publish -> shared memory -> firmware read -> tick -> command send. It grows
+//!   by up to one period with the phase between the two processes' deadlines (a frame
+//!   published just after the firmware's wake-up waits for the next tick); unstamped frames are
+//!   not counted. The plant's own loop (physics step cost and deadline misses) is reported next
+//!   to it.
 
 use crate::BenchError;
 use crate::affinity::pin;

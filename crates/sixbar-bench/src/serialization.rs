@@ -214,13 +214,13 @@ mod tests {
         );
         assert_eq!(
             sizes.iter().map(|s| s.memory_bytes).collect::<Vec<_>>(),
-            [64, 136, 1384, 24]
+            [64, 144, 1384, 24]
         );
         // the command frame's integers are varints: smaller than its 64 bytes with padding
         assert!(sizes[0].postcard_bytes < 64, "{sizes:?}");
         // 6 + 6 + 4 + 3 + 3 f32 = 88 bytes of floats in the sensor frame, plus varints
         assert!(
-            sizes[1].postcard_bytes >= 88 && sizes[1].postcard_bytes < 136,
+            sizes[1].postcard_bytes >= 88 && sizes[1].postcard_bytes < 144,
             "{sizes:?}"
         );
         // floats dominate telemetry: 164 f64 = 1312 bytes

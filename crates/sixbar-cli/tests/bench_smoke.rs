@@ -73,7 +73,7 @@ fn quick_run_measures_every_path() {
     let report: Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
     assert_eq!(report["schema"], "sixbar-bench/1");
     assert_eq!(report["settings"]["payload_out_bytes"], 64);
-    assert_eq!(report["settings"]["payload_back_bytes"], 136);
+    assert_eq!(report["settings"]["payload_back_bytes"], 144);
     assert!(report["machine"]["cores_online"].as_u64().unwrap() >= 1);
     assert!(report["machine"]["load_average"].as_array().unwrap().len() == 3);
 

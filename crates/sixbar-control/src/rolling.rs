@@ -24,11 +24,12 @@
 //!    (every rhombus-to-rhombus tip is across its bar, and the bar of the next rhombus lies
 //!    along the tip): along the lattice diagonals every tip is forward; other headings are
 //!    followed by mixing tips, some of them sideways or slightly back. For a point, the tip that
-//!    ends closest to it.
+//!    ends closest to it; the gait finishes within the tolerance, or when no tip gets it at least
+//!    1 cm closer (the lattice's nearest point).
 //! 4. **Extend** the action's bars from the retracted to the extended length with
 //!    `STEP(t, 0, L_r, T, L_e)` over [`RollingConfig::window_us`] (eq. 24). A change of rhombus
-//!    sensed during the extension is the tip; with [`RollingConfig::early_retract`] the bars start
-//!    retracting as soon as the expected rhombus is sensed.
+//!    sensed during the extension is the tip; with [`RollingConfig::early_retract`] (the default)
+//!    the bars start retracting as soon as the expected rhombus is sensed.
 //! 5. **Retract** with a STEP from wherever the bars are, over the same peak rate; back to 1.
 //!
 //! Faces are sensed by [`FaceSet::sense`] (contacts, IMU) in every fresh reading and filtered:
@@ -124,8 +125,9 @@ pub struct RollingConfig {
     /// A sensed face counts only after it has led the votes this long, and the robot is at
     /// rest only when its rhombus has not changed for this long (us). Default 80 ms.
     pub debounce_us: u64,
-    /// Start retracting as soon as the expected rhombus is sensed during an extension.
-    /// Default false (always extend fully, as the paper's schedule does).
+    /// Start retracting as soon as the expected rhombus is sensed during an extension (confirm
+    /// the tip, then retract). Default true; false extends fully every time, as the paper's
+    /// schedule does, which over-drives some tips (they stall on a closed face).
     pub early_retract: bool,
     /// Overlap actions: as soon as the robot is sensed on the predicted rhombus (for twice
     /// `debounce_us`, turning slower than `overlap_rate_rad_s`), plan the next action and start extending its bars while the
@@ -150,7 +152,7 @@ impl Default for RollingConfig {
             settle_timeout_us: 4_000_000,
             rest_rate_rad_s: 0.05,
             debounce_us: 80_000,
-            early_retract: false,
+            early_retract: true,
             overlap: false,
             overlap_rate_rad_s: 0.2,
             max_actions: 0,
@@ -529,7 +531,13 @@ impl<'t> RollingGait<'t> {
                 }
                 Goal::Point { xy_m, .. } => {
                     let d = [xy_m[0] - after[0], xy_m[1] - after[1]];
-                    norm([d[0], d[1], 0.0])
+                    let now = [xy_m[0] - p[0], xy_m[1] - p[1]];
+                    let (after_m, now_m) = (norm([d[0], d[1], 0.0]), norm([now[0], now[1], 0.0]));
+                    if after_m >= now_m - 0.01 {
+                        // only tips that get closer (by at least 1 cm) count
+                        continue;
+                    }
+                    after_m
                 }
             } + penalty;
             if best.is_none_or(|(b, _)| cost < b) {

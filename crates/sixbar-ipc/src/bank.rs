@@ -173,6 +173,7 @@ impl FirmwarePorts {
             gait: false,
             last_command: None,
             last_read_age: None,
+            last_read_publish_ns: None,
             time_offset_us: 0,
             last_stamp_us: None,
             stats: BankStats::default(),
@@ -197,6 +198,7 @@ pub struct IpcBank<'a> {
     gait: bool,
     last_command: Option<BankCommand>,
     last_read_age: Option<Duration>,
+    last_read_publish_ns: Option<u64>,
     time_offset_us: u64,
     last_stamp_us: Option<u64>,
     stats: BankStats,
@@ -269,6 +271,13 @@ impl IpcBank<'_> {
     /// the read returns as the answer arrives).
     pub fn last_read_age(&self) -> Option<Duration> {
         self.last_read_age
+    }
+
+    /// The plant's publish stamp ([`SensorFrame::publish_monotonic_ns`], `CLOCK_MONOTONIC`
+    /// nanoseconds) of the frame the last successful read returned; `None` after a failed read
+    /// or when the plant did not stamp it (0).
+    pub fn last_read_publish_ns(&self) -> Option<u64> {
+        self.last_read_publish_ns
     }
 
     /// The next sequence number to be sent.
@@ -371,6 +380,7 @@ impl IpcBank<'_> {
 
     /// The readings of `f`, time-stamped monotonically across plant restarts.
     fn stamped(&mut self, f: &SensorFrame) -> BankReadings {
+        self.last_read_publish_ns = Some(f.publish_monotonic_ns).filter(|&ns| ns != 0);
         let mut r = f.readings();
         r.time_us = r.time_us.saturating_add(self.time_offset_us);
         self.last_stamp_us = Some(self.last_stamp_us.map_or(r.time_us, |l| l.max(r.time_us)));
@@ -416,6 +426,7 @@ impl ErrorType for IpcBank<'_> {
 impl ActuatorBank for IpcBank<'_> {
     fn read(&mut self) -> Result<BankReadings, BankError> {
         self.last_read_age = None;
+        self.last_read_publish_ns = None;
         let r = match self.options.pacing {
             Pacing::Lockstep => self.read_lockstep(),
             Pacing::Latest => self.read_latest(),

@@ -51,7 +51,9 @@ pub const STRING_COUNT: usize = 24;
 /// Version of the frame layouts in this crate. A receiver rejects any other value: a changed
 /// layout gets a new version (and, for shared memory, changed sizes also make iceoryx2 refuse to
 /// connect mismatched peers).
-pub const PROTOCOL_VERSION: u16 = 1;
+///
+/// History: 1, the first layouts; 2, `SensorFrame::publish_monotonic_ns` (136 -> 144 bytes).
+pub const PROTOCOL_VERSION: u16 = 2;
 
 #[cfg(feature = "iceoryx2")]
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;

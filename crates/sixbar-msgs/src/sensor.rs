@@ -35,7 +35,7 @@ impl PlantFlags {
     }
 }
 
-/// One sample of every sensor of the robot (plant -> firmware). 136 bytes.
+/// One sample of every sensor of the robot (plant -> firmware). 144 bytes.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[cfg_attr(
     feature = "iceoryx2",
@@ -68,16 +68,21 @@ pub struct SensorFrame {
     pub flags: u32,
     /// Command frames the plant rejected since it started (all reasons).
     pub rejected_commands: u32,
+    /// `CLOCK_MONOTONIC` of the plant's machine when it published the frame (nanoseconds;
+    /// 0: unknown). Wall-clock metadata for latency measurement only: it is not part of the
+    /// [`readings`](Self::readings) and never feeds the physics or the controller.
+    pub publish_monotonic_ns: u64,
 }
 
-assert_layout!(SensorFrame, size = 136, align = 8, {
+assert_layout!(SensorFrame, size = 144, align = 8, {
     header @ 0, answers_sequence @ 16, time_us @ 24, length_m @ 32, force_n @ 56,
     orientation_wxyz @ 80, angular_rate_rad_s @ 96, specific_force_m_s2 @ 108, status @ 120,
-    ground_contact @ 126, flags @ 128, rejected_commands @ 132,
+    ground_contact @ 126, flags @ 128, rejected_commands @ 132, publish_monotonic_ns @ 136,
 });
 
 impl SensorFrame {
-    /// A frame carrying `readings`, answering command `answers_sequence`.
+    /// A frame carrying `readings`, answering command `answers_sequence`; flags, rejection count
+    /// and publish stamp are 0 (the publisher sets them).
     pub fn new(
         session: u32,
         sequence: u64,
@@ -97,6 +102,7 @@ impl SensorFrame {
             ground_contact: readings.ground_contact,
             flags: 0,
             rejected_commands: 0,
+            publish_monotonic_ns: 0,
         }
     }
 
@@ -172,6 +178,19 @@ mod tests {
         assert_eq!(f.header.check(FrameKind::Sensor), Ok(()));
         assert_eq!(f.answers_sequence, 4);
         assert!(f.readings().touches_ground(11) && !f.readings().touches_ground(1));
+        assert_eq!(f.publish_monotonic_ns, 0, "unknown until the publisher stamps it");
+    }
+
+    #[test]
+    fn publish_stamp_is_not_part_of_the_readings() {
+        let r = sample();
+        let f = SensorFrame::new(77, 5, 4, &r);
+        let stamped = SensorFrame {
+            publish_monotonic_ns: 1_234_567_890_123,
+            ..f
+        };
+        assert_eq!(stamped.readings(), f.readings());
+        assert_ne!(stamped, f);
     }
 
     #[test]

@@ -521,14 +521,14 @@ fn sweep_line(name: &str, r: &Run) {
 #[ignore = "60 s runs for docs/gaits.md; --release -- --ignored --nocapture"]
 fn sweep_headings_and_speeds() {
     for (label, cfg) in [
-        ("5 s STEP", RollingConfig::default()),
         (
-            "5 s STEP, early retract",
+            "5 s STEP, full stroke",
             RollingConfig {
-                early_retract: true,
+                early_retract: false,
                 ..Default::default()
             },
         ),
+        ("5 s STEP", RollingConfig::default()),
         ("2.4 s STEP", short_windows()),
         ("2.4 s STEP, overlap", fast()),
     ] {
@@ -549,14 +549,19 @@ fn sweep_headings_and_speeds() {
 #[ignore = "every resting face, friction, noise, string laws; --release -- --ignored --nocapture"]
 fn sweep_robustness() {
     let faces: Vec<[usize; 3]> = (0..20u8).map(|f| table().faces().nodes(f)).collect();
-    for face in faces {
-        let r = run(&Setup {
-            face: Some(face),
-            rolling: fast(),
-            seconds: 60.0,
-            ..Default::default()
-        });
-        sweep_line(&format!("face {:?}", face.map(|i| i + 1)), &r);
+    for (label, cfg) in [
+        ("2.4 s STEP, overlap", fast()),
+        ("5 s STEP", RollingConfig::default()),
+    ] {
+        for &face in &faces {
+            let r = run(&Setup {
+                face: Some(face),
+                rolling: cfg,
+                seconds: 60.0,
+                ..Default::default()
+            });
+            sweep_line(&format!("{label}, face {:?}", face.map(|i| i + 1)), &r);
+        }
     }
     for k in [0.7, 0.85, 1.15, 1.3] {
         let p = RobotParams::default();
@@ -587,14 +592,19 @@ fn sweep_robustness() {
         });
         sweep_line(&format!("noise flip {flip} tilt {tilt} rad"), &r);
     }
-    let r = run(&Setup {
-        law: StringLaw::TensionOnly,
-        rolling: fast(),
-        seconds: 60.0,
-        ..Default::default()
-    });
-    sweep_line("tension-only", &r);
-    print("tension-only", &r);
+    for (label, cfg) in [
+        ("5 s STEP", RollingConfig::default()),
+        ("2.4 s STEP, overlap", fast()),
+    ] {
+        let r = run(&Setup {
+            law: StringLaw::TensionOnly,
+            rolling: cfg,
+            seconds: 60.0,
+            ..Default::default()
+        });
+        sweep_line(&format!("tension-only, {label}"), &r);
+        print("tension-only", &r);
+    }
 }
 
 #[test]
@@ -616,7 +626,7 @@ fn explore() {
         law,
         rolling: RollingConfig {
             window_us: win,
-            early_retract: env("EARLY").is_some(),
+            early_retract: env("FULL").is_none(),
             overlap: env("OVERLAP").is_some(),
             overlap_rate_rad_s: env("ORATE").and_then(|s| s.parse().ok()).unwrap_or(0.5),
             ..Default::default()

@@ -31,8 +31,8 @@ pub enum Record {
     },
     /// The controller's output for one tick (firmware -> plant).
     Command(ActuatorCommandFrame),
-    /// The plant's ground truth (plant -> observers). Boxed: it is 1152 bytes, the other
-    /// variants are at most 136, and the recorder's channel holds thousands of records.
+    /// The plant's ground truth (plant -> observers). Boxed: it is 1384 bytes, the other
+    /// variants are at most 144 (the sensor frame), and the recorder's channel holds thousands of records.
     Telemetry(Box<TelemetryFrame>),
     /// An operator command handed to the controller.
     Operator {
@@ -79,7 +79,7 @@ mod tests {
     #[test]
     fn records_are_small_enough_for_a_deep_channel() {
         assert!(
-            core::mem::size_of::<Record>() <= 144,
+            core::mem::size_of::<Record>() <= 152,
             "{}",
             core::mem::size_of::<Record>()
         );

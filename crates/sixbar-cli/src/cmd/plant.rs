@@ -25,7 +25,8 @@ use anyhow::{Context, bail};
 use sixbar_hal::{BankCommand, BankReadings};
 use sixbar_ipc::gate::CommandGate;
 use sixbar_ipc::rt::{
-    Latency, Pacer, PacerReport, Percentiles, set_realtime_priority, tighten_timer_slack,
+    Latency, Pacer, PacerReport, Percentiles, monotonic_ns, set_realtime_priority,
+    tighten_timer_slack,
 };
 use sixbar_ipc::{IpcConfig, IpcError, PlantPorts, WaitMode, cleanup::termination_flag};
 use sixbar_msgs::{
@@ -286,7 +287,8 @@ impl Link<'_> {
             .saturating_add(self.report.refused_by_plant.min(u64::from(u32::MAX)) as u32)
     }
 
-    /// Publishes the readings as a sensor frame answering the last admitted command.
+    /// Publishes the readings as a sensor frame answering the last admitted command, stamped
+    /// with `CLOCK_MONOTONIC` just before it is sent.
     fn publish_state(&mut self, r: &BankReadings) -> Result<(), IpcError> {
         self.last_readings = *r;
         self.state_seq += 1;
@@ -298,6 +300,9 @@ impl Link<'_> {
         );
         f.flags = self.flags.0;
         f.rejected_commands = self.rejected_total();
+        // last, so that the firmware's sensor data age spans publish -> command; latency
+        // metadata only, the readings (and so the lockstep trajectory) do not depend on it
+        f.publish_monotonic_ns = monotonic_ns();
         self.ports.state.send(&f)?;
         Ok(())
     }

@@ -49,7 +49,8 @@ pub struct Args {
     /// Physics step (seconds); must divide the 1 ms control period.
     #[arg(long, value_name = "SECONDS")]
     pub dt: Option<f64>,
-    /// Gait table in the paper's `+ - 0` form (rows `L1 + - 0 ...`); default: Table 4.
+    /// Gait table in the paper's `+ - 0` form (rows `L1 + - 0 ...`), or `rolling` for the
+    /// closed-loop rolling gait (`docs/gaits.md`); default: Table 4.
     #[arg(long, value_name = "FILE")]
     pub gait: Option<PathBuf>,
     /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
@@ -84,9 +85,10 @@ pub struct RollingArgs {
     /// (peak 24 mm/s); 2.4 the fastest the 50 mm/s actuators and rate limit allow.
     #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
     pub window: f64,
-    /// `--gait rolling`: start retracting as soon as the expected tip is sensed.
+    /// `--gait rolling`: extend fully every time, even after the expected tip was sensed (by
+    /// default the bars retract as soon as it is).
     #[arg(long)]
-    pub early_retract: bool,
+    pub full_stroke: bool,
     /// `--gait rolling`: start the next action as soon as the robot is on the predicted face,
     /// while the previous bars are still retracting (the fastest gait, with `--window 2.4`).
     #[arg(long)]
@@ -239,7 +241,7 @@ impl Setup {
                 retracted_m: p.bar_length_m as f32,
                 extended_m: p.bar_max_length_m as f32,
                 window_us,
-                early_retract: ra.early_retract,
+                early_retract: !ra.full_stroke,
                 overlap: ra.overlap,
                 overlap_rate_rad_s: 0.2,
                 ..sixbar_control::RollingConfig::default()
@@ -255,8 +257,8 @@ impl Setup {
             };
             Some(RollingSetup { config, goal })
         } else {
-            if ra.goto.is_some() || ra.early_retract || ra.overlap {
-                bail!("--goto, --early-retract and --overlap need --gait rolling");
+            if ra.goto.is_some() || ra.full_stroke || ra.overlap {
+                bail!("--goto, --full-stroke and --overlap need --gait rolling");
             }
             None
         };
