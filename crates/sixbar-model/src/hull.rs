@@ -24,28 +24,19 @@ impl Face {
     /// Unit outward normal for the given node positions (NaN for a degenerate face, or one
     /// with a node index past the last node).
     pub fn normal(&self, nodes: &NodeMatrix) -> Vec3 {
-        let [pa, pb, pc] = self.0.map(|i| column(nodes, i));
+        let [pa, pb, pc] = self.0.map(|i| crate::node_position(nodes, i));
         (pb - pa).cross(&(pc - pa)).normalize()
     }
 
     /// Centroid of the face (node indices past the last node count as the origin).
     pub fn centroid(&self, nodes: &NodeMatrix) -> Vec3 {
-        let [pa, pb, pc] = self.0.map(|i| column(nodes, i));
+        let [pa, pb, pc] = self.0.map(|i| crate::node_position(nodes, i));
         (pa + pb + pc) / 3.0
     }
 
     /// Whether the face contains node `n`.
     pub fn contains(&self, n: usize) -> bool {
         self.0.contains(&n)
-    }
-}
-
-/// Column `i` of the node matrix, or the origin if there is no such node (never panics).
-fn column(nodes: &NodeMatrix, i: usize) -> Vec3 {
-    if i < NODE_COUNT {
-        nodes.column(i).into_owned()
-    } else {
-        Vec3::zeros()
     }
 }
 

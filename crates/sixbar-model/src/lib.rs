@@ -18,7 +18,7 @@ mod robot;
 pub use params::{ParamError, RobotParams};
 pub use robot::{
     BAR_COUNT, BARS, CORRECTED_STRINGS, NODE_COUNT, PAPER_TABLE1_STRINGS, Robot, STRING_COUNT,
-    derive_strings, node_name, node_plane, table2_nodes,
+    derive_strings, node_name, node_plane, node_position, table2_nodes,
 };
 
 /// 3 x 12 node matrix (metres), columns are nodes `n1..n12` (eq. 7-8).

@@ -127,11 +127,7 @@ impl Robot {
     /// Position of node `i` (0-based) in the Table 2 pose; the origin for an index past the
     /// last node (there are [`NODE_COUNT`]), so that no input can panic.
     pub fn node(&self, i: usize) -> Vec3 {
-        if i < NODE_COUNT {
-            self.nodes.column(i).into_owned()
-        } else {
-            Vec3::zeros()
-        }
+        node_position(&self.nodes, i)
     }
 
     /// Bars as node-index pairs (eq. 9).
@@ -174,6 +170,16 @@ impl Robot {
     /// pairs directly.
     pub fn string_lengths_m(&self) -> [f64; STRING_COUNT] {
         CORRECTED_STRINGS.map(|(a, b)| (self.node(a) - self.node(b)).norm())
+    }
+}
+
+/// Column `i` of a node matrix, or the origin if there is no such node. Reads the
+/// column-major storage through a checked slice, so that no panicking path is linked into a
+/// firmware image (nalgebra's `column(i).into_owned()` keeps one).
+pub fn node_position(nodes: &NodeMatrix, i: usize) -> Vec3 {
+    match nodes.as_slice().chunks_exact(3).nth(i) {
+        Some(&[x, y, z]) => Vec3::new(x, y, z),
+        _ => Vec3::zeros(),
     }
 }
 
@@ -410,5 +416,9 @@ mod tests {
         assert_eq!(node_name(0), "n1");
         assert_eq!(node_name(11), "n12");
         assert_eq!(node_name(12), "n?");
+        let r = Robot::paper();
+        assert_eq!(r.node(11), Vec3::new(0.09, 0.0, -0.1));
+        assert_eq!(r.node(12), Vec3::zeros());
+        assert_eq!(r.node(usize::MAX), Vec3::zeros());
     }
 }
