@@ -151,3 +151,4 @@ for _cls, (_size, _align) in EXPECTED.items():
     assert ctypes.alignment(_cls) == _align, f"{_cls.__name__}: alignment {ctypes.alignment(_cls)}, Rust has {_align}"
 assert TelemetryFrame.rejections.offset == 1352 and TelemetryFrame.flags.offset == 1380
 assert SensorFrame.status.offset == 120 and SensorFrame.rejected_commands.offset == 132
+assert SensorFrame.publish_monotonic_ns.offset == 136

@@ -1,7 +1,7 @@
 //! Round trips across two processes: the real sixbar path and its baselines, side by side.
 //!
 //! Every case has the same layout: this process ("ping", the firmware side) sends a 64-byte
-//! message (the size of an [`ActuatorCommandFrame`]) and waits for a 136-byte answer (a
+//! message (the size of an [`ActuatorCommandFrame`]) and waits for a 144-byte answer (a
 //! [`SensorFrame`]) from an echo process ("pong", the plant side) that this process spawns
 //! (`sixbar bench --role echo`, see [`Launcher`]); one round trip is timed from before the send
 //! to after the answer has been received and checked. Crossbeam is the exception: its echo
@@ -10,7 +10,7 @@
 //! | case | ping side | echo side |
 //! | --- | --- | --- |
 //! | `sixbar-*` | `IpcBank::command` + `IpcBank::read` (lockstep), real frames | `PlantPorts` + `CommandGate` + `SensorFrame` |
-//! | `iceoryx2-raw-*` | bare `[u8; 64]` publisher, `[u8; 136]` subscriber | the mirror |
+//! | `iceoryx2-raw-*` | bare `[u8; 64]` publisher, `[u8; 144]` subscriber | the mirror |
 //! | `uds-*` | `UnixDatagram` | `UnixDatagram` |
 //! | `udp-*` | `UdpSocket` on 127.0.0.1 | `UdpSocket` on 127.0.0.1 |
 //! | `crossbeam-*` | bounded(1) channels to a thread | a thread |
@@ -1391,7 +1391,7 @@ mod tests {
             assert_eq!(Case::from_name(&c.name()), Some(c));
         }
         assert_eq!(Case::from_name("tcp-busy-poll"), None);
-        assert_eq!((PING_BYTES, PONG_BYTES), (64, 136));
+        assert_eq!((PING_BYTES, PONG_BYTES), (64, 144));
     }
 
     #[test]

@@ -178,7 +178,10 @@ mod tests {
         assert_eq!(f.header.check(FrameKind::Sensor), Ok(()));
         assert_eq!(f.answers_sequence, 4);
         assert!(f.readings().touches_ground(11) && !f.readings().touches_ground(1));
-        assert_eq!(f.publish_monotonic_ns, 0, "unknown until the publisher stamps it");
+        assert_eq!(
+            f.publish_monotonic_ns, 0,
+            "unknown until the publisher stamps it"
+        );
     }
 
     #[test]

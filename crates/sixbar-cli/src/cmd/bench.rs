@@ -231,8 +231,13 @@ fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
     if !run.histograms.is_empty() {
         let m = &run.report.machine;
         let title = format!(
-            "Round trip 64 B out / 136 B back, {} round trips per path - {}, {} CPUs, load {:.2}",
-            run.report.settings.samples, m.cpu_model, m.cores_online, m.load_average[0]
+            "Round trip {} B out / {} B back, {} round trips per path - {}, {} CPUs, load {:.2}",
+            run.report.settings.payload_out_bytes,
+            run.report.settings.payload_back_bytes,
+            run.report.settings.samples,
+            m.cpu_model,
+            m.cores_online,
+            m.load_average[0]
         );
         let curves: Vec<_> = run.histograms.iter().map(|(n, h)| (n.clone(), h)).collect();
         sixbar_bench::plot::latency_cdf(&dir.join("latency-cdf.png"), &title, &curves)?;
