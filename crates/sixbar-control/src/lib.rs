@@ -57,4 +57,4 @@ pub use schedule::{
 pub use state::{
     Channel, FaultReason, OperatorCommand, Refusal, RefusalReason, State, StateKind, UnknownCommand,
 };
-pub use tipmodel::{ModelError, Outcome, TipTable};
+pub use tipmodel::{ModelError, Outcome, Strings, TipTable};

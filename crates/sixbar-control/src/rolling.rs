@@ -468,10 +468,12 @@ impl<'t> RollingGait<'t> {
         [w[0], w[1]]
     }
 
-    /// Chooses the next action from `face` (module docs); `None` if nothing moves the robot.
-    fn choose(&self, face: FaceId, q: [f64; 4]) -> Option<Candidate> {
+    /// The actions worth trying from `face` with the robot at orientation `q`: those the table
+    /// predicts to end on another rhombus, not given up on, robust to the sensed wing where
+    /// possible, moving at least 3 cm; with their world displacements. Also returns the largest
+    /// progress along the heading among them (`-inf` for a point goal or none).
+    fn candidates(&self, face: FaceId, q: [f64; 4]) -> ([Option<Candidate>; ACTION_COUNT], f64) {
         let f = usize::from(face) % FACE_COUNT;
-        let p = self.position;
         let mut cands: [Option<Candidate>; ACTION_COUNT] = [None; ACTION_COUNT];
         let mut best_progress = f64::NEG_INFINITY;
         let partner = self.faces().partner(face);
@@ -510,36 +512,50 @@ impl<'t> RollingGait<'t> {
                 best_progress = best_progress.max(unit[0] * w[0] + unit[1] * w[1]);
             }
         }
+        (cands, best_progress)
+    }
+
+    /// Cost of a tip by `w` from `p` (module docs); `None` if it does not count (a point goal
+    /// that it brings less than 1 cm closer).
+    fn tip_cost(&self, p: [f64; 2], w: [f64; 2], best_progress: f64) -> Option<f64> {
+        let after = [p[0] + w[0], p[1] + w[1]];
+        match self.goal {
+            Goal::Heading { unit } => {
+                let len = norm([w[0], w[1], 0.0]);
+                let progress = unit[0] * w[0] + unit[1] * w[1];
+                let lateral = -unit[1] * after[0] + unit[0] * after[1];
+                Some(if progress > -0.6 * len {
+                    // feasible: not a tip mostly backwards; the distance from the line after
+                    // it, plus half the progress given up against the most forward tip
+                    lateral.abs() + 0.5 * (best_progress - progress)
+                } else {
+                    10.0 + lateral.abs() - progress
+                })
+            }
+            Goal::Point { xy_m, .. } => {
+                let d = [xy_m[0] - after[0], xy_m[1] - after[1]];
+                let now = [xy_m[0] - p[0], xy_m[1] - p[1]];
+                let (after_m, now_m) = (norm([d[0], d[1], 0.0]), norm([now[0], now[1], 0.0]));
+                // only tips that get closer (by at least 1 cm) count
+                (after_m < now_m - 0.01).then_some(after_m)
+            }
+        }
+    }
+
+    /// Chooses the next action from `face` (module docs); `None` if nothing moves the robot.
+    /// (A two-tip lookahead, scoring each candidate with the best tip from its end face too,
+    /// was tried and changed no choice at the diagonal headings: the lattice leaves none.)
+    fn choose(&self, face: FaceId, q: [f64; 4]) -> Option<Candidate> {
+        let f = usize::from(face) % FACE_COUNT;
+        let p = self.position;
+        let (cands, best_progress) = self.candidates(face, q);
         let mut best: Option<(f64, Candidate)> = None;
         for c in cands.iter().flatten() {
             let (a, o, w) = *c;
-            let after = [p[0] + w[0], p[1] + w[1]];
-            let len = norm([w[0], w[1], 0.0]);
-            let penalty =
-                0.04 * f64::from(self.failures[f][a]) + if o.ambiguous { 0.005 } else { 0.0 };
-            let cost = match self.goal {
-                Goal::Heading { unit } => {
-                    let progress = unit[0] * w[0] + unit[1] * w[1];
-                    let lateral = -unit[1] * after[0] + unit[0] * after[1];
-                    if progress > -0.6 * len {
-                        // feasible: not a tip mostly backwards; the distance from the line after
-                        // it, plus half the progress given up against the most forward tip
-                        lateral.abs() + 0.5 * (best_progress - progress)
-                    } else {
-                        10.0 + lateral.abs() - progress
-                    }
-                }
-                Goal::Point { xy_m, .. } => {
-                    let d = [xy_m[0] - after[0], xy_m[1] - after[1]];
-                    let now = [xy_m[0] - p[0], xy_m[1] - p[1]];
-                    let (after_m, now_m) = (norm([d[0], d[1], 0.0]), norm([now[0], now[1], 0.0]));
-                    if after_m >= now_m - 0.01 {
-                        // only tips that get closer (by at least 1 cm) count
-                        continue;
-                    }
-                    after_m
-                }
-            } + penalty;
+            let Some(mut cost) = self.tip_cost(p, w, best_progress) else {
+                continue;
+            };
+            cost += 0.04 * f64::from(self.failures[f][a]) + if o.ambiguous { 0.005 } else { 0.0 };
             if best.is_none_or(|(b, _)| cost < b) {
                 best = Some((cost, *c));
             }

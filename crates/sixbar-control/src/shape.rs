@@ -19,7 +19,7 @@
 //! lowers `E`), dense 36 x 36 Cholesky. Only `+ - * / sqrt`: bit-identical on every target.
 
 use crate::geom::{V3, dot, norm, scale, sub};
-use sixbar_model::{BAR_COUNT, BARS, CORRECTED_STRINGS, NODE_COUNT, STRING_COUNT};
+use sixbar_model::{BAR_COUNT, BARS, CORRECTED_STRINGS, NODE_COUNT, STRING_COUNT, StringLaw};
 
 /// Node positions (metres), `n1..n12`.
 pub type Shape = [V3; NODE_COUNT];
@@ -57,13 +57,23 @@ fn member(m: usize) -> (usize, usize) {
     }
 }
 
-fn energy(x: &Shape, rest: &[f64; MEMBERS]) -> f64 {
+/// Weight of member `m` at stretch `r`: strings 1 (0 when a slack cable), bars the penalty.
+fn weight(m: usize, r: f64, law: StringLaw) -> f64 {
+    if m >= STRING_COUNT {
+        BAR_WEIGHT
+    } else if law == StringLaw::TensionOnly && r < 0.0 {
+        0.0
+    } else {
+        1.0
+    }
+}
+
+fn energy(x: &Shape, rest: &[f64; MEMBERS], law: StringLaw) -> f64 {
     let mut e = 0.0;
     for (m, &l0) in rest.iter().enumerate() {
         let (i, j) = member(m);
         let r = norm(sub(x[i], x[j])) - l0;
-        let w = if m < STRING_COUNT { 1.0 } else { BAR_WEIGHT };
-        e += 0.5 * w * r * r;
+        e += 0.5 * weight(m, r, law) * r * r;
     }
     e
 }
@@ -115,6 +125,17 @@ pub fn solve(
     bar_length_m: &[f64; BAR_COUNT],
     string_rest_m: f64,
 ) -> Result<ShapeReport, ShapeError> {
+    solve_with(x, bar_length_m, string_rest_m, StringLaw::Bidirectional)
+}
+
+/// As [`solve`], with the strings following `law`: tension-only cables shorter than their rest
+/// length carry nothing (their energy term is `1/2 max(0, L - L0)^2`).
+pub fn solve_with(
+    x: &mut Shape,
+    bar_length_m: &[f64; BAR_COUNT],
+    string_rest_m: f64,
+    law: StringLaw,
+) -> Result<ShapeReport, ShapeError> {
     let ok = |v: f64| v.is_finite() && v > 0.0;
     if !ok(string_rest_m) || !bar_length_m.iter().all(|&l| ok(l)) {
         return Err(ShapeError::BadInput);
@@ -124,7 +145,7 @@ pub fn solve(
     }
     let mut rest = [string_rest_m; MEMBERS];
     rest[STRING_COUNT..].copy_from_slice(bar_length_m);
-    let mut e = energy(x, &rest);
+    let mut e = energy(x, &rest, law);
     let mut lambda = 1e-9;
     let mut iterations = 0;
     let mut converged = false;
@@ -142,7 +163,7 @@ pub fn solve(
             }
             let u = scale(d, 1.0 / l);
             let r = l - l0;
-            let w = if m < STRING_COUNT { 1.0 } else { BAR_WEIGHT };
+            let w = weight(m, r, law);
             // geometric stiffness only of stretched strings (positive, stabilising); for the
             // bars (held by the penalty) and compressed strings it is dropped (Gauss-Newton), which
             // keeps the matrix positive semi-definite; both terms vanish at a zero-energy shape
@@ -184,7 +205,7 @@ pub fn solve(
                         p[c] += b[3 * n + c];
                     }
                 }
-                let et = energy(&trial, &rest);
+                let et = energy(&trial, &rest, law);
                 if et.is_finite() && et <= e {
                     let step = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                     *x = trial;

@@ -30,9 +30,9 @@
 
 use crate::faces::{FACE_COUNT, FaceError, FaceId, FaceSet, to_matrix};
 use crate::geom::{M3, V3, cross, dot, mul_mtv, mul_mv, scale, sub, unit};
-use crate::shape::{Shape, ShapeError, centre_of_mass, solve};
+use crate::shape::{Shape, ShapeError, centre_of_mass, solve_with};
 use sixbar_model::hull::Hull;
-use sixbar_model::{BAR_COUNT, Robot};
+use sixbar_model::{BAR_COUNT, PreloadPose, Robot, StringLaw};
 
 /// Steps of the stroke in the quasi-static path (each way).
 pub const PATH_STEPS: usize = 16;
@@ -394,6 +394,26 @@ fn simulate(
     })
 }
 
+/// The strings a [`TipTable`] is derived for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Strings {
+    /// Constitutive law (tension-only cables go slack in the form finding too).
+    pub law: StringLaw,
+    /// Rest length of every string (m).
+    pub rest_length_m: f64,
+}
+
+impl Strings {
+    /// The strings of `robot` under `law`, with the preload in `pose` (as the plant's
+    /// `PlantConfig::preload_pose`).
+    pub fn of(robot: &Robot, law: StringLaw, pose: PreloadPose) -> Self {
+        Self {
+            law,
+            rest_length_m: robot.params().string_rest_length_for_m(pose),
+        }
+    }
+}
+
 impl TipTable {
     /// Derives the table for `robot`: its Table 2 pose relaxed at the retracted length, its
     /// hull faces, and every action from every face (module docs). Bar lengths are the
@@ -410,7 +430,23 @@ impl TipTable {
         retracted_m: f64,
         extended_m: f64,
     ) -> Result<Self, ModelError> {
-        let l0 = robot.params().string_rest_length_m();
+        let strings = Strings {
+            law: StringLaw::Bidirectional,
+            rest_length_m: robot.params().string_rest_length_m(),
+        };
+        Self::derive_for(robot, strings, retracted_m, extended_m)
+    }
+
+    /// As [`derive_with`](Self::derive_with) for strings of another law or rest length, e.g.
+    /// tension-only cables prestressed in the self-stressed form (`Strings::of`), as the
+    /// plant builds them.
+    pub fn derive_for(
+        robot: &Robot,
+        strings: Strings,
+        retracted_m: f64,
+        extended_m: f64,
+    ) -> Result<Self, ModelError> {
+        let (l0, law) = (strings.rest_length_m, strings.law);
         let fine = |v: f64| v.is_finite() && v > 0.0;
         if !(fine(l0) && fine(retracted_m) && fine(extended_m) && extended_m > retracted_m) {
             return Err(ModelError::BadParameters);
@@ -423,7 +459,7 @@ impl TipTable {
         let table2 = robot.params().bar_length_m;
         for k in 1..=8 {
             let l = table2 + (retracted_m - table2) * (k as f64 / 8.0);
-            solve(&mut rest, &[l; BAR_COUNT], l0)?;
+            solve_with(&mut rest, &[l; BAR_COUNT], l0, law)?;
         }
         let faces = FaceSet::from_shape(&rest)?;
         let mut outcome = [[None; ACTION_COUNT]; FACE_COUNT];
@@ -443,7 +479,7 @@ impl TipTable {
                     }
                 });
                 xs[k] = xs[k - 1];
-                if solve(&mut xs[k], &lens, l0).is_err() {
+                if solve_with(&mut xs[k], &lens, l0, law).is_err() {
                     ok = false;
                     break;
                 }

@@ -50,6 +50,79 @@ impl Default for RobotParams {
     }
 }
 
+/// Constitutive law of the 24 strings.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum StringLaw {
+    /// ADAMS' translational spring-damper: `F = k (L - L0) + c dL/dt` in both directions (a
+    /// string shorter than its rest length pushes). The paper's model.
+    #[default]
+    Bidirectional,
+    /// A cable: `F = max(0, k (L - L0) + c dL/dt)` while `L > L0`, zero (slack) otherwise.
+    TensionOnly,
+}
+
+impl core::str::FromStr for StringLaw {
+    type Err = &'static str;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "bidirectional" => Ok(Self::Bidirectional),
+            "tension-only" => Ok(Self::TensionOnly),
+            _ => Err("unknown string law (expected `bidirectional` or `tension-only`)"),
+        }
+    }
+}
+
+impl core::fmt::Display for StringLaw {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::Bidirectional => "bidirectional",
+            Self::TensionOnly => "tension-only",
+        })
+    }
+}
+
+/// The pose in which Table 3's string preload is measured, which sets the strings' rest length.
+///
+/// The paper gives the preload (10 N) with the Table 2 pose, but that pose is not an equilibrium
+/// (`docs/paper-errata.md`): it relaxes to a form with every string at its rest length, so
+/// the preload is lost. Springs that also push (the paper's ADAMS model) stand without it; a
+/// cable net does not, it collapses. A physical tensegrity is built in its self-stressed form
+/// (`d = l/2`) with the cables shortened by preload / stiffness, which is what
+/// [`SelfStressed`](Self::SelfStressed) models.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(rename_all = "kebab-case"))]
+pub enum PreloadPose {
+    /// Rest length = Table 2 string length - preload / stiffness (the paper; 132.9 mm).
+    #[default]
+    Table2,
+    /// Rest length = self-stressed string length `l sqrt(3/8)` - preload / stiffness (108.2 mm):
+    /// the retracted robot stands with every string at the preload.
+    SelfStressed,
+}
+
+impl core::str::FromStr for PreloadPose {
+    type Err = &'static str;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "table2" => Ok(Self::Table2),
+            "self-stressed" => Ok(Self::SelfStressed),
+            _ => Err("expected `table2` or `self-stressed`"),
+        }
+    }
+}
+
+impl fmt::Display for PreloadPose {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Self::Table2 => "table2",
+            Self::SelfStressed => "self-stressed",
+        })
+    }
+}
+
 /// Why a parameter set was refused.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum ParamError {
@@ -172,7 +245,8 @@ impl RobotParams {
                 dynamic_mu: self.dynamic_friction,
             });
         }
-        let max_preload = self.string_stiffness_n_per_m * self.initial_string_length_m();
+        // the smaller of the two preload poses bounds the preload (both rest lengths positive)
+        let max_preload = self.string_stiffness_n_per_m * self.self_stressed_string_length_m();
         if self.string_preload_n >= max_preload {
             return Err(ParamError::PreloadTooLarge {
                 preload_n: self.string_preload_n,
@@ -198,6 +272,25 @@ impl RobotParams {
         self.initial_string_length_m() - self.string_preload_n / self.string_stiffness_n_per_m
     }
 
+    /// Length of every string in the symmetric self-stressed form of the retracted robot, the
+    /// pose where a cable net can carry prestress: `d = l/2` (the root of
+    /// [`symmetric_equilibrium_residual_m`](Self::symmetric_equilibrium_residual_m)), where the
+    /// string length `sqrt((d/2)^2 + ((d - l)/2)^2 + (l/2)^2)` becomes `l sqrt(3/8)`
+    /// (110.23 mm for Table 3).
+    pub fn self_stressed_string_length_m(&self) -> f64 {
+        self.bar_length_m * libm::sqrt(3.0 / 8.0)
+    }
+
+    /// Rest length of each string with the preload applied in `pose`: that pose's string length
+    /// minus preload / stiffness ([`PreloadPose`]).
+    pub fn string_rest_length_for_m(&self, pose: PreloadPose) -> f64 {
+        let length = match pose {
+            PreloadPose::Table2 => self.initial_string_length_m(),
+            PreloadPose::SelfStressed => self.self_stressed_string_length_m(),
+        };
+        length - self.string_preload_n / self.string_stiffness_n_per_m
+    }
+
     /// Actuator stroke (m): extended minus retracted length (80 mm for the paper).
     pub fn stroke_m(&self) -> f64 {
         self.bar_max_length_m - self.bar_length_m
@@ -221,6 +314,7 @@ impl RobotParams {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
 
     #[test]
@@ -277,6 +371,27 @@ mod tests {
         let mut p = ok;
         p.bar_radius_m = 0.15;
         assert!(matches!(p.validate(), Err(ParamError::RadiusTooLarge(_))));
+    }
+
+    #[test]
+    fn self_stressed_form_is_the_root_of_the_equilibrium_residual() {
+        let p = RobotParams::default();
+        let mut q = p;
+        q.bar_spacing_m = 0.5 * p.bar_length_m;
+        assert_eq!(q.symmetric_equilibrium_residual_m(), 0.0);
+        // at d = l/2 the Table 2 string-length formula gives the self-stressed length
+        assert!((q.initial_string_length_m() - p.self_stressed_string_length_m()).abs() < 1e-15);
+        assert!((p.self_stressed_string_length_m() - 0.110_227).abs() < 1e-6);
+        let table2 = p.string_rest_length_for_m(PreloadPose::Table2);
+        assert_eq!(table2, p.string_rest_length_m());
+        let ss = p.string_rest_length_for_m(PreloadPose::SelfStressed);
+        assert!((ss - 0.108_227).abs() < 1e-6);
+        assert_eq!("self-stressed".parse(), Ok(PreloadPose::SelfStressed));
+        assert_eq!(
+            std::string::ToString::to_string(&PreloadPose::SelfStressed),
+            "self-stressed"
+        );
+        assert!("bogus".parse::<PreloadPose>().is_err());
     }
 
     #[test]

@@ -5,40 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::PlantError;
-
-/// Constitutive law of the 24 strings.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum StringLaw {
-    /// ADAMS' translational spring-damper: `F = k (L - L0) + c dL/dt` in both directions (a
-    /// string shorter than its rest length pushes). The paper's model.
-    #[default]
-    Bidirectional,
-    /// A cable: `F = max(0, k (L - L0) + c dL/dt)` while `L > L0`, zero (slack) otherwise.
-    TensionOnly,
-}
-
-impl core::str::FromStr for StringLaw {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s {
-            "bidirectional" => Ok(Self::Bidirectional),
-            "tension-only" => Ok(Self::TensionOnly),
-            other => Err(format!(
-                "unknown string law `{other}` (expected `bidirectional` or `tension-only`)"
-            )),
-        }
-    }
-}
-
-impl core::fmt::Display for StringLaw {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(match self {
-            Self::Bidirectional => "bidirectional",
-            Self::TensionOnly => "tension-only",
-        })
-    }
-}
+pub use sixbar_model::{PreloadPose, StringLaw};
 
 /// The linear actuator inside each bar (a position servo; not specified by the paper).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -159,6 +126,9 @@ pub struct PlantConfig {
     pub control_period_us: u64,
     /// String law (default: bidirectional, as the paper's ADAMS springs).
     pub string_law: StringLaw,
+    /// Pose in which the robot's string preload is measured, setting the strings' rest length
+    /// (`None`: by law, [`PlantConfig::preload_pose`]).
+    pub preload_pose: Option<PreloadPose>,
     /// Hull face put on the ground first, 0-based node indices in any order (`None`: the
     /// default face n5-n11-n12, bar L6 lying on the ground; see `docs/plant.md`).
     pub rest_face: Option<[usize; 3]>,
@@ -187,6 +157,7 @@ impl Default for PlantConfig {
             dt_s: 1e-3,
             control_period_us: 1000,
             string_law: StringLaw::Bidirectional,
+            preload_pose: None,
             rest_face: None,
             actuator: ActuatorParams::default(),
             ground: Some(ContactParams::GROUND),
@@ -197,6 +168,25 @@ impl Default for PlantConfig {
             settle_speed_m_s: 1e-5,
             settle_max_s: 10.0,
         }
+    }
+}
+
+impl PlantConfig {
+    /// The preload pose in effect: the configured one, else by string law. Bidirectional
+    /// springs (the paper's model) take Table 3's preload in the Table 2 pose; tension-only
+    /// cables take it in the self-stressed form, the only pose in which a cable net carries
+    /// prestress (with the Table 2 preload the cables go slack and the robot collapses;
+    /// `docs/plant.md`).
+    pub fn preload_pose(&self) -> PreloadPose {
+        self.preload_pose.unwrap_or(match self.string_law {
+            StringLaw::Bidirectional => PreloadPose::Table2,
+            StringLaw::TensionOnly => PreloadPose::SelfStressed,
+        })
+    }
+
+    /// Rest length of every string (m) for `robot` under this configuration.
+    pub fn string_rest_length_m(&self, robot: &sixbar_model::RobotParams) -> f64 {
+        robot.string_rest_length_for_m(self.preload_pose())
     }
 }
 

@@ -25,7 +25,9 @@ mod plant;
 pub mod trajectory;
 pub mod world;
 
-pub use config::{ActuatorParams, ContactParams, FrictionParams, PlantConfig, StringLaw};
+pub use config::{
+    ActuatorParams, ContactParams, FrictionParams, PlantConfig, PreloadPose, StringLaw,
+};
 pub use lockstep::{LockstepSummary, PlantBank, run_lockstep};
 pub use plant::{DEFAULT_REST_FACE, Plant, SettleReport, Snapshot};
 

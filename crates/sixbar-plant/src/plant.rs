@@ -191,7 +191,7 @@ impl Plant {
             };
             BAR_COUNT
         ];
-        let rest = p.string_rest_length_m();
+        let rest = config.string_rest_length_m(&p);
         let strings = CORRECTED_STRINGS
             .iter()
             .map(|&nodes| StringSpec {

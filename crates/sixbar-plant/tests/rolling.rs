@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 
 use sixbar_control::{
     Confirmation, Controller, ControllerConfig, Goal, OperatorCommand, RollEvent, RollingConfig,
-    RollingGait, State, TipTable,
+    RollingGait, State, Strings, TipTable,
 };
 use sixbar_hal::BankReadings;
 use sixbar_model::{Robot, RobotParams};
@@ -17,8 +17,25 @@ use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::{Plant, PlantConfig, StringLaw};
 
 fn table() -> &'static TipTable {
-    static T: OnceLock<TipTable> = OnceLock::new();
-    T.get_or_init(|| TipTable::derive(&Robot::paper()).expect("the paper's robot has a table"))
+    table_for(StringLaw::Bidirectional)
+}
+
+/// The paper robot's table for the strings the plant builds under `law` (its default preload
+/// pose: Table 2 for bidirectional springs, the self-stressed form for cables).
+fn table_for(law: StringLaw) -> &'static TipTable {
+    static T: [OnceLock<TipTable>; 2] = [OnceLock::new(), OnceLock::new()];
+    let k = usize::from(law == StringLaw::TensionOnly);
+    T[k].get_or_init(|| {
+        let robot = Robot::paper();
+        let cfg = PlantConfig {
+            string_law: law,
+            ..Default::default()
+        };
+        let strings = Strings::of(&robot, law, cfg.preload_pose());
+        let p = robot.params();
+        TipTable::derive_for(&robot, strings, p.bar_length_m, p.bar_max_length_m)
+            .expect("the paper's robot has a table")
+    })
 }
 
 /// Sensor noise: each contact bit flips with probability `flip`, the IMU quaternion gets a
@@ -113,7 +130,7 @@ fn run(s: &Setup) -> Run {
     };
     let mut plant = Plant::new(Robot::new(s.params).unwrap(), cfg).unwrap();
     plant.settle();
-    let gait = RollingGait::new(table(), s.rolling, s.goal).unwrap();
+    let gait = RollingGait::new(table_for(s.law), s.rolling, s.goal).unwrap();
     let ccfg = ControllerConfig::default();
     let mut ctrl = Controller::new(ccfg, gait).unwrap();
     ctrl.handle(0, OperatorCommand::Start).unwrap();
@@ -295,6 +312,32 @@ fn at_the_papers_actuator_speed_every_tip_goes_forward() {
         ..Default::default()
     });
     assert_every_tip_forward("5 s STEP, heading 45", &r, 45.0, 2);
+}
+
+#[test]
+fn rolls_with_tension_only_cables() {
+    // cables prestressed in the self-stressed form (the plant's default for this law), the
+    // table derived for them: at the paper's speed every action lands where the model said and
+    // the robot makes steady progress along the heading (a tip may trade a little progress for
+    // getting back to the line)
+    let r = run(&Setup {
+        law: StringLaw::TensionOnly,
+        seconds: 40.0,
+        ..Default::default()
+    });
+    print("tension-only, 5 s STEP", &r);
+    assert!(matches!(r.state, State::Running { .. }), "{:?}", r.state);
+    assert!(r.events.len() >= 5, "{} actions", r.events.len());
+    assert!(
+        r.events
+            .iter()
+            .all(|(e, _)| e.result == Confirmation::Confirmed),
+        "an action missed or went astray"
+    );
+    let along = r.metrics.along_heading_m;
+    assert!(along > 0.3, "along the heading {along} m in 40 s");
+    let net: f64 = progress_per_action(&r, 45.0).iter().sum();
+    assert!(net > 0.3, "{net}");
 }
 
 #[test]

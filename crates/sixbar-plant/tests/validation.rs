@@ -8,8 +8,8 @@ use sixbar_hal::{BankCommand, Status};
 use sixbar_model::{Robot, RobotParams};
 use sixbar_plant::world::{BarSpec, V3, World, WorldConfig, step};
 use sixbar_plant::{
-    ActuatorParams, ContactParams, FrictionParams, Plant, PlantConfig, PlantError, StringLaw,
-    run_lockstep,
+    ActuatorParams, ContactParams, FrictionParams, Plant, PlantConfig, PlantError, PreloadPose,
+    StringLaw, run_lockstep,
 };
 
 const G: f64 = 9.81;
@@ -712,9 +712,10 @@ fn the_imu_follows_a_rigid_rotation() {
 }
 
 #[test]
-fn tension_only_strings_go_slack() {
+fn tension_only_strings_with_the_table2_preload_go_slack() {
     let cfg = PlantConfig {
         string_law: StringLaw::TensionOnly,
+        preload_pose: Some(PreloadPose::Table2),
         settle_max_s: 2.0,
         ..Default::default()
     };
@@ -730,6 +731,47 @@ fn tension_only_strings_go_slack() {
     // Table 3's prestress is lost in the relaxation: the cable net has no stiffness and the
     // robot sags far below the bidirectional one's 107 mm
     assert!(r.com_height_m < 0.09, "{}", r.com_height_m);
+}
+
+#[test]
+fn tension_only_cables_prestressed_in_the_self_stressed_form_stand() {
+    let cfg = PlantConfig {
+        string_law: StringLaw::TensionOnly,
+        ..Default::default()
+    };
+    assert_eq!(cfg.preload_pose(), PreloadPose::SelfStressed);
+    let robot = Robot::paper();
+    let l = robot.params().bar_length_m;
+    let mut p = Plant::new(robot, cfg).unwrap();
+    let r = p.settle();
+    assert!(r.converged, "{r:?}");
+    let s = p.snapshot();
+    // every cable taut, tensions around the 10 N preload (gravity loads the lower ones)
+    assert!(
+        s.string_slack.iter().all(|&slack| !slack),
+        "{:?}",
+        s.string_tensions_n
+    );
+    let (lo, hi) = s
+        .string_tensions_n
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(a, b), &t| (a.min(t), b.max(t)));
+    assert!(lo > 2.0 && hi < 20.0, "tensions {lo}..{hi} N");
+    // the self-stressed form: pair spacing d = l/2 (sagging a few mm under its weight)
+    for d in r.bar_pair_spacing_m {
+        assert!((d - 0.5 * l).abs() < 0.01, "spacing {d}");
+    }
+    // it stands: COM near the form's own inscribed height, not collapsed
+    assert!(r.com_height_m > 0.05, "{}", r.com_height_m);
+    // and stays put
+    let com0 = s.com_m;
+    p.advance(2_000_000);
+    let com1 = p.snapshot().com_m;
+    let moved = (0..3)
+        .map(|k| (com1[k] - com0[k]).powi(2))
+        .sum::<f64>()
+        .sqrt();
+    assert!(moved < 1e-5, "crept {moved} m");
 }
 
 // ---- bar-bar contact -------------------------------------------------------------------------

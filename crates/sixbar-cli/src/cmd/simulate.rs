@@ -8,9 +8,14 @@
 
 use anyhow::{Context, bail};
 use serde::Serialize;
-use sixbar_control::{
-    Controller, ControllerConfig, Profile, Schedule, ScheduleParams, State, TimetableGait,
+use sixbar_control::{Controller, ControllerConfig, Profile, State, TimetableGait};
+pub use sixbar_firmware::options::parse_face;
+use sixbar_firmware::options::{
+    GaitArgs, GaitChoice, GaitOptions, RollingSetup, Stroke, controller_config, micros,
+    parse_law, plant_config,
 };
+pub use sixbar_firmware::rolling_report::{RollingEventReport, RollingReport};
+use sixbar_firmware::rolling_report::RollingLog;
 use sixbar_hal::BankReadings;
 use sixbar_model::Robot;
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder, PAPER_CLAIMS, PaperClaims};
@@ -18,7 +23,7 @@ use sixbar_plant::trajectory::TrajectoryWriter;
 use sixbar_plant::{
     LockstepSummary, Plant, PlantConfig, SettleReport, Snapshot, StringLaw, face_name, run_lockstep,
 };
-use sixbar_record::capture::{RunCapture, base_header, run_header};
+use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -49,10 +54,6 @@ pub struct Args {
     /// Physics step (seconds); must divide the 1 ms control period.
     #[arg(long, value_name = "SECONDS")]
     pub dt: Option<f64>,
-    /// Gait table in the paper's `+ - 0` form (rows `L1 + - 0 ...`), or `rolling` for the
-    /// closed-loop rolling gait (`docs/gaits.md`); default: Table 4.
-    #[arg(long, value_name = "FILE")]
-    pub gait: Option<PathBuf>,
     /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
     #[arg(long, value_name = "FILE")]
     pub robot: Option<PathBuf>,
@@ -62,99 +63,11 @@ pub struct Args {
     /// Record the run to a log for `sixbar replay`, `export` and `report` (docs/recording.md).
     #[arg(long, value_name = "PATH")]
     pub record: Option<PathBuf>,
-    /// The closed-loop rolling gait (`--gait rolling`) and the heading of the metrics.
+    /// The gait (Table 4, a table file or the closed-loop rolling gait), its windows and rate
+    /// limit, the rolling gait's goal, and the heading of the metrics (shared with the
+    /// firmware: `sixbar_firmware::options`).
     #[command(flatten)]
-    pub rolling: RollingArgs,
-}
-
-/// Options of the closed-loop rolling gait (`--gait rolling`, `docs/gaits.md`).
-#[derive(clap::Args, Clone, Debug, Default)]
-pub struct RollingArgs {
-    /// Commanded heading (degrees from world +x towards +y) of `--gait rolling` (default 45);
-    /// with any gait also the reference line of "along heading" and the lateral drift.
-    #[arg(long, value_name = "DEG")]
-    pub heading: Option<f64>,
-    /// `--gait rolling`: roll to this point instead (metres from the start, `X,Y`) and stop
-    /// within `--goto-tolerance`.
-    #[arg(long, value_name = "X,Y", value_parser = parse_point, allow_hyphen_values = true)]
-    pub goto: Option<[f64; 2]>,
-    /// `--gait rolling`: stop this close to the `--goto` point (metres).
-    #[arg(long, default_value_t = 0.1, value_name = "METRES")]
-    pub goto_tolerance: f64,
-    /// `--gait rolling`: STEP window of one extension (seconds). 5 is the paper's 80 mm in 5 s
-    /// (peak 24 mm/s); 2.4 the fastest the 50 mm/s actuators and rate limit allow.
-    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
-    pub window: f64,
-    /// `--gait rolling`: extend fully every time, even after the expected tip was sensed (by
-    /// default the bars retract as soon as it is).
-    #[arg(long)]
-    pub full_stroke: bool,
-    /// `--gait rolling`: start the next action as soon as the robot is on the predicted face,
-    /// while the previous bars are still retracting (the fastest gait, with `--window 2.4`).
-    #[arg(long)]
-    pub overlap: bool,
-}
-
-/// `X,Y` in metres.
-fn parse_point(s: &str) -> Result<[f64; 2], String> {
-    let v: Vec<&str> = s.split(',').map(str::trim).collect();
-    let [x, y] = v.as_slice() else {
-        return Err(format!("expected X,Y in metres, got `{s}`"));
-    };
-    let p = |t: &str| {
-        t.parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| format!("`{t}` is not a finite number"))
-    };
-    Ok([p(x)?, p(y)?])
-}
-
-/// The rolling gait's settings, validated.
-#[derive(Clone, Copy, Debug)]
-pub struct RollingSetup {
-    /// Gait configuration.
-    pub config: sixbar_control::RollingConfig,
-    /// Where to go.
-    pub goal: sixbar_control::Goal,
-}
-
-fn parse_law(s: &str) -> Result<StringLaw, String> {
-    s.parse()
-}
-
-/// `I,J,K` (1-based, distinct, 1..=12) to 0-based node indices.
-pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
-    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
-    if parts.len() != 3 {
-        return Err(format!("expected three node numbers I,J,K, got `{s}`"));
-    }
-    let mut f = [0usize; 3];
-    for (i, p) in parts.iter().enumerate() {
-        let n: usize = p
-            .parse()
-            .map_err(|_| format!("`{p}` is not a node number"))?;
-        if !(1..=12).contains(&n) {
-            return Err(format!("node {n} is not in 1..=12"));
-        }
-        f[i] = n - 1;
-    }
-    if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
-        return Err(format!("the three nodes of `{s}` must be distinct"));
-    }
-    Ok(f)
-}
-
-/// Seconds to whole microseconds, refusing anything else.
-fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
-    if !(s.is_finite() && s > 0.0) {
-        bail!("--{what} must be a positive number of seconds, got {s}");
-    }
-    let us = (s * 1e6).round();
-    if !(1.0..=1e12).contains(&us) || (us - s * 1e6).abs() > 1e-6 * us {
-        bail!("--{what} must be a whole number of microseconds, got {s} s");
-    }
-    Ok(us as u64)
+    pub gait: GaitOptions,
 }
 
 /// Everything a run needs, built and validated from the arguments.
@@ -165,10 +78,13 @@ pub struct Setup {
     pub plant: PlantConfig,
     /// Controller configuration.
     pub controller: ControllerConfig,
-    /// The gait.
+    /// The timetable (Table 4 with `--gait rolling`: the open loop of `--bench`'s physics-only
+    /// run).
     pub gait: TimetableGait,
-    /// Its name for reports (`Table 4` or the file).
+    /// Its name for reports (`Table 4`, the file, or `rolling`).
     pub gait_name: String,
+    /// STEP or STEP5.
+    pub profile: Profile,
     /// Gait time to simulate (us).
     pub duration_us: u64,
     /// CSV sample period (us).
@@ -190,93 +106,31 @@ impl Setup {
                 "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)"
             );
         }
-        let mut plant = PlantConfig {
-            string_law: args.string_law,
-            rest_face: args.rest_face,
-            ..PlantConfig::default()
-        };
-        if let Some(dt) = args.dt {
-            plant.dt_s = dt;
-        }
-        plant.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
-        let p = robot.params();
-        let sched = ScheduleParams {
-            retracted_length_m: p.bar_length_m as f32,
-            extended_length_m: p.bar_max_length_m as f32,
-            ..ScheduleParams::default()
-        };
-        let is_rolling = args.gait.as_deref() == Some(Path::new("rolling"));
-        let (schedule, gait_name) = match &args.gait {
-            _ if is_rolling => (
-                Schedule::new(sched, Schedule::paper_table4().windows())?,
-                "rolling".to_string(),
-            ),
-            None => (
-                Schedule::new(sched, Schedule::paper_table4().windows())?,
-                "Table 4".to_string(),
-            ),
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("reading {}", path.display()))?;
-                let s = Schedule::parse(&text, sched)
-                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-                (s, path.display().to_string())
-            }
-        };
-        let controller = ControllerConfig {
-            min_length_m: p.bar_length_m as f32,
-            max_length_m: p.bar_max_length_m as f32,
-            control_period_us: plant.control_period_us,
-            ..ControllerConfig::default()
-        };
-        let ra = &args.rolling;
-        if let Some(h) = ra.heading
-            && !h.is_finite()
-        {
-            bail!("--heading must be a finite number of degrees, got {h}");
-        }
-        let rolling = if is_rolling {
-            let window_us = micros("window", ra.window)?;
-            let config = sixbar_control::RollingConfig {
-                retracted_m: p.bar_length_m as f32,
-                extended_m: p.bar_max_length_m as f32,
-                window_us,
-                early_retract: !ra.full_stroke,
-                overlap: ra.overlap,
-                overlap_rate_rad_s: 0.2,
-                ..sixbar_control::RollingConfig::default()
-            };
-            let goal = match ra.goto {
-                Some([x, y]) => {
-                    sixbar_control::Goal::point(x, y, ra.goto_tolerance).ok_or_else(|| {
-                        anyhow::anyhow!("--goto-tolerance must be > 0, got {}", ra.goto_tolerance)
-                    })?
-                }
-                None => sixbar_control::Goal::heading_deg(ra.heading.unwrap_or(45.0))
-                    .ok_or_else(|| anyhow::anyhow!("invalid --heading"))?,
-            };
-            Some(RollingSetup { config, goal })
-        } else {
-            if ra.goto.is_some() || ra.full_stroke || ra.overlap {
-                bail!("--goto, --full-stroke and --overlap need --gait rolling");
-            }
-            None
-        };
-        let heading_rad = match rolling.map(|r| r.goal) {
-            Some(sixbar_control::Goal::Heading { unit }) => Some(unit[1].atan2(unit[0])),
-            Some(sixbar_control::Goal::Point { xy_m, .. }) => Some(xy_m[1].atan2(xy_m[0])),
-            None => ra.heading.map(f64::to_radians),
+        let plant = plant_config(
+            args.string_law,
+            args.rest_face,
+            args.dt,
+            PlantConfig::default().control_period_us,
+        )?;
+        let stroke = Stroke::of(robot.params());
+        let gait = args.gait.build(stroke)?;
+        let controller =
+            controller_config(stroke, plant.control_period_us, gait.max_rate_m_per_s);
+        let timetable = match gait.choice {
+            GaitChoice::Timetable(t) => t,
+            GaitChoice::Rolling(_) => GaitArgs::default().timetable(stroke)?.0,
         };
         Ok(Self {
             robot,
             plant,
             controller,
-            gait: TimetableGait::new(schedule, Profile::Step),
-            gait_name,
+            gait: timetable,
+            gait_name: gait.name.clone(),
+            profile: gait.profile,
             duration_us,
             every_us,
-            rolling,
-            heading_rad,
+            rolling: gait.rolling(),
+            heading_rad: gait.heading_rad,
         })
     }
 }
@@ -408,62 +262,6 @@ pub struct Outcome {
     #[serde(skip)]
     /// Physics substeps of the lockstep loop.
     pub physics_steps: u64,
-    /// The rolling gait's counters and odometry after the last tick (internal).
-    #[serde(skip)]
-    rolling_stats: Option<(sixbar_control::RollingStats, [f64; 2])>,
-}
-
-/// What the rolling gait reports about a run.
-#[derive(Serialize, Clone, Debug)]
-pub struct RollingReport {
-    /// Commanded heading (deg), or the direction of the `--goto` point.
-    pub heading_deg: f64,
-    /// The `--goto` point (m), if any.
-    pub goto_m: Option<[f64; 2]>,
-    /// STEP window of one extension (s).
-    pub window_s: f64,
-    /// Peak bar speed the gait commands (STEP: 1.5 x stroke / window), m/s.
-    pub peak_bar_speed_m_s: f64,
-    /// The plant actuators' speed limit, m/s.
-    pub actuator_speed_limit_m_s: f64,
-    /// The controller's rate limit, m/s.
-    pub controller_rate_limit_m_s: f64,
-    /// Early retraction on.
-    pub early_retract: bool,
-    /// Overlapping actions on.
-    pub overlap: bool,
-    /// Actions started while the previous one was still retracting.
-    pub overlaps: u32,
-    /// Actions started.
-    pub actions: u32,
-    /// Tips onto the predicted rhombus.
-    pub confirmed: u32,
-    /// Tips onto another face.
-    pub unexpected: u32,
-    /// Actions that tipped nothing.
-    pub missed: u32,
-    /// The gait's odometry at the end (m, from the start).
-    pub position_estimate_m: [f64; 2],
-    /// Each completed action: gait time (s), bars (`L1+L6`), start, predicted and sensed face
-    /// (paper names), verdict.
-    pub events: Vec<RollingEventReport>,
-}
-
-/// One completed action of the rolling gait.
-#[derive(Serialize, Clone, Debug)]
-pub struct RollingEventReport {
-    /// Gait time of the confirmation (s).
-    pub t_s: f64,
-    /// Bars extended.
-    pub bars: String,
-    /// Face before.
-    pub start: String,
-    /// Face the model predicted.
-    pub expected: String,
-    /// Face sensed after.
-    pub sensed: String,
-    /// `Confirmed`, `Unexpected` or `Missed`.
-    pub result: String,
 }
 
 /// Settles the plant and runs controller and plant in lockstep for the gait duration.
@@ -476,9 +274,10 @@ pub fn simulate(
         None => None,
         Some(path) => {
             let (r, pl) = (setup.robot.params(), &setup.plant);
+            let c = &setup.controller;
             let header = match setup.rolling {
-                None => run_header("simulate", r, pl, &setup.controller, &setup.gait),
-                Some(_) => base_header("simulate", r, pl, "rolling (closed loop)".into()),
+                None => run_header("simulate", r, pl, c, &setup.gait),
+                Some(rs) => rolling_header("simulate", r, pl, c, &rs.config, rs.goal),
             };
             Some(
                 RunCapture::start(path, &header)
@@ -501,69 +300,19 @@ fn simulate_recorded(
     capture: Option<&RunCapture>,
 ) -> anyhow::Result<Outcome> {
     let Some(rs) = setup.rolling else {
-        return simulate_with(setup, out, capture, setup.gait, |_| None);
+        return simulate_with(setup, out, capture, setup.gait, |_| {});
     };
     let table = sixbar_control::TipTable::derive(&setup.robot)
         .map_err(|e| anyhow::anyhow!("deriving the rolling gait's face/action table: {e}"))?;
     let gait = sixbar_control::RollingGait::new(&table, rs.config, rs.goal)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let faces = *table.faces();
-    let name = move |f: u8| face_name(&faces.nodes(f));
-    let mut events: Vec<RollingEventReport> = Vec::new();
-    let mut last = None;
-    let mut o = simulate_with(
-        setup,
-        out,
-        capture,
-        gait,
-        |g: &sixbar_control::RollingGait<'_>| {
-            let e = g.last_event();
-            if e != last {
-                if let Some(e) = e {
-                    events.push(RollingEventReport {
-                        t_s: e.confirmed_us as f64 * 1e-6,
-                        bars: (0..6)
-                            .filter(|b| e.bars & (1 << b) != 0)
-                            .map(|b| format!("L{}", b + 1))
-                            .collect::<Vec<_>>()
-                            .join("+"),
-                        start: name(e.start),
-                        expected: name(e.expected),
-                        sensed: name(e.sensed),
-                        result: format!("{:?}", e.result),
-                    });
-                }
-                last = e;
-            }
-            Some((g.stats(), g.position_estimate_m()))
-        },
-    )?;
-    let (stats, pos) = o.rolling_stats.take().unwrap_or_default();
-    let c = &rs.config;
-    let (heading_deg, goto_m) = match rs.goal {
-        sixbar_control::Goal::Heading { unit } => (unit[1].atan2(unit[0]).to_degrees(), None),
-        sixbar_control::Goal::Point { xy_m, .. } => {
-            (xy_m[1].atan2(xy_m[0]).to_degrees(), Some(xy_m))
-        }
-    };
-    o.rolling = Some(RollingReport {
-        heading_deg,
-        goto_m,
-        window_s: c.window_us as f64 * 1e-6,
-        peak_bar_speed_m_s: 1.5 * f64::from(c.extended_m - c.retracted_m)
-            / (c.window_us as f64 * 1e-6),
-        actuator_speed_limit_m_s: setup.plant.actuator.max_speed_m_s,
-        controller_rate_limit_m_s: f64::from(setup.controller.max_rate_m_per_s),
-        early_retract: c.early_retract,
-        overlap: c.overlap,
-        overlaps: stats.overlaps,
-        actions: stats.actions,
-        confirmed: stats.confirmed,
-        unexpected: stats.unexpected,
-        missed: stats.missed,
-        position_estimate_m: pos,
-        events,
-    });
+    let mut log = RollingLog::new(&table);
+    let mut o = simulate_with(setup, out, capture, gait, |g| log.observe(g))?;
+    o.rolling = Some(log.report(
+        &rs,
+        setup.plant.actuator.max_speed_m_s,
+        f64::from(setup.controller.max_rate_m_per_s),
+    ));
     Ok(o)
 }
 
@@ -574,14 +323,13 @@ fn simulate_with<G: sixbar_control::Gait>(
     out: Option<&Path>,
     capture: Option<&RunCapture>,
     gait: G,
-    mut inspect: impl FnMut(&G) -> Option<(sixbar_control::RollingStats, [f64; 2])>,
+    mut inspect: impl FnMut(&G),
 ) -> anyhow::Result<Outcome> {
     let mut plant =
         Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
     let settle = plant.settle();
     let mut ctrl = Controller::new(setup.controller, gait)
         .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
-    let mut rolling_stats = None;
     ctrl.handle(plant.time_us(), sixbar_control::OperatorCommand::Start)
         .map_err(|e| anyhow::anyhow!("start refused: {e}"))?;
     if let Some(c) = capture {
@@ -611,9 +359,7 @@ fn simulate_with<G: sixbar_control::Gait>(
             if let Some(c) = capture {
                 c.tick(t, Ok(r), &out);
             }
-            if let Some(s) = inspect(ctrl.gait()) {
-                rolling_stats = Some(s);
-            }
+            inspect(ctrl.gait());
             if let State::Fault(reason) = out.state {
                 return Err(format!(
                     "controller fault at {:.3} s: {reason}",
@@ -663,7 +409,6 @@ fn simulate_with<G: sixbar_control::Gait>(
         paper: PAPER_CLAIMS,
         csv_rows,
         rolling: None,
-        rolling_stats,
         wall_s,
         physics_steps,
     })
