@@ -105,6 +105,8 @@ struct Setup {
     seconds: f64,
     noise: Option<Noise>,
     heading_deg: Option<f64>,
+    /// Physics step (s).
+    dt_s: f64,
 }
 
 impl Default for Setup {
@@ -118,6 +120,7 @@ impl Default for Setup {
             seconds: 30.0,
             noise: None,
             heading_deg: Some(45.0),
+            dt_s: PlantConfig::default().dt_s,
         }
     }
 }
@@ -126,6 +129,7 @@ fn run(s: &Setup) -> Run {
     let cfg = PlantConfig {
         string_law: s.law,
         rest_face: s.face,
+        dt_s: s.dt_s,
         ..Default::default()
     };
     let mut plant = Plant::new(Robot::new(s.params).unwrap(), cfg).unwrap();
@@ -667,6 +671,7 @@ fn explore() {
         heading_deg: Some(h),
         seconds: secs,
         law,
+        dt_s: env("DT").and_then(|s| s.parse().ok()).unwrap_or(1e-3),
         rolling: RollingConfig {
             window_us: win,
             early_retract: env("FULL").is_none(),
