@@ -8,21 +8,30 @@
 #       lld-22 qemu-system-arm ca-certificates
 #
 # Steps (each command is printed before it runs):
+#   0. host side of the rolling-gait check (processor-in-the-loop replay): run the trace format's
+#      unit tests; run the closed-loop rolling gait against the plant with `sixbar simulate
+#      ... --record` (PIL_SIM_ARGS); turn the log into a compact trace of every reading the
+#      controller saw plus the host's command digest (crates/sixbar-record/examples/pil_trace.rs,
+#      which also checks that the run has at least PIL_MIN_TIPS confirmed tip-overs);
 #   1. cross-build firmware-sim/cortex-m for thumbv7em-none-eabihf with Debian's toolchain,
 #      selected per command (rustup's cargo/rustc stay the default for the host workspace), into
 #      firmware-sim/cortex-m/target; also two self-test images with an injected panic and an
 #      injected HardFault;
 #   2. run the firmware in QEMU (mps2-an386: Cortex-M4 + FPU, semihosting, instruction counting)
-#      under a timeout: the whole Table 4 cycle at 1 kHz against the no_std MockBank; it must
-#      exit 0 and print `result: ok`. The self-test images must exit 1 with `result: FAIL`;
+#      under a timeout: the whole Table 4 cycle at 1 kHz against the no_std MockBank, then the
+#      rolling gait: its tip table derived on the target, the unchanged Controller<RollingGait>
+#      fed the embedded trace tick by tick; it must exit 0 and print `result: ok`. The self-test
+#      images (built without the trace) must exit 1 with `result: FAIL`;
 #   3. compute the host digest with `sixbar gait --digest` (same controller, same reference run);
-#   4. compare the digests (they must be bit-identical); print flash/RAM use, stack depth and
-#      instructions per controller tick;
+#   4. compare the digests (they must be bit-identical), for Table 4 and for the rolling gait
+#      (and its counters and events); print flash/RAM use, stack depth, instructions per
+#      controller tick and of deriving the tip table;
 #   5. audit the image for panicking paths inlined from the sixbar crates (there must be none).
 # Exits non-zero on any failure or mismatch.
 #
 # Environment: QEMU_TIMEOUT_S (default 300), ICOUNT_SHIFT (default 6, see docs/embedded.md),
-# PANIC_AUDIT=warn (report panic sites without failing).
+# PANIC_AUDIT=warn (report panic sites without failing), PIL_SIM_ARGS (the `sixbar simulate`
+# options of the replayed run, default below), PIL_MIN_TIPS (default 3).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
@@ -31,6 +40,12 @@ TARGET=thumbv7em-none-eabihf
 OUT="$FW/target/$TARGET/release"
 QEMU_TIMEOUT_S="${QEMU_TIMEOUT_S:-300}"
 ICOUNT_SHIFT="${ICOUNT_SHIFT:-6}"
+
+# The closed-loop run the rolling-gait check replays: the fastest rolling gait of docs/gaits.md
+# (2.4 s STEP windows, overlapping actions) toward 45 degrees for 20 s: five tips, 20 000 ticks.
+read -r -a PIL_ARGS <<<"${PIL_SIM_ARGS:---gait rolling --heading 45 --window 2.4 --overlap --duration 20}"
+PIL_MIN_TIPS="${PIL_MIN_TIPS:-3}"
+TRACE="$FW/target/rolling.trace"
 
 DEB_RUSTC=/usr/bin/rustc
 DEB_CARGO=/usr/bin/cargo
@@ -51,15 +66,16 @@ for t in llvm-size llvm-objdump llvm-addr2line; do
 done
 command -v cargo >/dev/null || die "host cargo (rustup) missing"
 
-# build_fw NAME [FEATURE]: cross-builds the firmware (with FEATURE) and copies it to target/NAME.elf.
+# build_fw NAME [FEATURE] [TRACE]: cross-builds the firmware (with FEATURE, embedding the
+# rolling-gait TRACE) and copies it to target/NAME.elf.
 build_fw() {
-    local name=$1 features=${2:-}
+    local name=$1 features=${2:-} trace=${3:-}
     (
         cd "$FW"
         # Debian's cargo with Debian's rustc; RUSTC_BOOTSTRAP=1 unlocks -Zbuild-std on this
         # stable toolchain. Outside variables that would redirect or alter the build are cleared.
         run env -u RUSTFLAGS -u CARGO_BUILD_RUSTFLAGS -u CARGO_ENCODED_RUSTFLAGS -u CARGO_BUILD_TARGET \
-            -u CARGO_TARGET_DIR RUSTC="$DEB_RUSTC" RUSTC_BOOTSTRAP=1 \
+            -u CARGO_TARGET_DIR SIXBAR_PIL_TRACE="$trace" RUSTC="$DEB_RUSTC" RUSTC_BOOTSTRAP=1 \
             "$DEB_CARGO" build -Zbuild-std=core --target "$TARGET" --release --target-dir "$FW/target" \
             ${features:+--features "$features"}
     )
@@ -107,11 +123,30 @@ panic_sites() {
     N_OURS=$(printf '%s' "$PANIC_REPORT" | grep -c '^  site' || true)
 }
 
+# --- 0. host: the closed-loop rolling run and its trace ---------------------------------------
+echo "== 0. host: closed-loop rolling run (sixbar simulate ${PIL_ARGS[*]}) and its trace"
+mkdir -p "$FW/target"
+printf '+ %s > %s\n' "cargo test --quiet --locked -p sixbar-record --example pil_trace" \
+    "firmware-sim/cortex-m/target/pil-tests.log" >&2
+(cd "$ROOT" && cargo test --quiet --locked -p sixbar-record --example pil_trace) >"$FW/target/pil-tests.log" 2>&1 ||
+    die "the trace format's tests failed: $(tail -n 20 "$FW/target/pil-tests.log")"
+echo "  trace format tests: $(grep -m1 -o 'test result: .*passed[^;]*' "$FW/target/pil-tests.log")"
+(cd "$ROOT" && run cargo run --quiet --locked -p sixbar-cli -- simulate "${PIL_ARGS[@]}" \
+    --record "$FW/target/rolling.log" --json >"$FW/target/rolling.json") ||
+    die "the host run 'sixbar simulate ${PIL_ARGS[*]} --record' failed"
+echo "  plant: $(grep -m1 -o '"tip_overs": [0-9]*' "$FW/target/rolling.json" | tr -d '"') (resting-face changes, ground truth)"
+(cd "$ROOT" && run cargo run --quiet --locked -p sixbar-record --example pil_trace -- \
+    "$FW/target/rolling.log" "$TRACE.new" "${PIL_ARGS[@]}" --min-tips "$PIL_MIN_TIPS") >"$FW/target/pil-trace.log" ||
+    die "making the rolling-gait trace failed (see above)"
+sed 's/^/  host| /' "$FW/target/pil-trace.log"
+# an unchanged trace keeps its time stamp, so the firmware is not rebuilt for nothing
+if cmp -s "$TRACE.new" "$TRACE"; then rm "$TRACE.new"; else mv "$TRACE.new" "$TRACE"; fi
+
 # --- 1. cross-build ---------------------------------------------------------------------------
 echo "== 1. cross-build ($("$DEB_RUSTC" --version))"
 build_fw inject-panic inject-panic
 build_fw inject-hardfault inject-hardfault
-build_fw firmware # last, so that target/.../release/sixbar-firmware-cortex-m is the real image
+build_fw firmware "" "$TRACE" # last, so that target/.../release/sixbar-firmware-cortex-m is the real image
 ELF="$FW/target/firmware.elf"
 
 # --- 2. run in QEMU ---------------------------------------------------------------------------
@@ -157,19 +192,49 @@ echo "digest    firmware $FW_DIGEST"
 echo "digest    host     $HOST_DIGEST"
 [ "$FW_DIGEST" = "$HOST_DIGEST" ] || die "digest mismatch: the target computes different commands than the host"
 
+# the rolling gait: the firmware's replay of the host's closed-loop readings
+host_field() { sed -n "s/^pil-trace: $1//p" "$FW/target/pil-trace.log" | head -n1; }
+R_HOST="$(host_field 'host digest ' | grep -o -E 'fnv1a64=0x[0-9a-f]+ ticks=[0-9]+' || true)"
+R_FW="$(fw_field rolling-digest | grep -o -E 'fnv1a64=0x[0-9a-f]+ ticks=[0-9]+' || true)"
+[ -n "$R_HOST" ] || die "the trace generator printed no host digest"
+[ -n "$R_FW" ] || die "the firmware printed no 'rolling-digest:' (was the trace embedded?)"
+echo "rolling   firmware $R_FW"
+echo "rolling   host     $R_HOST   (sixbar simulate ${PIL_ARGS[*]})"
+[ "$R_FW" = "$R_HOST" ] || die "rolling-gait digest mismatch: the target's commands differ from the host's closed loop"
+S_HOST="$(host_field 'host gait ')" S_FW="$(fw_field rolling-stats)"
+echo "          gait counters $S_FW"
+[ -n "$S_FW" ] && [ "$S_FW" = "$S_HOST" ] || die "rolling-gait counters differ: firmware '$S_FW', host '$S_HOST'"
+if ! EVENTS_DIFF="$(diff <(sed -n 's/^pil-trace: event //p' "$FW/target/pil-trace.log") \
+    <(sed -n 's/^rolling-event: //p' "$LOG"))"; then
+    die "rolling-gait events differ between host (<) and firmware (>):"$'\n'"$EVENTS_DIFF"
+fi
+N_TIPS="$(printf '%s\n' "$S_FW" | sed -n 's/.*confirmed=\([0-9]*\).*/\1/p')"
+[ "${N_TIPS:-0}" -ge "$PIL_MIN_TIPS" ] || die "only ${N_TIPS:-0} confirmed tip-overs replayed (PIL_MIN_TIPS=$PIL_MIN_TIPS)"
+echo "          $N_TIPS confirmed tip-overs, the same events on both sides:"
+sed -n 's/^rolling-event: /            /p' "$LOG"
+
 echo "sections  ($LLVM_BIN/llvm-size -A -d firmware-sim/cortex-m/target/firmware.elf)"
 SIZES="$("$LLVM_BIN/llvm-size" -A -d "$ELF")"
 sec() { printf '%s\n' "$SIZES" | awk -v s="$1" '$1 == s { print $2; f = 1 } END { if (!f) print 0 }'; }
 VT=$(sec .vector_table) TEXT=$(sec .text) RODATA=$(sec .rodata) DATA=$(sec .data) BSS=$(sec .bss) UNINIT=$(sec .uninit)
 printf '  %-14s %8s bytes\n' .vector_table "$VT" .text "$TEXT" .rodata "$RODATA" .data "$DATA" .bss "$BSS" .uninit "$UNINIT"
 printf '  flash  (.vector_table + .text + .rodata + .data) %8d bytes\n' $((VT + TEXT + RODATA + DATA))
+TRACE_BYTES="$(fw_field rolling-trace | sed -n 's/^\([0-9]*\) bytes.*/\1/p')"
+printf '    of which the embedded rolling-gait trace       %8d bytes (flash without it %d bytes)\n' \
+    "${TRACE_BYTES:-0}" $((VT + TEXT + RODATA + DATA - ${TRACE_BYTES:-0}))
 printf '  static RAM (.data + .bss + .uninit)              %8d bytes\n' $((DATA + BSS + UNINIT))
 echo "stack     $(fw_field stack)"
+echo "          $(fw_field rolling-stack)"
 echo "per tick  $(fw_field instructions-per-tick)"
 echo "          mock HAL $(fw_field instructions-mock)"
 echo "          loop     $(fw_field instructions-loop)"
 echo "          profile  $(fw_field instructions-profile)"
+echo "          rolling  $(fw_field instructions-rolling)"
+echo "derive    $(fw_field rolling-derive)"
+DERIVE_I="$(fw_field rolling-derive | sed -n 's/^TipTable::derive(paper robot) \([0-9]*\) instructions.*/\1/p')"
+[ -n "$DERIVE_I" ] && echo "          = $((DERIVE_I / 100000)) ms at 100 MHz and one instruction per cycle (a lower bound)"
 echo "state     $(fw_field state)"
+echo "          $(fw_field rolling-sizes)"
 
 # --- 5. panic-site audit ----------------------------------------------------------------------
 # Every branch into core's panic entry points left in the linked image is a place where the

@@ -85,11 +85,14 @@ impl FaceSet {
         }
         let mut nodes = [[0u8; 3]; FACE_COUNT];
         let mut normal = [[0.0; 3]; FACE_COUNT];
-        for (k, f) in hf.iter().enumerate() {
+        for ((f, face_nodes), face_normal) in hf.iter().zip(&mut nodes).zip(&mut normal) {
             let [a, b, c] = f.0;
-            nodes[k] = [a as u8, b as u8, c as u8];
-            normal[k] = unit(cross(sub(rest[b], rest[a]), sub(rest[c], rest[a])))
-                .ok_or(FaceError::DegenerateHull)?;
+            let (Some(&pa), Some(&pb), Some(&pc)) = (rest.get(a), rest.get(b), rest.get(c)) else {
+                return Err(FaceError::DegenerateHull);
+            };
+            *face_nodes = [a as u8, b as u8, c as u8];
+            *face_normal =
+                unit(cross(sub(pb, pa), sub(pc, pa))).ok_or(FaceError::DegenerateHull)?;
         }
         // rhombi from the string network: bar (a, b) and the two nodes strung to both ends
         let mut bar = [None; FACE_COUNT];
@@ -122,10 +125,12 @@ impl FaceSet {
             if wings != 2 || n != 2 {
                 return Err(FaceError::BarNotOnHull { bar: b as u8 });
             }
-            bar[on[0]] = Some(b as u8);
-            bar[on[1]] = Some(b as u8);
-            partner[on[0]] = on[1] as FaceId;
-            partner[on[1]] = on[0] as FaceId;
+            for (f, other) in [(on[0], on[1]), (on[1], on[0])] {
+                if let (Some(bar), Some(partner)) = (bar.get_mut(f), partner.get_mut(f)) {
+                    *bar = Some(b as u8);
+                    *partner = other as FaceId;
+                }
+            }
         }
         Ok(Self {
             nodes,

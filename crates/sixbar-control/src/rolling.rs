@@ -430,7 +430,10 @@ impl<'t> RollingGait<'t> {
         let mut best: Option<(FaceId, f32)> = None;
         for k in 0..FACE_COUNT as FaceId {
             let p = faces.partner(k);
-            let (v, vp) = (self.votes[usize::from(k)], self.votes[usize::from(p)]);
+            let (v, vp) = (
+                self.votes[usize::from(k)],
+                self.votes[usize::from(p) % FACE_COUNT],
+            );
             let region = if p == k { v } else { v + vp };
             if (v > vp || (v == vp && k <= p)) && best.is_none_or(|(_, b)| region > b) {
                 best = Some((k, region));
@@ -555,7 +558,8 @@ impl<'t> RollingGait<'t> {
             let Some(mut cost) = self.tip_cost(p, w, best_progress) else {
                 continue;
             };
-            cost += 0.04 * f64::from(self.failures[f][a]) + if o.ambiguous { 0.005 } else { 0.0 };
+            cost += 0.04 * f64::from(self.failures[f][a % ACTION_COUNT])
+                + if o.ambiguous { 0.005 } else { 0.0 };
             if best.is_none_or(|(b, _)| cost < b) {
                 best = Some((cost, *c));
             }
@@ -572,7 +576,7 @@ impl<'t> RollingGait<'t> {
         } else {
             Confirmation::Unexpected
         };
-        let a = usize::from(plan.action);
+        let a = usize::from(plan.action) % ACTION_COUNT;
         let s = usize::from(plan.start) % FACE_COUNT;
         let rolled = self.rolled_displacement(plan.start, face, plan.q);
         match result {

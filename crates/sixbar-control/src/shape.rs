@@ -49,12 +49,16 @@ pub struct ShapeReport {
     pub max_stretch_m: f64,
 }
 
+/// Nodes of member `m` (the strings, then the bars). The `%` state what the tables guarantee,
+/// so that indexing a shape with the result needs no bounds check (no panicking path in the
+/// firmware image).
 fn member(m: usize) -> (usize, usize) {
-    if m < STRING_COUNT {
+    let (i, j) = if m < STRING_COUNT {
         CORRECTED_STRINGS[m]
     } else {
-        BARS[m - STRING_COUNT]
-    }
+        BARS[(m - STRING_COUNT) % BAR_COUNT]
+    };
+    (i % NODE_COUNT, j % NODE_COUNT)
 }
 
 /// Weight of member `m` at stretch `r`: strings 1 (0 when a slack cable), bars the penalty.

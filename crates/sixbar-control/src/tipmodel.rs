@@ -32,7 +32,7 @@ use crate::faces::{FACE_COUNT, FaceError, FaceId, FaceSet, to_matrix};
 use crate::geom::{M3, V3, cross, dot, mul_mtv, mul_mv, scale, sub, unit};
 use crate::shape::{Shape, ShapeError, centre_of_mass, solve_with};
 use sixbar_model::hull::Hull;
-use sixbar_model::{BAR_COUNT, PreloadPose, Robot, StringLaw};
+use sixbar_model::{BAR_COUNT, PreloadPose, Robot, StringLaw, node_position};
 
 /// Steps of the stroke in the quasi-static path (each way).
 pub const PATH_STEPS: usize = 16;
@@ -148,16 +148,24 @@ impl Pose {
     }
 }
 
+/// Node `i` of `x`; `None` for an index that is not a node (node indices come from hull faces,
+/// so this never happens, but the compiler cannot know: a checked read keeps panicking bounds
+/// checks out of the firmware image).
+fn node(x: &Shape, i: usize) -> Option<V3> {
+    x.get(i).copied()
+}
+
 /// Places `x` with face `face` (outward ordered) on the ground; the nodes of `anchors` go as
 /// close as possible (least squares, rotation about the vertical and translation) to their
 /// given ground positions; without anchors the centre of mass is put above the origin.
 fn place(x: &Shape, face: [usize; 3], anchors: &[(usize, [f64; 2])]) -> Option<Pose> {
     let [a, b, c] = face;
-    let n = unit(cross(sub(x[b], x[a]), sub(x[c], x[a])))?;
+    let (pa, pb, pc) = (node(x, a)?, node(x, b)?, node(x, c)?);
+    let n = unit(cross(sub(pb, pa), sub(pc, pa)))?;
     let e3 = scale(n, -1.0);
-    let e1 = unit(sub(x[b], x[a]))?;
+    let e1 = unit(sub(pb, pa))?;
     let e2 = cross(e3, e1);
-    let tz = -dot(e3, x[a]);
+    let tz = -dot(e3, pa);
     let xy = |p: V3| [dot(e1, p), dot(e2, p)];
     let (cs, sn, tx, ty) = if anchors.is_empty() {
         let g = xy(centre_of_mass(x));
@@ -166,13 +174,13 @@ fn place(x: &Shape, face: [usize; 3], anchors: &[(usize, [f64; 2])]) -> Option<P
         let k = anchors.len() as f64;
         let (mut pc, mut qc) = ([0.0; 2], [0.0; 2]);
         for &(i, q) in anchors {
-            let p = xy(x[i]);
+            let p = xy(node(x, i)?);
             pc = [pc[0] + p[0] / k, pc[1] + p[1] / k];
             qc = [qc[0] + q[0] / k, qc[1] + q[1] / k];
         }
         let (mut cc, mut ss) = (0.0, 0.0);
         for &(i, q) in anchors {
-            let p = xy(x[i]);
+            let p = xy(node(x, i)?);
             let (dp, dq) = ([p[0] - pc[0], p[1] - pc[1]], [q[0] - qc[0], q[1] - qc[1]]);
             cc += dp[0] * dq[0] + dp[1] * dq[1];
             ss += dp[0] * dq[1] - dp[1] * dq[0];
@@ -209,7 +217,12 @@ fn place(x: &Shape, face: [usize; 3], anchors: &[(usize, [f64; 2])]) -> Option<P
 /// Signed distances (m, positive inside) of the ground projection of `g` from the edges of the
 /// support triangle opposite each of its nodes.
 fn edge_distances(pose: &Pose, x: &Shape, face: [usize; 3], g: V3) -> Option<[f64; 3]> {
-    let p = face.map(|i| pose.apply(x[i]));
+    let [i0, i1, i2] = face;
+    let p = [
+        pose.apply(node(x, i0)?),
+        pose.apply(node(x, i1)?),
+        pose.apply(node(x, i2)?),
+    ];
     let q = pose.apply(g);
     let mut d = [0.0; 3];
     for k in 0..3 {
@@ -274,7 +287,7 @@ fn simulate(
     hs: &[Hull; PATH_STEPS + 1],
     start: FaceId,
 ) -> Option<Outcome> {
-    let rest = &xs[0];
+    let [rest, ..] = xs;
     let mut sup = faces.nodes(start);
     let mut pose = place(rest, sup, &[])?;
     let m0 = pose.m;
@@ -286,14 +299,17 @@ fn simulate(
     let mut prev = 0usize;
     let order = (0..=PATH_STEPS).chain((0..PATH_STEPS).rev());
     for (n, k) in order.enumerate() {
-        let (x, hull) = (&xs[k], &hs[k]);
+        let (Some(x), Some(hull)) = (xs.get(k), hs.get(k)) else {
+            return None;
+        };
         if n > 0 {
-            let old = &xs[prev];
+            let old = xs.get(prev)?;
             let before = sup;
-            let anchors: [(usize, [f64; 2]); 3] = sup.map(|i| {
-                let g = pose.apply(old[i]);
-                (i, [g[0], g[1]])
-            });
+            let mut anchors = [(0usize, [0.0; 2]); 3];
+            for (slot, &i) in anchors.iter_mut().zip(&sup) {
+                let g = pose.apply(node(old, i)?);
+                *slot = (i, [g[0], g[1]]);
+            }
             sup = match hull_face(hull, sup) {
                 Some(f) => f,
                 None => {
@@ -301,7 +317,8 @@ fn simulate(
                     let mut best: Option<([usize; 3], f64)> = None;
                     for f in hull.faces() {
                         let [a, b, c] = f.0;
-                        let nn = unit(cross(sub(x[b], x[a]), sub(x[c], x[a])))?;
+                        let (pa, pb, pc) = (node(x, a)?, node(x, b)?, node(x, c)?);
+                        let nn = unit(cross(sub(pb, pa), sub(pc, pa)))?;
                         let s = dot(nn, down);
                         if best.is_none_or(|(_, bs)| s > bs) {
                             best = Some((f.0, s));
@@ -357,10 +374,8 @@ fn simulate(
                 .faces()
                 .iter()
                 .find(|f| f.contains(p) && f.contains(q) && sorted3(f.0) != sorted3(sup))?;
-            let anchors = [p, q].map(|i| {
-                let gp = pose.apply(x[i]);
-                (i, [gp[0], gp[1]])
-            });
+            let (gp, gq) = (pose.apply(node(x, p)?), pose.apply(node(x, q)?));
+            let anchors = [(p, [gp[0], gp[1]]), (q, [gq[0], gq[1]])];
             sup = next.0;
             pose = place(x, sup, &anchors)?;
             tips = tips.saturating_add(1);
@@ -452,8 +467,8 @@ impl TipTable {
             return Err(ModelError::BadParameters);
         }
         let mut rest: Shape = core::array::from_fn(|i| {
-            let c = robot.nodes().column(i);
-            [c[0], c[1], c[2]]
+            let c = node_position(robot.nodes(), i);
+            [c.x, c.y, c.z]
         });
         // continuation from the Table 2 lengths to the rest length
         let table2 = robot.params().bar_length_m;

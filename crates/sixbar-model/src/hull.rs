@@ -3,7 +3,7 @@
 //! A six-bar tensegrity in general position has an icosahedral hull: 20 triangles, 8 of them
 //! bounded by three strings ("closed" faces) and 12 that contain a bar edge.
 
-use crate::{NODE_COUNT, NodeMatrix, Vec3};
+use crate::{NODE_COUNT, NodeMatrix, Vec3, node_position};
 
 /// Most faces a hull of 12 points in general position has (2V - 4).
 pub const MAX_FACES: usize = 20;
@@ -66,14 +66,19 @@ impl Hull {
         for a in 0..NODE_COUNT {
             for b in (a + 1)..NODE_COUNT {
                 for c in (b + 1)..NODE_COUNT {
-                    let (pa, pb, pc) = (nodes.column(a), nodes.column(b), nodes.column(c));
+                    // owned columns (`node_position`): nalgebra's view arithmetic links a panic
+                    let (pa, pb, pc) = (
+                        node_position(nodes, a),
+                        node_position(nodes, b),
+                        node_position(nodes, c),
+                    );
                     let n = (pb - pa).cross(&(pc - pa));
                     let (mut pos, mut neg) = (0, 0);
                     for k in 0..NODE_COUNT {
                         if k == a || k == b || k == c {
                             continue;
                         }
-                        let s = n.dot(&(nodes.column(k) - pa));
+                        let s = n.dot(&(node_position(nodes, k) - pa));
                         if s > eps {
                             pos += 1;
                         } else if s < -eps {
@@ -88,10 +93,8 @@ impl Hull {
                     } else {
                         continue;
                     };
-                    if len == MAX_FACES {
-                        return None;
-                    }
-                    faces[len] = face;
+                    // more faces than a general-position hull has
+                    *faces.get_mut(len)? = face;
                     len += 1;
                 }
             }
@@ -99,7 +102,7 @@ impl Hull {
         // Euler: a closed triangulated hull of v vertices has exactly 2v - 4 faces (20 for all
         // 12); fewer means a face was missed (coplanar points)
         let mut used = 0u32;
-        for f in &faces[..len] {
+        for f in faces.iter().take(len) {
             for &n in &f.0 {
                 used |= 1 << n;
             }
@@ -110,7 +113,7 @@ impl Hull {
 
     /// The faces, in a fixed (lexicographic by sorted nodes) order.
     pub fn faces(&self) -> &[Face] {
-        &self.faces[..self.len]
+        self.faces.get(..self.len).unwrap_or(&[])
     }
 
     /// Finds a face by its three nodes in any order.

@@ -11,25 +11,33 @@
 //! * `instructions-*:` instruction counts from SysTick under QEMU's `-icount` (see [`meter`]):
 //!   the controller's `tick` alone, a whole `drive` (mock read + tick + command), the loop, and
 //!   the cost of one STEP;
+//! * with a rolling-gait trace embedded (`build.rs`, `SIXBAR_PIL_TRACE`): the closed-loop
+//!   [`RollingGait`], unchanged, fed the readings of a closed-loop host run tick by tick
+//!   ([`trace`]), after deriving its [`TipTable`] here: `rolling-digest:` (to compare with the
+//!   host's), `rolling-stats:`, `rolling-event:` (every tip-over), `instructions-rolling:`,
+//!   `rolling-derive:` (the table's cost), `rolling-stack:`;
 //! * `stack:` stack high-water marks from stack painting (see [`stack`]);
 //! * `result: ok`, then it exits QEMU with status 0. Any failure (a refused configuration, a
 //!   fault, a digest that differs between the two passes, a panic, a HardFault) prints
 //!   `result: FAIL ...` and exits with status 1.
 //!
 //! No allocator, no `std`; `unsafe` only in `meter` and `stack` (register and SP access) and in
-//! the exception handler signatures cortex-m-rt requires.
+//! the exception handler signatures cortex-m-rt requires. The only interrupt is SysTick's, and
+//! only while [`Meter::long`] times the tip table's derivation.
 #![no_std]
 #![no_main]
 
 mod meter;
 mod stack;
+mod trace;
 
 use core::fmt;
 use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hprintln};
 use meter::{Calibration, Meter, Stats};
 use sixbar_control::{
-    CommandDigest, Controller, ControllerConfig, RunReport, State, TimetableGait, run_on_mock,
+    CommandDigest, Controller, ControllerConfig, OperatorCommand, RollEvent, RollingGait,
+    RollingStats, RunReport, State, TimetableGait, TipTable, run_on_mock,
 };
 use sixbar_hal::mock::MockBank;
 use sixbar_hal::{ActuatorBank, BankCommand, Error as _};
@@ -42,6 +50,13 @@ const MAX_TICKS: u64 = 120_000;
 /// Gait times at which the command is printed (microseconds): start, mid and end of window 1,
 /// mid window 2, mid window 12, end.
 const SAMPLE_TIMES_US: [u64; 6] = [0, 2_500_000, 5_000_000, 7_500_000, 57_500_000, 60_000_000];
+
+/// The processor-in-the-loop trace of the rolling-gait check, embedded by `build.rs` from
+/// `SIXBAR_PIL_TRACE` (empty without it): the readings of a closed-loop host run.
+static PIL_TRACE: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/pil.trace"));
+
+/// Rolling-gait events kept for the report (the run of the check has a handful).
+const MAX_EVENTS: usize = 32;
 
 /// Prints `result: FAIL <why>` and exits QEMU with a failure status.
 fn fail(why: fmt::Arguments<'_>) -> ! {
@@ -200,6 +215,189 @@ fn profile_costs(meter: &Meter) -> (Stats, Stats) {
     (step, at)
 }
 
+/// Derives the rolling gait's tip table of the paper robot on the target (form finding and
+/// hulls in `f64`, soft-float here), timed over SysTick wraps.
+#[inline(never)]
+fn derive_table(meter: &mut Meter) -> (TipTable, u64) {
+    let robot = Robot::paper();
+    match meter.long(|| TipTable::derive(&robot)) {
+        (Ok(t), counts) => (t, counts),
+        (Err(e), _) => fail(format_args!("TipTable::derive: {e}")),
+    }
+}
+
+/// What the rolling replay computed.
+struct RollingRun {
+    replayed: trace::Replayed,
+    stats: RollingStats,
+    state: State,
+    /// `Controller::tick` alone.
+    tick: Stats,
+    /// From the end of one tick to the start of the next: decoding the next readings, the
+    /// digest and the checkpoint comparison.
+    between: Stats,
+    events: [Option<RollEvent>; MAX_EVENTS],
+    n_events: usize,
+}
+
+/// Pass 4: the closed-loop rolling gait, unchanged, fed the readings of the host's closed-loop
+/// run tick by tick (`trace::replay`, the loop the host generator also runs): `Start` at the
+/// trace's time, then `Controller::tick` on every reading, its commands digested and compared
+/// with the host's checkpoints. The controller and the gait are built as `sixbar simulate
+/// --gait rolling` builds them, from the options in the trace (`trace::Scenario`).
+#[inline(never)]
+fn rolling_replay(meter: &Meter, table: &TipTable, tr: &trace::Trace<'_>) -> RollingRun {
+    let robot = *Robot::paper().params();
+    let sc = &tr.header.scenario;
+    let Some(goal) = sc.goal() else {
+        fail(format_args!("rolling: invalid heading"))
+    };
+    let gait = match RollingGait::new(table, sc.rolling_config(&robot), goal) {
+        Ok(g) => g,
+        Err(e) => fail(format_args!("rolling gait: {e}")),
+    };
+    let mut ctrl = match Controller::new(sc.controller_config(&robot), gait) {
+        Ok(c) => c,
+        Err(e) => fail(format_args!("rolling controller: {e}")),
+    };
+    if let Err(r) = ctrl.handle(tr.header.start_us, OperatorCommand::Start) {
+        fail(format_args!("rolling: Start refused: {r}"));
+    }
+    let (mut tick, mut between) = (Stats::new(), Stats::new());
+    let mut events = [None; MAX_EVENTS];
+    let mut n_events = 0;
+    let mut last_event: Option<RollEvent> = None;
+    let mut last_end: Option<u32> = None;
+    let replayed = trace::replay(tr, |now, r| {
+        let t0 = meter.now();
+        if let Some(e) = last_end {
+            between.add(meter::span(e, t0), now);
+        }
+        let out = ctrl.tick(now, Ok(r));
+        let t1 = meter.now();
+        tick.add(meter::span(t0, t1), now);
+        let e = ctrl.gait().last_event();
+        if e.is_some() && e != last_event {
+            last_event = e;
+            if let Some(slot) = events.get_mut(n_events) {
+                *slot = e;
+                n_events += 1;
+            }
+        }
+        last_end = Some(meter.now());
+        out.command
+    });
+    match replayed {
+        Ok(replayed) => RollingRun {
+            replayed,
+            stats: ctrl.gait().stats(),
+            state: ctrl.state(),
+            tick,
+            between,
+            events,
+            n_events,
+        },
+        Err(e) => fail(format_args!(
+            "rolling replay: {e} (after {} ticks; the target's commands are not the host's)",
+            tick.n
+        )),
+    }
+}
+
+/// The rolling-gait check: derives the tip table, replays the embedded trace, compares with
+/// the host, prints the figures. Returns the stack depths (from the top of the stack, frames
+/// above included) of the derivation and of the replay, or `None` without a trace. Not inlined:
+/// the tip table lives in its frame, not in `main`'s.
+#[inline(never)]
+fn rolling_check(meter: &mut Meter, cal: &Calibration) -> Option<(usize, usize)> {
+    if PIL_TRACE.is_empty() {
+        hprintln!(
+            "rolling: no trace embedded (build with SIXBAR_PIL_TRACE, see scripts/check-embedded.sh)"
+        );
+        return None;
+    }
+    let tr = match trace::Trace::parse(PIL_TRACE) {
+        Ok(t) => t,
+        Err(e) => fail(format_args!("rolling trace: {e}")),
+    };
+    let sc = &tr.header.scenario;
+    hprintln!(
+        "rolling-trace: {} bytes, {} ticks from Start at {} us ({} body bytes, {} checkpoints), heading {} deg, window {} us, early retraction {}, overlap {}, period {} us",
+        PIL_TRACE.len(),
+        tr.header.ticks,
+        tr.header.start_us,
+        tr.body_len(),
+        tr.checkpoints(),
+        sc.heading_deg,
+        sc.window_us,
+        sc.early_retract,
+        sc.overlap,
+        sc.period_us
+    );
+    let here = stack::top().saturating_sub(stack::sp());
+    let ((table, counts), derive_stack) = stack::measure(|| derive_table(meter));
+    let derive_instr = cal.instructions(counts);
+    hprintln!(
+        "rolling-derive: TipTable::derive(paper robot) {} instructions ({} SysTick counts)",
+        derive_instr,
+        counts
+    );
+    let (run, replay_stack) = stack::measure(|| rolling_replay(meter, &table, &tr));
+    hprintln!(
+        "rolling-stack: {} bytes from the top of the stack to the frame holding the tip table, derive {} bytes and replay {} bytes below it",
+        here,
+        derive_stack,
+        replay_stack
+    );
+    for e in run.events.iter().take(run.n_events).flatten() {
+        hprintln!("rolling-event: {}", trace::EventLine(e));
+    }
+    let st = &run.stats;
+    hprintln!(
+        "rolling-stats: actions={} confirmed={} unexpected={} missed={} early-retractions={} overlaps={}",
+        st.actions,
+        st.confirmed,
+        st.unexpected,
+        st.missed,
+        st.early_retractions,
+        st.overlaps
+    );
+    hprintln!("rolling-state: {:?}", run.state);
+    hprintln!(
+        "rolling-digest: fnv1a64={:#018x} ticks={}",
+        run.replayed.digest.digest(),
+        run.replayed.ticks
+    );
+    hprintln!(
+        "instructions-rolling: tick {} | decode+digest {}",
+        Per(&run.tick, cal),
+        Per(&run.between, cal)
+    );
+    hprintln!(
+        "rolling-sizes: TipTable {} bytes, Controller<RollingGait> {} bytes",
+        core::mem::size_of::<TipTable>(),
+        core::mem::size_of::<Controller<RollingGait<'_>>>()
+    );
+    if run.replayed.digest.digest() != tr.header.expected.digest
+        || run.replayed.ticks != u64::from(tr.header.ticks)
+    {
+        fail(format_args!(
+            "rolling digest {:#018x} ({} ticks) differs from the host's {:#018x} ({} ticks)",
+            run.replayed.digest.digest(),
+            run.replayed.ticks,
+            tr.header.expected.digest,
+            tr.header.ticks
+        ));
+    }
+    if run.stats != tr.header.expected.stats {
+        fail(format_args!("rolling gait counters differ from the host's"));
+    }
+    if matches!(run.state, State::Fault(_)) {
+        fail(format_args!("rolling controller ended in {:?}", run.state));
+    }
+    Some((here + derive_stack, here + replay_stack))
+}
+
 /// `name mean M min A max B` in instructions.
 struct Per<'a>(&'a Stats, &'a Calibration);
 
@@ -286,7 +484,7 @@ fn main() -> ! {
     };
     hprintln!("sixbar-firmware: Cortex-M4F thumbv7em-none-eabihf, QEMU mps2-an386");
     check_fpu(&p.SCB);
-    let meter = Meter::new(p.SYST);
+    let mut meter = Meter::new(p.SYST);
 
     let ((), model_stack) = stack::measure(model_check);
     let cal = meter.calibrate();
@@ -371,15 +569,21 @@ fn main() -> ! {
         core::mem::size_of::<Controller<TimetableGait>>(),
         core::mem::size_of::<MockBank>()
     );
+    let rolling = rolling_check(&mut meter, &cal);
     // Each measurement repaints below main's frame; the worst case since reset is the deepest
     // of them on top of main's frame, or what the last scan (timed pass and output) saw.
     let main_frame = stack::top().saturating_sub(frame_sp);
+    let (derive_stack, replay_stack) = rolling.unwrap_or((0, 0));
     let worst = (main_frame + model_stack.max(run_stack))
+        .max(derive_stack)
+        .max(replay_stack)
         .max(stack::top().saturating_sub(stack::lowest_used()));
     hprintln!(
-        "stack: reference run {} bytes (controller and mock bank included), model check {} bytes, main frame {} bytes, worst since reset {} bytes (of {} bytes)",
+        "stack: reference run {} bytes (controller and mock bank included), model check {} bytes, rolling derive {} bytes and rolling replay {} bytes (from the top of the stack, the tip table included), main frame {} bytes, worst since reset {} bytes (of {} bytes)",
         run_stack,
         model_stack,
+        derive_stack,
+        replay_stack,
         main_frame,
         worst,
         stack::top() - stack::limit()
@@ -401,6 +605,11 @@ fn main() -> ! {
     }
     hprintln!("result: ok");
     exit(true)
+}
+
+#[exception]
+fn SysTick() {
+    meter::on_wrap();
 }
 
 #[exception]

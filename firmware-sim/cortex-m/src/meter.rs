@@ -11,7 +11,8 @@
 //! then measures cycles per instruction of that loop, not of the controller.
 
 use core::arch::asm;
-use cortex_m::peripheral::{SYST, syst::SystClkSource};
+use core::sync::atomic::{AtomicU32, Ordering};
+use cortex_m::peripheral::{SCB, SYST, syst::SystClkSource};
 
 /// SysTick is a 24-bit down-counter.
 const MASK: u32 = 0x00FF_FFFF;
@@ -19,6 +20,14 @@ const MASK: u32 = 0x00FF_FFFF;
 /// Loop iterations of the calibration run (two instructions each: `subs`, `bne`): 2 M
 /// instructions, 3.2 M counts at `S = 6`, well inside one 24-bit wrap.
 const CALIBRATION_ITERATIONS: u32 = 1_000_000;
+
+/// SysTick wraps counted by the SysTick exception while [`Meter::long`] runs.
+static WRAPS: AtomicU32 = AtomicU32::new(0);
+
+/// Called by the SysTick exception handler: one more wrap of the 24-bit counter.
+pub fn on_wrap() {
+    WRAPS.fetch_add(1, Ordering::Relaxed);
+}
 
 /// Counts from `earlier` to `later`, two [`Meter::now`] readings less than one wrap apart.
 #[inline(always)]
@@ -29,7 +38,7 @@ pub fn span(earlier: u32, later: u32) -> u32 {
 /// A free-running SysTick used as a stopwatch (no interrupt).
 pub struct Meter {
     /// Owned, so that nothing else reconfigures the counter.
-    _syst: SYST,
+    syst: SYST,
 }
 
 /// Result of [`Meter::calibrate`].
@@ -70,7 +79,7 @@ impl Meter {
         syst.set_reload(MASK);
         syst.clear_current();
         syst.enable_counter();
-        Self { _syst: syst }
+        Self { syst }
     }
 
     /// The current count (counts down).
@@ -84,6 +93,39 @@ impl Meter {
     #[inline(always)]
     pub fn since(&self, start: u32) -> u32 {
         span(start, self.now())
+    }
+
+    /// Runs `f` and returns its result and the SysTick counts it took, for spans longer than
+    /// one wrap of the 24-bit counter (e.g. deriving the tip table): the SysTick exception
+    /// counts the wraps meanwhile (interrupt enabled for the duration only, so the short spans
+    /// measured with [`now`](Self::now) never include a handler). The handler and its
+    /// exception entry and return add a few instructions per wrap (one wrap per 10 M
+    /// instructions at `-icount shift=6`).
+    pub fn long<R>(&mut self, f: impl FnOnce() -> R) -> (R, u64) {
+        WRAPS.store(0, Ordering::Relaxed);
+        self.syst.clear_current();
+        self.syst.enable_interrupt();
+        let start = Self::long_now();
+        let r = f();
+        let end = Self::long_now();
+        self.syst.disable_interrupt();
+        (r, end.saturating_sub(start))
+    }
+
+    /// Counts elapsed since the last [`clear_current`](SYST::clear_current), wraps included.
+    /// A wrap that happened but whose exception is still pending (the counter was reloaded,
+    /// so it reads high) is counted here; reads racing the handler are retried.
+    fn long_now() -> u64 {
+        loop {
+            let w1 = WRAPS.load(Ordering::Relaxed);
+            let v = SYST::get_current();
+            let pending = SCB::is_pendst_pending();
+            let w2 = WRAPS.load(Ordering::Relaxed);
+            if w1 == w2 {
+                let wraps = u64::from(w1) + u64::from(pending && v > MASK / 2);
+                return wraps * (u64::from(MASK) + 1) + u64::from(MASK - v);
+            }
+        }
     }
 
     /// Times a loop of exactly `2 * CALIBRATION_ITERATIONS` instructions.
