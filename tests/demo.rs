@@ -55,3 +55,108 @@ fn demo_is_bit_identical_to_simulate() {
         "the demo cleaned up after itself"
     );
 }
+
+/// The closed-loop rolling gait over iceoryx2 (issue 8): the same trajectory, metrics and
+/// account of its actions as in one process, and both runs' logs replay bit for bit (the
+/// header carries the gait's setup; replay derives its face/action table again).
+#[test]
+fn rolling_demo_is_bit_identical_to_simulate_and_both_logs_replay() {
+    let s = Scratch::new("demo-rolling");
+    let (sim_log, demo_log) = (s.path("sim.log"), s.path("demo.log"));
+    let run_args = ["--gait", "rolling", "--heading", "45", "--duration", "10"];
+    let sim_args = [
+        &["simulate", "--record", sim_log.to_str().unwrap()][..],
+        &run_args,
+    ]
+    .concat();
+    let (sim, sim_csv) = run(&s, "simulate", &sim_args);
+    let (instance, prefix) = (s.ipc.instance().to_string(), s.ipc.prefix().to_string());
+    let demo_args = [
+        &["demo", "--instance", &instance, "--prefix", &prefix][..],
+        &["--record", demo_log.to_str().unwrap()],
+        &run_args,
+    ]
+    .concat();
+    let (demo, demo_csv) = run(&s, "demo", &demo_args);
+
+    assert!(
+        demo_csv == sim_csv,
+        "the demo's trajectory differs from simulate's"
+    );
+    assert_eq!(demo["metrics"], sim["metrics"], "metrics differ");
+    assert_eq!(
+        demo["rolling"], sim["rolling"],
+        "the rolling gait's accounts differ"
+    );
+    for k in ["gait_start_us", "csv_rows", "controller_state", "gait"] {
+        assert_eq!(demo[k], sim[k], "{k} differs");
+    }
+    assert_eq!(demo["gait"], "rolling");
+    assert!(
+        demo["rolling"]["confirmed"].as_u64().unwrap() >= 1,
+        "the robot tipped: {}",
+        demo["rolling"]
+    );
+    assert!(demo["metrics"]["along_heading_m"].as_f64().unwrap() > 0.1);
+
+    for log in [&sim_log, &demo_log] {
+        let mut p = Proc::spawn(
+            &s,
+            "replay",
+            &sixbar(),
+            &["replay".to_string(), log.display().to_string()],
+        );
+        p.wait_success(Duration::from_secs(60));
+        let out = p.stdout();
+        assert!(
+            out.contains("identical: 10000 of 10000") && out.contains("bit-identical"),
+            "{}: {out}",
+            log.display()
+        );
+    }
+    assert_eq!(
+        s.leftovers(),
+        Vec::<std::path::PathBuf>::new(),
+        "the demo cleaned up after itself"
+    );
+}
+
+/// Invalid gait options are refused by the demo itself, before any process starts.
+#[test]
+fn the_demo_refuses_bad_gait_options_before_starting_anything() {
+    let s = Scratch::new("demo-bad");
+    let (instance, prefix) = (s.ipc.instance().to_string(), s.ipc.prefix().to_string());
+    for (bad, msg) in [
+        (
+            &["--gait", "rolling", "--window", "2"][..],
+            "above the rate limit",
+        ),
+        (
+            &["--gait", "rolling", "--heading", "nan"][..],
+            "--heading must be a finite",
+        ),
+        (&["--overlap"][..], "need --gait rolling"),
+        (
+            &["--record", "/nonexistent/dir/run.log"][..],
+            "does not exist",
+        ),
+    ] {
+        let args: Vec<String> = [
+            &["demo", "--instance", &instance, "--prefix", &prefix][..],
+            bad,
+        ]
+        .concat()
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+        let mut p = Proc::spawn(&s, "demo", &sixbar(), &args);
+        let status = p.wait(Duration::from_secs(30));
+        assert_eq!(status.code(), Some(2), "{bad:?}\n{}", p.output());
+        assert!(p.stderr().contains(msg), "{bad:?}: {}", p.stderr());
+        assert!(
+            !p.stderr().contains("plant") && s.leftovers().is_empty(),
+            "{bad:?}: no process was started\n{}",
+            p.output()
+        );
+    }
+}

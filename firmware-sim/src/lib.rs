@@ -17,21 +17,44 @@
 //!   process's `CLOCK_MONOTONIC` when the command is sent) and the tick cost are measured and
 //!   reported.
 //!
+//! The gait is any of `sixbar simulate`'s ([`options`], the same options and validation): a
+//! timetable (Table 4 by default, `--gait FILE`) or the closed-loop rolling gait (`--gait
+//! rolling` with `--heading`/`--goto`, `--window`, `--full-stroke`, `--overlap`), whose
+//! face/action table is derived from the robot (`--robot`) at start-up. Both run through the
+//! same generic loop.
+//!
 //! Faults: no sensor frame for `--sensor-timeout-ms` (default 10 ms) is a `Timeout` from the
 //! bank; the controller then enters `Fault(sensor timeout)` and holds the bars. When a new
 //! plant session appears (the plant restarted) the firmware re-homes: emergency stop (if not
 //! faulted), reset, start (unless `--no-recover`). Operator commands arrive on the operator
 //! service (`sixbar ctl`). SIGINT/SIGTERM end the loop cleanly: a last `Hold` command asks the
 //! plant to brake, the summary is printed, the shared memory is released.
+//!
+//! Recording (`--record PATH`, `docs/recording.md`): the run log of `sixbar simulate --record`,
+//! written by the recorder thread of `sixbar-record` (the loop never waits for the disk): every
+//! operator command, the readings each tick got and the command it computed, and the plant's
+//! telemetry (subscribed to, decimated to every 10th period). The header describes the
+//! controller and gait for `sixbar replay`, and the plant as given by `--robot`, `--dt`,
+//! `--string-law`, `--rest-face` (the plant process's own options: `sixbar demo` passes the
+//! same to both). The log is closed on every way out of the loop (end of run, error, signal);
+//! a plant that dies mid-run leaves a log that ends in sensor faults.
 
 #![warn(missing_docs)]
+
+pub mod options;
+pub mod rolling_report;
 
 use anyhow::{Context, bail};
 pub use clap::Parser;
 use clap::ValueEnum;
+use options::{
+    GaitChoice, GaitOptions, Stroke, TableInputs, controller_config, load_robot, new_controller,
+    plant_config, rolling_table,
+};
+use rolling_report::{RollingLog, RollingReport};
 use sixbar_control::{
-    CommandDigest, Controller, ControllerConfig, OperatorCommand, Profile, Schedule,
-    ScheduleParams, State, StateKind, TickOutput, TimetableGait,
+    CommandDigest, Controller, ControllerConfig, Gait, OperatorCommand, RollingGait, State,
+    StateKind, TickOutput,
 };
 use sixbar_hal::{ActuatorBank, Error as _};
 use sixbar_ipc::bank::{BankOptions, BankStats, FirmwarePorts, IpcBank, Pacing};
@@ -40,8 +63,11 @@ use sixbar_ipc::rt::{
     Latency, Pacer, PacerReport, Percentiles, monotonic_ns, set_realtime_priority,
     tighten_timer_slack,
 };
-use sixbar_ipc::{IpcConfig, IpcError, WaitMode};
-use sixbar_msgs::CommandLimits;
+use sixbar_ipc::{IpcConfig, IpcError, Rx, TelemetryFrame, WaitMode};
+use sixbar_msgs::{CommandLimits, Frame, FrameKind};
+use sixbar_plant::{PlantConfig, StringLaw};
+use sixbar_record::capture::{RunCapture, rolling_header, run_header};
+use sixbar_record::{Header, RecordStats};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -55,6 +81,26 @@ pub enum Clock {
     Lockstep,
     /// Wall-clock deadlines on the monotonic clock.
     Realtime,
+}
+
+/// The plant the firmware runs against, as the plant process is told (`sixbar plant` takes
+/// the same options): the robot is the rolling gait's model and sets the default stroke; all
+/// of it goes into the header of a `--record`ed log.
+#[derive(clap::Args, Clone, Debug, PartialEq)]
+pub struct PlantModelArgs {
+    /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub robot: Option<PathBuf>,
+    /// The plant's physics step (seconds), for the log header.
+    #[arg(long, value_name = "SECONDS")]
+    pub dt: Option<f64>,
+    /// The plant's string law: the rolling gait's table is derived for strings of this law
+    /// (with the plant's preload pose for it), and the log header says it.
+    #[arg(long, default_value = "bidirectional", value_parser = options::parse_law)]
+    pub string_law: StringLaw,
+    /// The plant's first resting face (1-based nodes `I,J,K`), for the log header.
+    #[arg(long, value_name = "I,J,K", value_parser = options::parse_face)]
+    pub rest_face: Option<[usize; 3]>,
 }
 
 /// The sixbar firmware: the gait controller over the shared-memory HAL.
@@ -78,15 +124,17 @@ pub struct Args {
     ticks: Option<u64>,
     /// Seconds of gait to run, counted from the first gait tick (as `sixbar simulate
     /// --duration`), then stop; if the gait never starts, stop `--duration` + 10 s after the
-    /// start. Default: until the gait is over and the bars are retracted again.
+    /// start. Default: until the gait is over and the bars are retracted.
     #[arg(long, value_name = "SECONDS")]
     duration: Option<f64>,
-    /// Retracted end of the stroke, also the homing length and the gait's `-` length (m).
-    #[arg(long, default_value_t = 0.18, value_name = "M")]
-    min_length_m: f32,
-    /// Extended end of the stroke, the gait's `+` length (m).
-    #[arg(long, default_value_t = 0.26, value_name = "M")]
-    max_length_m: f32,
+    /// Retracted end of the stroke, also the homing length and the gait's `-` length (m);
+    /// default: the robot's bar length (0.18).
+    #[arg(long, value_name = "M")]
+    min_length_m: Option<f32>,
+    /// Extended end of the stroke, the gait's `+` length (m); default: the robot's longest
+    /// extension (0.26).
+    #[arg(long, value_name = "M")]
+    max_length_m: Option<f32>,
     /// Silence of the plant after which the controller faults (milliseconds). In real time
     /// this is also how old the newest sensor frame may be.
     #[arg(long, default_value_t = 10, value_name = "MS")]
@@ -113,28 +161,24 @@ pub struct Args {
     /// Do not re-home automatically when the plant restarts (wait for `sixbar ctl reset`).
     #[arg(long)]
     no_recover: bool,
-    /// Gait table in the paper's `+ - 0` text form; default: Table 4.
-    #[arg(long, value_name = "FILE")]
-    gait: Option<PathBuf>,
-    /// Interpolation within a window: `step` (eq. 24) or `step5`.
-    #[arg(long, default_value = "step", value_parser = parse_profile)]
-    profile: Profile,
-    /// Window length (seconds).
-    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
-    window: f64,
-    /// Rate limit of the commands (m/s).
-    #[arg(long, value_name = "M_PER_S")]
-    max_rate: Option<f32>,
+    /// The gait (the options of `sixbar simulate`).
+    #[command(flatten)]
+    gait: GaitOptions,
+    /// The plant model.
+    #[command(flatten)]
+    model: PlantModelArgs,
+    /// Record the run to a log for `sixbar replay`, `export` and `report` (docs/recording.md).
+    #[arg(long, value_name = "PATH")]
+    record: Option<PathBuf>,
+    /// The `source` written into the log header (`sixbar demo` says `demo`).
+    #[arg(long, default_value = "firmware", hide = true)]
+    record_source: String,
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     json: bool,
     /// No progress messages on stderr.
     #[arg(long, short)]
     quiet: bool,
-}
-
-fn parse_profile(s: &str) -> Result<Profile, String> {
-    s.parse::<Profile>().map_err(|e| e.to_string())
 }
 
 /// Runs the firmware and maps the result to an exit code (errors are printed).
@@ -146,36 +190,6 @@ pub fn main_with(args: Args) -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-/// The controller's setup from the arguments.
-fn controller(args: &Args) -> anyhow::Result<Controller<TimetableGait>> {
-    if !(args.window.is_finite() && args.window > 0.0) {
-        bail!("--window must be a positive number of seconds");
-    }
-    let params = ScheduleParams {
-        window_us: (args.window * 1e6).round() as u64,
-        ..ScheduleParams::default()
-    };
-    let schedule = match &args.gait {
-        None => Schedule::new(params, Schedule::paper_table4().windows())?,
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            Schedule::parse(&text, params).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
-        }
-    };
-    let defaults = ControllerConfig::default();
-    let config = ControllerConfig {
-        min_length_m: args.min_length_m,
-        max_length_m: args.max_length_m,
-        control_period_us: u64::from(args.period_us),
-        sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
-        max_rate_m_per_s: args.max_rate.unwrap_or(defaults.max_rate_m_per_s),
-        ..defaults
-    };
-    Controller::new(config, TimetableGait::new(schedule, args.profile))
-        .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))
 }
 
 #[derive(Debug, Default, serde::Serialize)]
@@ -196,11 +210,49 @@ struct RealtimeReport {
     tick_cost: Percentiles,
 }
 
+/// What `--record` wrote.
+#[derive(Debug, serde::Serialize)]
+struct RecordReport {
+    path: PathBuf,
+    /// Records written to the log.
+    records: u64,
+    /// Records lost because the recorder's channel was full (counted and marked in the log).
+    lost: u64,
+    /// Telemetry frames recorded (of those received).
+    telemetry: u64,
+    /// Size of the log (bytes).
+    bytes: u64,
+    /// Largest number of records waiting in the channel, and its capacity.
+    peak_queue: usize,
+    capacity: usize,
+    /// The recorder's own account, one line.
+    text: String,
+}
+
+impl RecordReport {
+    fn new(stats: &RecordStats, telemetry: u64) -> Self {
+        Self {
+            path: stats.path.clone(),
+            records: stats.written,
+            lost: stats.lost,
+            telemetry,
+            bytes: stats.bytes,
+            peak_queue: stats.peak_queue,
+            capacity: stats.capacity,
+            text: stats.to_string(),
+        }
+    }
+}
+
 #[derive(Debug, serde::Serialize)]
 struct Summary {
     instance: String,
     clock: Clock,
     period_us: u32,
+    /// `Table 4`, the table's file or `rolling`.
+    gait: String,
+    /// STEP or STEP5.
+    profile: &'static str,
     ticks: u64,
     end_time_us: u64,
     final_state: String,
@@ -216,6 +268,12 @@ struct Summary {
     bank: BankStats,
     terminated_by_signal: bool,
     realtime: Option<RealtimeReport>,
+    /// The rolling gait's account (`--gait rolling`), as `sixbar simulate` reports it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rolling: Option<RollingReport>,
+    /// The log (`--record`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    record: Option<RecordReport>,
 }
 
 /// When a run ends.
@@ -231,10 +289,33 @@ enum Limit {
     Signal,
 }
 
+/// The log being written (`--record`) and the plant's telemetry that goes into it.
+struct Recording {
+    capture: RunCapture,
+    telemetry: Rx<TelemetryFrame>,
+    /// Telemetry frames recorded.
+    telemetry_kept: u64,
+}
+
+impl Recording {
+    /// Records the telemetry that arrived since the last call (decimated by plant time).
+    fn drain_telemetry(&mut self) {
+        // a transport error ends the drain: telemetry is for the figures, never for control
+        while let Ok(Some(f)) = self.telemetry.try_recv() {
+            if f.header().check(FrameKind::Telemetry).is_ok() && self.capture.telemetry(f) {
+                self.telemetry_kept += 1;
+            }
+        }
+    }
+}
+
 /// The loop's state besides the controller.
-struct Firmware<'a> {
+struct Firmware<'a, G: Gait> {
     args: &'a Args,
-    ctrl: Controller<TimetableGait>,
+    ctrl: Controller<G>,
+    /// Sees the gait after every tick (the rolling gait's account).
+    inspect: &'a mut dyn FnMut(&G),
+    recording: Option<Recording>,
     digest: CommandDigest,
     operator: OperatorStats,
     recoveries: u64,
@@ -248,7 +329,7 @@ struct Firmware<'a> {
     data_age: Option<Duration>,
 }
 
-impl Firmware<'_> {
+impl<G: Gait> Firmware<'_, G> {
     fn log(&self, now_us: u64, msg: std::fmt::Arguments<'_>) {
         if !self.args.quiet {
             eprintln!(
@@ -260,7 +341,11 @@ impl Firmware<'_> {
     }
 
     fn handle(&mut self, now_us: u64, cmd: OperatorCommand, why: &str) {
-        match self.ctrl.handle(now_us, cmd) {
+        let result = self.ctrl.handle(now_us, cmd);
+        if let Some(r) = &self.recording {
+            r.capture.operator(now_us, cmd, result.is_ok());
+        }
+        match result {
             Ok(()) => {
                 self.operator.applied += 1;
                 self.log(
@@ -295,7 +380,16 @@ impl Firmware<'_> {
         bank.set_stamp(self.ticks, now_us);
         // `sixbar_control::drive`, with this tick's state and gait flag put into its frame
         let readings = bank.read().map_err(|e| e.kind());
-        let mut out = self.ctrl.tick(now_us, readings.as_ref().map_err(|k| *k));
+        // the plant published the telemetry of this instant before these readings
+        if let Some(r) = &mut self.recording {
+            r.drain_telemetry();
+        }
+        let readings = readings.as_ref().map_err(|k| *k);
+        let mut out = self.ctrl.tick(now_us, readings);
+        (self.inspect)(self.ctrl.gait());
+        if let Some(r) = &self.recording {
+            r.capture.tick(now_us, readings, &out);
+        }
         bank.set_controller_state(
             sixbar_msgs::control::state_code(&out.state),
             sixbar_msgs::control::fault_code(&out.state),
@@ -311,6 +405,9 @@ impl Firmware<'_> {
                 }
                 Err(e) => {
                     self.ctrl.command_failed(now_us, e.kind());
+                    if let Some(r) = &self.recording {
+                        r.capture.command_failed(now_us, e.kind());
+                    }
                     out.state = self.ctrl.state();
                 }
             }
@@ -388,10 +485,192 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (None, None) if args.clock == Clock::Lockstep => Limit::GaitEnd,
         (None, None) => Limit::Signal,
     };
-    let ctrl = controller(&args)?;
+    // everything is checked before the firmware connects: the options as `sixbar simulate`
+    // checks them, then the controller, then the log file
+    let robot = load_robot(args.model.robot.as_deref())?;
+    let robot_stroke = Stroke::of(robot.params());
+    let stroke = Stroke {
+        retracted_m: args.min_length_m.unwrap_or(robot_stroke.retracted_m),
+        extended_m: args.max_length_m.unwrap_or(robot_stroke.extended_m),
+    };
+    let gait = args.gait.build(stroke)?;
+    let period_us = u64::from(args.period_us);
+    // the plant as the log header describes it (checked only when there is a log: the plant
+    // process checks its own model)
+    let plant = match &args.record {
+        Some(_) => plant_config(
+            args.model.string_law,
+            args.model.rest_face,
+            args.model.dt,
+            period_us,
+        )
+        .context("the plant model for the log header (--robot, --dt, --string-law, --rest-face)")?,
+        None => PlantConfig {
+            string_law: args.model.string_law,
+            rest_face: args.model.rest_face,
+            control_period_us: period_us,
+            ..PlantConfig::default()
+        },
+    };
+    let config = ControllerConfig {
+        sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
+        ..controller_config(stroke, period_us, gait.max_rate_m_per_s)
+    };
+    let source = args.record_source.as_str();
+    let summary = match gait.choice {
+        GaitChoice::Timetable(g) => {
+            let header = run_header(source, robot.params(), &plant, &config, &g);
+            serve(
+                &args,
+                &gait.name,
+                new_controller(config, g)?,
+                header,
+                limit,
+                &stop,
+                &mut |_| {},
+            )?
+        }
+        GaitChoice::Rolling(rs) => {
+            let inputs = TableInputs::of(&robot, &plant);
+            let table = rolling_table(&robot, &inputs)?;
+            let g =
+                RollingGait::new(&table, rs.config, rs.goal).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let header = rolling_header(
+                source,
+                robot.params(),
+                &plant,
+                &config,
+                &rs.config,
+                rs.goal,
+                inputs,
+            );
+            let mut log = RollingLog::new(&table);
+            let summary = serve(
+                &args,
+                &gait.name,
+                new_controller(config, g)?,
+                header,
+                limit,
+                &stop,
+                &mut |g: &RollingGait<'_>| log.observe(g),
+            )?;
+            summary.map(|mut s| {
+                s.rolling = Some(log.report(
+                    &rs,
+                    plant.actuator.max_speed_m_s,
+                    f64::from(config.max_rate_m_per_s),
+                ));
+                s
+            })
+        }
+    };
+    let Some(summary) = summary else {
+        return Ok(()); // stopped before the plant came
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else if !args.quiet {
+        eprintln!(
+            "sixbar-firmware[{}]: {} ticks, final state {}, gait digest fnv1a64={} ({} gait ticks), {} timeouts, {} plant restarts",
+            summary.instance,
+            summary.ticks,
+            summary.final_state,
+            summary.gait_digest,
+            summary.gait_ticks,
+            summary.bank.timeouts,
+            summary.plant_restarts
+        );
+    }
+    if let Some(r) = &summary.record
+        && !args.quiet
+    {
+        eprintln!("sixbar-firmware[{}]: {}", summary.instance, r.text);
+    }
+    Ok(())
+}
+
+/// Connects and runs the loop with controller `ctrl` (of the gait called `gait_name`); with
+/// `--record`, records it to a log that starts with `header` and is closed on every way out.
+/// `None` when a signal came before the plant did.
+fn serve<G: Gait>(
+    args: &Args,
+    gait_name: &str,
+    ctrl: Controller<G>,
+    header: Header,
+    limit: Limit,
+    stop: &AtomicBool,
+    inspect: &mut dyn FnMut(&G),
+) -> anyhow::Result<Option<Summary>> {
+    // the log first: a path that cannot be written fails before anything connects
+    let capture = match &args.record {
+        None => None,
+        Some(path) => Some(
+            RunCapture::start(path, &header)
+                .with_context(|| format!("starting the recorder at {}", path.display()))?,
+        ),
+    };
     let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
     let ports = FirmwarePorts::open(&ipc).context("opening the firmware's iceoryx2 ports")?;
-    let cfg = *ctrl.config();
+    let recording = match capture {
+        None => None,
+        Some(capture) => Some(Recording {
+            telemetry: ports
+                .endpoint()
+                .rx::<TelemetryFrame>()
+                .context("subscribing to the plant's telemetry")?,
+            capture,
+            telemetry_kept: 0,
+        }),
+    };
+    let mut fw = Firmware {
+        args,
+        last_state: ctrl.state(),
+        ctrl,
+        inspect,
+        recording,
+        digest: CommandDigest::new(),
+        operator: OperatorStats::default(),
+        recoveries: 0,
+        plant_restarts: 0,
+        faults: 0,
+        ticks: 0,
+        data_age: None,
+        gait_start_us: None,
+    };
+    let result = run_connected(&mut fw, &ports, gait_name, limit, stop);
+    // close the log whatever happened: what was recorded stays readable
+    let record = match fw.recording.take() {
+        None => None,
+        Some(r) => {
+            let kept = r.telemetry_kept;
+            let stats = r.capture.finish().context("finishing the recording");
+            match (&result, stats) {
+                (_, Ok(stats)) => Some(RecordReport::new(&stats, kept)),
+                (Ok(_), Err(e)) => return Err(e),
+                (Err(_), Err(e)) => {
+                    fw.log(0, format_args!("{e:#}"));
+                    None
+                }
+            }
+        }
+    };
+    let summary = result?;
+    Ok(summary.map(|mut s| {
+        s.record = record;
+        s
+    }))
+}
+
+/// The part of [`serve`] after the ports are open: connect, loop, Hold, summary.
+fn run_connected<G: Gait>(
+    fw: &mut Firmware<'_, G>,
+    ports: &FirmwarePorts,
+    gait_name: &str,
+    limit: Limit,
+    stop: &AtomicBool,
+) -> anyhow::Result<Option<Summary>> {
+    let args = fw.args;
+    let cfg = *fw.ctrl.config();
     let options = BankOptions {
         answer_timeout: Duration::from_millis(match args.clock {
             Clock::Lockstep => args.lockstep_timeout_ms,
@@ -409,23 +688,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         },
     };
     let mut bank = ports.bank(options)?;
-    let mut fw = Firmware {
-        args: &args,
-        last_state: ctrl.state(),
-        ctrl,
-        digest: CommandDigest::new(),
-        operator: OperatorStats::default(),
-        recoveries: 0,
-        plant_restarts: 0,
-        faults: 0,
-        ticks: 0,
-        data_age: None,
-        gait_start_us: None,
-    };
 
-    let first = match bank.connect(Duration::from_millis(args.connect_timeout_ms), &stop) {
+    let first = match bank.connect(Duration::from_millis(args.connect_timeout_ms), stop) {
         Ok(f) => f,
-        Err(IpcError::Terminated) => return Ok(()),
+        Err(IpcError::Terminated) => return Ok(None),
         Err(IpcError::Timeout(t)) => bail!("no plant on instance {:?} within {t:?}", args.instance),
         Err(e) => return Err(e.into()),
     };
@@ -436,24 +702,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             0
         },
         format_args!(
-            "connected to plant session {:08x} ({} clock, period {} us, first command #{})",
+            "connected to plant session {:08x} ({} clock, period {} us, first command #{}), gait {gait_name}{}",
             first.header.session,
             match args.clock {
                 Clock::Lockstep => "lockstep",
                 Clock::Realtime => "real-time",
             },
             args.period_us,
-            bank.next_sequence()
+            bank.next_sequence(),
+            match &args.record {
+                Some(p) => format!(", recording to {}", p.display()),
+                None => String::new(),
+            }
         ),
     );
 
     let (end_us, realtime) = match args.clock {
         Clock::Lockstep => (
-            run_lockstep(&mut fw, &ports, &mut bank, first.time_us, limit, &stop)?,
+            run_lockstep(fw, ports, &mut bank, first.time_us, limit, stop)?,
             None,
         ),
         Clock::Realtime => {
-            let (end, rt) = run_realtime(&mut fw, &ports, &mut bank, limit, &stop)?;
+            let (end, rt) = run_realtime(fw, ports, &mut bank, limit, stop)?;
             (end, Some(rt))
         }
     };
@@ -466,11 +736,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ),
         Err(e) => fw.log(end_us, format_args!("sending Hold failed: {e}")),
     }
+    // the plant's state after the last command (published before its answer to the Hold)
+    if let Some(r) = &mut fw.recording {
+        r.drain_telemetry();
+    }
     let state = fw.ctrl.state();
-    let summary = Summary {
+    Ok(Some(Summary {
         instance: args.instance.clone(),
         clock: args.clock,
         period_us: args.period_us,
+        gait: gait_name.to_string(),
+        profile: args.gait.base.profile.name(),
         ticks: fw.ticks,
         end_time_us: end_us,
         final_state: state.to_string(),
@@ -485,27 +761,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bank: bank.stats(),
         terminated_by_signal: terminated,
         realtime,
-    };
-    if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
-    } else if !args.quiet {
-        eprintln!(
-            "sixbar-firmware[{}]: {} ticks, final state {}, gait digest fnv1a64={} ({} gait ticks), {} timeouts, {} plant restarts",
-            summary.instance,
-            summary.ticks,
-            summary.final_state,
-            summary.gait_digest,
-            summary.gait_ticks,
-            summary.bank.timeouts,
-            summary.plant_restarts
-        );
-    }
-    Ok(())
+        rolling: None,
+        record: None,
+    }))
 }
 
 /// Lockstep: controller time `t0 + k * period`, one plant answer per tick.
-fn run_lockstep(
-    fw: &mut Firmware<'_>,
+fn run_lockstep<G: Gait>(
+    fw: &mut Firmware<'_, G>,
     ports: &FirmwarePorts,
     bank: &mut IpcBank<'_>,
     t0_us: u64,
@@ -544,8 +807,8 @@ fn sensor_data_age(published_ns: u64, sent_ns: u64) -> Option<Duration> {
 }
 
 /// Real time: ticks at absolute deadlines; controller time is the deadline.
-fn run_realtime(
-    fw: &mut Firmware<'_>,
+fn run_realtime<G: Gait>(
+    fw: &mut Firmware<'_, G>,
     ports: &FirmwarePorts,
     bank: &mut IpcBank<'_>,
     limit: Limit,

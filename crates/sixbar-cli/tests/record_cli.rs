@@ -195,12 +195,78 @@ fn simulate_record_then_replay_is_bit_identical() {
     );
     let stdout = text(&replay.stdout);
     assert!(stdout.contains("identical: 2000 of 2000"), "{stdout}");
-    // the demo refuses --record with a clear message instead of silently not recording
-    let demo = sixbar(&["demo", "--duration", "1", "--record", log.to_str().unwrap()]);
-    assert!(!demo.status.success());
+    // the demo records too (tests/record.rs); a path it cannot write is refused before any
+    // process starts
+    let demo = sixbar(&[
+        "demo",
+        "--duration",
+        "1",
+        "--record",
+        "/nonexistent/dir/run.log",
+    ]);
+    assert_eq!(demo.status.code(), Some(2));
     assert!(
-        text(&demo.stderr).contains("--record is not available"),
+        text(&demo.stderr).contains("/nonexistent/dir does not exist"),
         "{}",
         text(&demo.stderr)
+    );
+}
+
+#[test]
+fn a_rolling_gait_log_replays_and_a_changed_goal_diverges() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("rolling.log");
+    // springs and cables: the table is derived for the plant's strings, in the run and in replay
+    for law in ["tension-only", "bidirectional"] {
+        let out = sixbar(&[
+            "simulate",
+            "--gait",
+            "rolling",
+            "--heading",
+            "45",
+            "--string-law",
+            law,
+            "--duration",
+            "3",
+            "--json",
+            "--record",
+            log.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let replay = sixbar(&["replay", log.to_str().unwrap()]);
+        assert!(
+            replay.status.success(),
+            "{law}: {}{}",
+            text(&replay.stdout),
+            text(&replay.stderr)
+        );
+        assert!(
+            text(&replay.stdout).contains("identical: 3000 of 3000"),
+            "{law}: {}",
+            text(&replay.stdout)
+        );
+    }
+
+    // the same readings with the opposite heading: the gait plans another action
+    let rec = sixbar_record::read_log::<Record>(&log, sixbar_record::OnDamage::Stop).unwrap();
+    let mut header = rec.header.clone();
+    let goal = &mut header.extra.get_mut("rolling").expect("the rolling setup")["goal"];
+    assert_eq!(goal["kind"], "heading");
+    goal["unit"] = serde_json::json!([
+        -std::f64::consts::FRAC_1_SQRT_2,
+        -std::f64::consts::FRAC_1_SQRT_2
+    ]);
+    let changed = dir.path().join("changed.log");
+    let mut w = LogWriter::new(std::fs::File::create(&changed).unwrap(), &header).unwrap();
+    for r in &rec.records {
+        w.record(r).unwrap();
+    }
+    w.finish().unwrap();
+    let replay = sixbar(&["replay", changed.to_str().unwrap()]);
+    assert_eq!(replay.status.code(), Some(2), "{}", text(&replay.stdout));
+    assert!(
+        text(&replay.stderr).contains("replay diverged"),
+        "{}",
+        text(&replay.stderr)
     );
 }

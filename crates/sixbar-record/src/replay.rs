@@ -1,15 +1,17 @@
 //! Determinism check: feed a log's recorded readings back into a fresh controller and compare
 //! its commands with the recorded ones, bit for bit (`sixbar replay RUN.log`).
 //!
-//! The controller is rebuilt from the header ([`ControllerSetup`] and the gait table). For each
-//! recorded command, the readings it was computed from are the sensor frame (or sensor fault)
-//! recorded since the previous command; failing that (an observer that received the frames out
-//! of order), the sensor frame that answers the previous command by sequence number.
+//! The controller is rebuilt from the header ([`ControllerSetup`] and the gait table, or the
+//! rolling gait's [`RollingLogSetup`]). For each recorded command, the readings it was computed
+//! from are the sensor frame (or sensor fault) recorded since the previous command; failing
+//! that (an observer that received the frames out of order), the sensor frame that answers the
+//! previous command by sequence number.
 
-use crate::capture::ControllerSetup;
+use crate::capture::{ControllerSetup, RollingLogSetup};
 use crate::run::{Record, RunLog};
-use sixbar_control::{CommandDigest, Controller, ControllerConfig, Gait};
+use sixbar_control::{CommandDigest, Controller, ControllerConfig, Gait, RollingGait};
 use sixbar_hal::{BAR_COUNT, BankCommand, BankReadings, ErrorKind};
+use sixbar_model::Robot;
 use sixbar_msgs::SensorFrame;
 use sixbar_msgs::control::state_code;
 use std::collections::BTreeMap;
@@ -137,8 +139,22 @@ enum Input {
     Failed(ErrorKind),
 }
 
-/// Replays `log` (see the [module docs](self)). `Err` when the controller cannot be rebuilt.
+/// Replays `log` (see the [module docs](self)) with the gait its header describes: the
+/// rolling gait ([`RollingLogSetup`], its face/action table derived again from the header's
+/// robot and the logged strings) or a timetable ([`ControllerSetup`] and the gait table). `Err` when the controller
+/// cannot be rebuilt.
 pub fn replay(log: &RunLog) -> Result<ReplayReport, String> {
+    if let Some(r) = RollingLogSetup::from_header(&log.header)? {
+        let robot = Robot::new(log.header.robot)
+            .map_err(|e| format!("the log's robot parameters are invalid: {e}"))?;
+        let table = r
+            .table
+            .derive(&robot)
+            .map_err(|e| format!("deriving the rolling gait's face/action table: {e}"))?;
+        let gait = RollingGait::new(&table, r.gait, r.goal.goal()?)
+            .map_err(|e| format!("the log's rolling gait is invalid: {e}"))?;
+        return replay_with(log, r.controller, gait);
+    }
     let (setup, gait) = ControllerSetup::from_header(&log.header)?;
     replay_with(log, setup.config, gait)
 }

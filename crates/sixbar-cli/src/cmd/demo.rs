@@ -1,19 +1,28 @@
 //! `sixbar demo`: the software-in-the-loop demo in two processes.
 //!
 //! Starts the plant (`sixbar plant`) and the firmware (`sixbar firmware`, the same code as the
-//! `sixbar-firmware` binary) on a fresh instance, runs the gait of Table 4 over iceoryx2 in
-//! lockstep (or `--realtime`), shuts both down cleanly (the firmware ends its run with a `Hold`
-//! command; the plant gets SIGTERM), removes what iceoryx2 left for the run, and prints the
-//! locomotion metrics as `sixbar simulate` does.
+//! `sixbar-firmware` binary) on a fresh instance, runs the gait over iceoryx2 in lockstep (or
+//! `--realtime`), shuts both down cleanly (the firmware ends its run with a `Hold` command; the
+//! plant gets SIGTERM), removes what iceoryx2 left for the run, and prints the locomotion
+//! metrics as `sixbar simulate` does.
 //!
-//! It takes `sixbar simulate`'s arguments and builds the same [`Setup`] from them; the plant
-//! process runs the same `sixbar_plant::run_lockstep` loop, records the same window (from the
-//! first gait tick, `--duration` seconds) with the same metrics and CSV writer, and the firmware
-//! runs the same controller with the same limits and gait. In lockstep the trajectory is
-//! therefore bit-identical to `sixbar simulate` with the same settings.
+//! It takes `sixbar simulate`'s arguments and builds the same [`Setup`] from them, so invalid
+//! options are refused before any process starts. The plant process runs the same
+//! `sixbar_plant::run_lockstep` loop, records the same window (from the first gait tick,
+//! `--duration` seconds) with the same metrics (along the same heading) and CSV writer, and the
+//! firmware gets the same gait options (`sixbar_firmware::options`: Table 4, a table file, or
+//! `--gait rolling` with its goal and windows) and the same limits. In lockstep the trajectory is
+//! therefore bit-identical to `sixbar simulate` with the same settings, and so is the rolling
+//! gait's account of its actions.
+//!
+//! `--record PATH`: the firmware records the run (it sees every operator command, every
+//! sensor frame and every command it sends, and subscribes to the plant's telemetry) into the
+//! log format of `sixbar simulate --record`, with a header for `sixbar replay`
+//! (`docs/recording.md`). In lockstep its sensor and command records are those of `simulate
+//! --record`, bit for bit.
 
 use super::plant::PlantOptions;
-use super::simulate::{self, Setup};
+use super::simulate::{self, RollingReport, Setup};
 use anyhow::{Context, bail};
 use sixbar_ipc::IpcConfig;
 use sixbar_ipc::cleanup::{leftover_files, remove_domain_if_idle, terminate, termination_flag};
@@ -64,6 +73,9 @@ struct DemoOut<'a> {
     metrics: &'a LocomotionMetrics,
     paper: PaperClaims,
     csv_rows: u64,
+    /// The rolling gait's account (`--gait rolling`), as `sixbar simulate` reports it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rolling: Option<&'a RollingReport>,
     plant: &'a serde_json::Value,
     firmware: &'a serde_json::Value,
 }
@@ -118,12 +130,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bench measures the in-process loop: use `sixbar simulate --bench` (and `sixbar bench`)"
         );
     }
-    if args.sim.record.is_some() {
-        bail!(
-            "--record is not available for the two-process demo yet; the lockstep demo is \
-             bit-identical to `sixbar simulate`, so record that run: `sixbar simulate --record PATH` \
-             with the same options"
-        );
+    if let Some(p) = &args.sim.record {
+        check_writable(p)?;
     }
     let stop = termination_flag()?;
     let instance = args
@@ -133,11 +141,29 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let ipc = IpcConfig::from_args(&instance, args.prefix.as_deref())?;
     // the same checks and the same setup as `sixbar simulate`, before any process starts
     let setup = Setup::from_args(&args.sim)?;
+    // and the controller's limits (stroke, rate) for this gait, as the firmware will check them
+    let firmware_config = sixbar_control::ControllerConfig {
+        sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
+        ..setup.controller
+    };
+    setup
+        .gait_setup
+        .check(firmware_config, &setup.robot, &setup.plant)?;
     let exe = std::env::current_exe().context("locating the sixbar executable")?;
     let work = std::env::temp_dir().join(format!("sixbar-demo-{}", std::process::id()));
     std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
     let result = run_in(&args, &setup, &instance, &ipc, &exe, &work, &stop);
     let _ = std::fs::remove_dir_all(&work);
+    // the firmware has exited (run_in waits for it): its log is closed, up to the failure
+    if let (Err(_), Some(log)) = (&result, &args.sim.record)
+        && log.is_file()
+    {
+        eprintln!(
+            "note: the run's log up to the failure is in {} (`sixbar replay`, `export` and \
+             `report` read it)",
+            log.display()
+        );
+    }
     // the run is over: nothing of it may stay under /dev/shm or /tmp/iceoryx2
     remove_domain_if_idle(&ipc)?;
     let left = leftover_files(&ipc)?;
@@ -149,6 +175,25 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     result
+}
+
+/// Refuses a `--record` path that the firmware could not create, before any process starts.
+fn check_writable(path: &Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        bail!("--record {}: is a directory", path.display());
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    if !dir.is_dir() {
+        bail!(
+            "--record {}: the directory {} does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    Ok(())
 }
 
 fn common(cmd: &mut Command, args: &Args, instance: &str, ipc: &IpcConfig, period_us: u64) {
@@ -198,6 +243,10 @@ fn run_in(
     if let Some(out) = &sim.out {
         plant.arg("--out").arg(out);
     }
+    if let Some(h) = setup.heading_rad {
+        // the exact value (shortest round-trip decimal), so that the metrics are simulate's
+        plant.arg(format!("--heading-rad={h}"));
+    }
     let c = &setup.controller;
     let mut firmware = Command::new(exe);
     firmware.arg("firmware");
@@ -214,8 +263,17 @@ fn run_in(
     firmware
         .arg("--sensor-timeout-ms")
         .arg(args.sensor_timeout_ms.to_string());
-    if let Some(g) = &sim.gait {
-        firmware.arg("--gait").arg(g);
+    // the same gait options and plant model: the firmware builds the same gait with the same
+    // validation (`sixbar_firmware::options`) and describes the same plant in its log
+    firmware
+        .args(sim.gait.to_args())
+        .args(PlantOptions::from_simulate(sim).to_args());
+    if let Some(path) = &sim.record {
+        firmware
+            .arg("--record")
+            .arg(path)
+            .arg("--record-source")
+            .arg("demo");
     }
     firmware.stdout(Stdio::piped());
 
@@ -283,6 +341,12 @@ fn run_in(
         "lockstep"
     };
     let final_state = fw["final_state"].as_str().unwrap_or("?");
+    let rolling: Option<RollingReport> = match fw.get("rolling").filter(|v| !v.is_null()) {
+        Some(v) => Some(
+            serde_json::from_value(v.clone()).context("reading the firmware's rolling report")?,
+        ),
+        None => None,
+    };
 
     if sim.json {
         let out = DemoOut {
@@ -294,6 +358,7 @@ fn run_in(
             metrics: &metrics,
             paper: PAPER_CLAIMS,
             csv_rows: plant_report["trajectory_rows"].as_u64().unwrap_or(0),
+            rolling: rolling.as_ref(),
             plant: &plant_report,
             firmware: &fw,
         };
@@ -301,8 +366,9 @@ fn run_in(
         return Ok(());
     }
     println!(
-        "sixbar demo: {} (STEP), {:.1} s of gait, plant and firmware processes over iceoryx2 ({}, instance {instance:?})",
+        "sixbar demo: {} ({}), {:.1} s of gait, plant and firmware processes over iceoryx2 ({}, instance {instance:?})",
         setup.gait_name,
+        setup.profile.name().to_uppercase(),
         metrics.duration_s,
         if args.realtime {
             "real time"
@@ -311,9 +377,14 @@ fn run_in(
         }
     );
     println!();
-    super::simulate::print_metrics(&metrics, &PAPER_CLAIMS);
-    println!();
-    println!("{}", simulate::verdict(&metrics, &PAPER_CLAIMS));
+    simulate::print_metrics(&metrics, &PAPER_CLAIMS);
+    match &rolling {
+        Some(r) => simulate::print_rolling(&metrics, r, setup.profile),
+        None => {
+            println!();
+            println!("{}", simulate::verdict(&metrics, &PAPER_CLAIMS));
+        }
+    }
     let rejected = &plant_report["commands"]["rejected"];
     let rejected: u64 = [
         "unknown_version",
@@ -349,6 +420,9 @@ fn run_in(
             p["wake_latency"]["max_us"].as_f64().unwrap_or(0.0),
             rt["data_age"]["p99_us"].as_f64().unwrap_or(0.0)
         );
+    }
+    if let Some(text) = fw["record"]["text"].as_str() {
+        println!("recording: {text}");
     }
     if let Some(out) = &sim.out {
         println!(

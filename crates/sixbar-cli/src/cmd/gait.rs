@@ -6,10 +6,8 @@
 
 use anyhow::{Context, bail};
 use serde::ser::{Serialize, SerializeSeq, Serializer};
-use sixbar_control::{
-    Controller, ControllerConfig, Profile, RunReport, Schedule, ScheduleParams, TimetableGait,
-    run_on_mock,
-};
+use sixbar_control::{Controller, ControllerConfig, RunReport, run_on_mock};
+use sixbar_firmware::options::{GaitArgs, Stroke, controller_config, micros};
 use sixbar_hal::BAR_COUNT;
 use sixbar_hal::mock::MockBank;
 use std::io::{BufWriter, Write};
@@ -31,34 +29,10 @@ pub struct Args {
     /// (`fnv1a64=0x... ticks=N`), to compare with the Cortex-M build.
     #[arg(long)]
     digest: bool,
-    /// Gait table in the paper's `+ - 0` text form (rows `L1 + - 0 ...`); default: Table 4.
-    #[arg(long, value_name = "FILE")]
-    gait: Option<PathBuf>,
-    /// Interpolation within a window: `step` (eq. 24) or `step5`.
-    #[arg(long, default_value = "step", value_parser = parse_profile)]
-    profile: Profile,
-    /// Window length (seconds).
-    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
-    window: f64,
-    /// Rate limit of the commands (m/s).
-    #[arg(long, value_name = "M_PER_S")]
-    max_rate: Option<f32>,
-}
-
-fn parse_profile(s: &str) -> Result<Profile, String> {
-    s.parse::<Profile>().map_err(|e| e.to_string())
-}
-
-/// Seconds to whole microseconds, refusing anything else.
-fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
-    if !(s.is_finite() && s > 0.0) {
-        bail!("--{what} must be a positive number of seconds, got {s}");
-    }
-    let us = (s * 1e6).round();
-    if !(1.0..=1e15).contains(&us) || (us - s * 1e6).abs() > 1e-6 * us {
-        bail!("--{what} must be a whole number of microseconds between 1 us and 1e9 s, got {s} s");
-    }
-    Ok(us as u64)
+    /// The gait table (a file, or Table 4), its windows, profile and rate limit: the options
+    /// of `sixbar simulate` and the firmware (`sixbar_firmware::options`).
+    #[command(flatten)]
+    gait: GaitArgs,
 }
 
 /// `t` as exact decimal seconds from integer microseconds.
@@ -100,32 +74,25 @@ const COLUMNS: [&str; 1 + BAR_COUNT] = ["t", "L1", "L2", "L3", "L4", "L5", "L6"]
 /// Runs `sixbar gait`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let dt_us = micros("dt", args.dt)?;
-    let window_us = micros("window", args.window)?;
-    let params = ScheduleParams {
-        window_us,
-        ..ScheduleParams::default()
-    };
-    let (schedule, gait_name) = match &args.gait {
-        None => (
-            Schedule::new(params, Schedule::paper_table4().windows())?,
-            "Table 4".to_string(),
-        ),
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let s = Schedule::parse(&text, params)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-            (s, p.display().to_string())
-        }
-    };
+    if args.gait.is_rolling() {
+        bail!(
+            "`sixbar gait` plays timetables on ideal actuators; the rolling gait needs a plant \
+             that rolls: `sixbar simulate --gait rolling` or `sixbar demo --gait rolling`"
+        );
+    }
     let defaults = ControllerConfig::default();
-    let config = ControllerConfig {
-        control_period_us: dt_us,
-        sensor_timeout_us: defaults.sensor_timeout_us.max(dt_us.saturating_mul(3)),
-        max_rate_m_per_s: args.max_rate.unwrap_or(defaults.max_rate_m_per_s),
-        ..defaults
+    let stroke = Stroke {
+        retracted_m: defaults.min_length_m,
+        extended_m: defaults.max_length_m,
     };
-    let mut ctrl = Controller::new(config, TimetableGait::new(schedule, args.profile))
+    let window_us = args.gait.window_us()?;
+    let (gait, gait_name) = args.gait.timetable(stroke)?;
+    let schedule = *gait.schedule();
+    let config = ControllerConfig {
+        sensor_timeout_us: defaults.sensor_timeout_us.max(dt_us.saturating_mul(3)),
+        ..controller_config(stroke, dt_us, args.gait.max_rate)
+    };
+    let mut ctrl = Controller::new(config, gait)
         .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
     let mut bank = MockBank::new(config.min_length_m, config.max_length_m);
 
@@ -190,7 +157,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.json {
         let out = JsonOut {
             gait: &gait_name,
-            profile: args.profile.name(),
+            profile: args.gait.profile.name(),
             dt_s: dt_us as f64 / 1e6,
             window_s: window_us as f64 / 1e6,
             columns: COLUMNS,
@@ -210,7 +177,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "{gait_name}: {} windows x {} s, profile {}, dt {} s",
             schedule.len(),
             window_us as f64 / 1e6,
-            args.profile,
+            args.gait.profile,
             dt_us as f64 / 1e6
         );
         println!(
@@ -241,16 +208,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn micros_accepts_whole_microseconds_only() {
-        assert_eq!(micros("dt", 0.001).unwrap(), 1_000);
-        assert_eq!(micros("dt", 5.0).unwrap(), 5_000_000);
-        assert_eq!(micros("dt", 0.000_001).unwrap(), 1);
-        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 0.000_000_5, 0.001_000_4] {
-            assert!(micros("dt", bad).is_err(), "{bad}");
-        }
-    }
 
     #[test]
     fn seconds_are_exact() {

@@ -1,6 +1,5 @@
 //! `sixbar model`: the robot model of section 2 (nodes, bars, strings, parameters).
 
-use anyhow::Context;
 use serde::Serialize;
 use sixbar_model::{Robot, RobotParams, hull::Hull, node_name};
 use std::path::PathBuf;
@@ -16,18 +15,10 @@ pub struct Args {
     robot: Option<PathBuf>,
 }
 
-/// Loads robot parameters from a TOML file, or the paper's defaults; validates them.
+/// Loads robot parameters from a TOML file, or the paper's defaults; validates them (the
+/// loader the firmware shares, `sixbar_firmware::options::load_robot`).
 pub fn load_robot(path: Option<&std::path::Path>) -> anyhow::Result<Robot> {
-    let params = match path {
-        None => RobotParams::default(),
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str::<RobotParams>(&text)
-                .with_context(|| format!("parsing {}", p.display()))?
-        }
-    };
-    Robot::new(params).map_err(|e| anyhow::anyhow!("invalid robot parameters: {e}"))
+    sixbar_firmware::options::load_robot(path)
 }
 
 #[derive(Serialize)]

@@ -98,11 +98,16 @@ impl PlantOptions {
             string_law: self.string_law,
             rest_face: self.rest_face,
             dt: self.dt,
-            gait,
             robot: self.robot.clone(),
             bench: false,
             record: None,
-            rolling: simulate::RollingArgs::default(),
+            gait: sixbar_firmware::options::GaitOptions {
+                base: sixbar_firmware::options::GaitArgs {
+                    gait,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
         })
     }
 
@@ -168,6 +173,11 @@ pub struct Args {
     /// Write the trajectory CSV (the file of `sixbar simulate --out`).
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,
+    /// Measure the metrics' progress along and lateral drift from this heading (radians from
+    /// +x towards +y), as `sixbar simulate` does for its `--heading` or rolling goal (`sixbar
+    /// demo` passes simulate's value).
+    #[arg(long, value_name = "RAD", allow_hyphen_values = true)]
+    pub heading_rad: Option<f64>,
     /// Write the final report (JSON) to this file.
     #[arg(long, value_name = "PATH")]
     pub report: Option<PathBuf>,
@@ -532,7 +542,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         last_firmware: None,
         state_seq: 0,
         telemetry_seq: 0,
-        metrics: MetricsRecorder::new(plant.robot().params()),
+        metrics: match args.heading_rad {
+            Some(h) if h.is_finite() => {
+                MetricsRecorder::new(plant.robot().params()).with_heading(h)
+            }
+            Some(h) => bail!("--heading-rad must be a finite number of radians, got {h}"),
+            None => MetricsRecorder::new(plant.robot().params()),
+        },
         trajectory,
         io_error: None,
         observed: 0,

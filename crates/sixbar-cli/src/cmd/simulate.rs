@@ -11,11 +11,11 @@ use serde::Serialize;
 use sixbar_control::{Controller, ControllerConfig, Profile, State, TimetableGait};
 pub use sixbar_firmware::options::parse_face;
 use sixbar_firmware::options::{
-    GaitArgs, GaitChoice, GaitOptions, RollingSetup, Stroke, controller_config, micros,
-    parse_law, plant_config,
+    GaitArgs, GaitChoice, GaitOptions, GaitSetup, RollingSetup, Stroke, TableInputs,
+    controller_config, micros, parse_law, plant_config, rolling_table,
 };
-pub use sixbar_firmware::rolling_report::{RollingEventReport, RollingReport};
 use sixbar_firmware::rolling_report::RollingLog;
+pub use sixbar_firmware::rolling_report::RollingReport;
 use sixbar_hal::BankReadings;
 use sixbar_model::Robot;
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder, PAPER_CLAIMS, PaperClaims};
@@ -93,6 +93,8 @@ pub struct Setup {
     pub rolling: Option<RollingSetup>,
     /// Reference heading of the metrics (rad), if any.
     pub heading_rad: Option<f64>,
+    /// The validated gait options.
+    pub gait_setup: GaitSetup,
 }
 
 impl Setup {
@@ -114,8 +116,7 @@ impl Setup {
         )?;
         let stroke = Stroke::of(robot.params());
         let gait = args.gait.build(stroke)?;
-        let controller =
-            controller_config(stroke, plant.control_period_us, gait.max_rate_m_per_s);
+        let controller = controller_config(stroke, plant.control_period_us, gait.max_rate_m_per_s);
         let timetable = match gait.choice {
             GaitChoice::Timetable(t) => t,
             GaitChoice::Rolling(_) => GaitArgs::default().timetable(stroke)?.0,
@@ -131,6 +132,7 @@ impl Setup {
             every_us,
             rolling: gait.rolling(),
             heading_rad: gait.heading_rad,
+            gait_setup: gait,
         })
     }
 }
@@ -277,7 +279,15 @@ pub fn simulate(
             let c = &setup.controller;
             let header = match setup.rolling {
                 None => run_header("simulate", r, pl, c, &setup.gait),
-                Some(rs) => rolling_header("simulate", r, pl, c, &rs.config, rs.goal),
+                Some(rs) => rolling_header(
+                    "simulate",
+                    r,
+                    pl,
+                    c,
+                    &rs.config,
+                    rs.goal,
+                    TableInputs::of(&setup.robot, pl),
+                ),
             };
             Some(
                 RunCapture::start(path, &header)
@@ -302,8 +312,7 @@ fn simulate_recorded(
     let Some(rs) = setup.rolling else {
         return simulate_with(setup, out, capture, setup.gait, |_| {});
     };
-    let table = sixbar_control::TipTable::derive(&setup.robot)
-        .map_err(|e| anyhow::anyhow!("deriving the rolling gait's face/action table: {e}"))?;
+    let table = rolling_table(&setup.robot, &TableInputs::of(&setup.robot, &setup.plant))?;
     let gait = sixbar_control::RollingGait::new(&table, rs.config, rs.goal)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut log = RollingLog::new(&table);
@@ -451,8 +460,9 @@ fn print_table(o: &Outcome, setup: &Setup) {
     let m = &o.metrics;
     let p = &o.paper;
     println!(
-        "sixbar simulate: {} (STEP), {:.1} s of gait, physics step {} ms, string law {}, rest face {}",
+        "sixbar simulate: {} ({}), {:.1} s of gait, physics step {} ms, string law {}, rest face {}",
         o.gait,
+        setup.profile.name().to_uppercase(),
         m.duration_s,
         setup.plant.dt_s * 1e3,
         setup.plant.string_law,
@@ -500,54 +510,55 @@ fn print_table(o: &Outcome, setup: &Setup) {
     println!();
     print_metrics(m, p);
     if let Some(r) = &o.rolling {
-        row(
-            &format!("along heading {:.0} deg (m)", r.heading_deg),
-            format!("{:.3}", m.along_heading_m),
-            "-".into(),
-        );
+        print_rolling(m, r, setup.profile);
+    } else {
         println!();
-        println!(
-            "rolling gait: STEP window {:.2} s (peak bar speed {:.1} mm/s; actuator limit {:.0} mm/s, controller rate limit {:.0} mm/s){}",
-            r.window_s,
-            r.peak_bar_speed_m_s * 1e3,
-            r.actuator_speed_limit_m_s * 1e3,
-            r.controller_rate_limit_m_s * 1e3,
-            match (r.early_retract, r.overlap) {
-                (true, true) => ", early retraction, overlapping actions",
-                (true, false) => ", early retraction",
-                (false, true) => ", overlapping actions",
-                (false, false) => "",
-            }
-        );
-        println!(
-            "  {} actions: {} tips confirmed onto the predicted face, {} onto another face, {} missed; odometry ({:.3}, {:.3}) m",
-            r.actions,
-            r.confirmed,
-            r.unexpected,
-            r.missed,
-            r.position_estimate_m[0],
-            r.position_estimate_m[1]
-        );
-        for e in &r.events {
-            println!(
-                "  {:>6.1} s  {:<6} {} -> {} (predicted {}) {}",
-                e.t_s, e.bars, e.start, e.sensed, e.expected, e.result
-            );
-        }
-        if o.lockstep.commands_rejected > 0 {
-            println!(
-                "note: the plant refused {} commands",
-                o.lockstep.commands_rejected
-            );
-        }
-        return;
+        println!("{}", verdict(m, p));
     }
-    println!();
-    println!("{}", verdict(m, p));
     if o.lockstep.commands_rejected > 0 {
         println!(
             "note: the plant refused {} commands",
             o.lockstep.commands_rejected
+        );
+    }
+}
+
+/// The rolling gait's lines after the metrics table (`demo` prints the same): progress along
+/// the heading, the gait's limits, its counters and odometry, and every completed action.
+pub fn print_rolling(m: &LocomotionMetrics, r: &RollingReport, profile: Profile) {
+    row(
+        &format!("along heading {:.0} deg (m)", r.heading_deg),
+        format!("{:.3}", m.along_heading_m),
+        "-".into(),
+    );
+    println!();
+    println!(
+        "rolling gait: {} window {:.2} s (peak bar speed {:.1} mm/s; actuator limit {:.0} mm/s, controller rate limit {:.0} mm/s){}",
+        profile.name().to_uppercase(),
+        r.window_s,
+        r.peak_bar_speed_m_s * 1e3,
+        r.actuator_speed_limit_m_s * 1e3,
+        r.controller_rate_limit_m_s * 1e3,
+        match (r.early_retract, r.overlap) {
+            (true, true) => ", early retraction, overlapping actions",
+            (true, false) => ", early retraction",
+            (false, true) => ", overlapping actions",
+            (false, false) => "",
+        }
+    );
+    println!(
+        "  {} actions: {} tips confirmed onto the predicted face, {} onto another face, {} missed; odometry ({:.3}, {:.3}) m",
+        r.actions,
+        r.confirmed,
+        r.unexpected,
+        r.missed,
+        r.position_estimate_m[0],
+        r.position_estimate_m[1]
+    );
+    for e in &r.events {
+        println!(
+            "  {:>6.1} s  {:<6} {} -> {} (predicted {}) {}",
+            e.t_s, e.bars, e.start, e.sensed, e.expected, e.result
         );
     }
 }

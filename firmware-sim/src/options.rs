@@ -1,0 +1,690 @@
+//! The gait options of `sixbar simulate`, `sixbar demo`, `sixbar gait` and the firmware, and
+//! their validation, in one place.
+//!
+//! * [`GaitArgs`]: `--gait FILE|rolling`, `--profile`, `--window`, `--max-rate` (all gaits;
+//!   `sixbar gait` takes only these).
+//! * [`RollingArgs`]: `--heading`, `--goto`, `--goto-tolerance`, `--full-stroke`, `--overlap`
+//!   (the closed-loop rolling gait, `docs/gaits.md`; `--heading` is also the reference line of
+//!   the metrics for any gait).
+//! * [`GaitOptions`]: both, as the run commands take them; [`GaitOptions::build`] validates
+//!   them into a [`GaitSetup`] and [`GaitOptions::to_args`] passes them on to a child process
+//!   (`sixbar demo` -> `sixbar firmware`), so that both sides build the same gait.
+//!
+//! Also the robot loader ([`load_robot`]), the plant model of a run ([`plant_config`]) and the
+//! controller limits of a gait ([`controller_config`]) that every run command shares.
+
+use anyhow::{Context, bail};
+use sixbar_control::{
+    Controller, ControllerConfig, Gait, Goal, Profile, RollingConfig, RollingGait, Schedule,
+    ScheduleParams, TimetableGait, TipTable,
+};
+use sixbar_model::{Robot, RobotParams};
+use sixbar_plant::{PlantConfig, StringLaw};
+pub use sixbar_record::capture::TableInputs;
+use std::path::{Path, PathBuf};
+
+/// The `--gait` value that selects the closed-loop rolling gait.
+pub const ROLLING: &str = "rolling";
+
+/// The gait of a run: which one, and the STEP windows and rate limit of its commands.
+#[derive(clap::Args, Clone, Debug, PartialEq)]
+pub struct GaitArgs {
+    /// Gait table in the paper's `+ - 0` form (rows `L1 + - 0 ...`), or `rolling` for the
+    /// closed-loop rolling gait (`docs/gaits.md`); default: Table 4.
+    #[arg(long, value_name = "FILE")]
+    pub gait: Option<PathBuf>,
+    /// Interpolation of a bar's change of length: `step` (eq. 24) or `step5`.
+    #[arg(long, default_value = "step", value_parser = parse_profile)]
+    pub profile: Profile,
+    /// STEP window (seconds): of every window of a gait table, or of one extension of the
+    /// rolling gait. 5 is the paper's 80 mm in 5 s (peak 24 mm/s); 2.4 the fastest the
+    /// 50 mm/s actuators and rate limit allow.
+    #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
+    pub window: f64,
+    /// Rate limit of the commands (m/s); default: the controller's 0.05.
+    #[arg(long, value_name = "M_PER_S")]
+    pub max_rate: Option<f32>,
+}
+
+impl Default for GaitArgs {
+    /// The command-line defaults: Table 4, STEP, 5 s windows, the default rate limit.
+    fn default() -> Self {
+        Self {
+            gait: None,
+            profile: Profile::Step,
+            window: 5.0,
+            max_rate: None,
+        }
+    }
+}
+
+/// Options of the closed-loop rolling gait (`--gait rolling`, `docs/gaits.md`).
+#[derive(clap::Args, Clone, Debug, PartialEq)]
+pub struct RollingArgs {
+    /// Commanded heading (degrees from world +x towards +y) of `--gait rolling` (default 45);
+    /// with any gait also the reference line of "along heading" and the lateral drift.
+    #[arg(
+        long,
+        value_name = "DEG",
+        allow_hyphen_values = true,
+        conflicts_with = "goto"
+    )]
+    pub heading: Option<f64>,
+    /// `--gait rolling`: roll to this point instead (metres from the start, `X,Y`) and stop
+    /// within `--goto-tolerance`.
+    #[arg(long, value_name = "X,Y", value_parser = parse_point, allow_hyphen_values = true)]
+    pub goto: Option<[f64; 2]>,
+    /// `--gait rolling`: stop this close to the `--goto` point (metres).
+    #[arg(long, default_value_t = 0.1, value_name = "METRES")]
+    pub goto_tolerance: f64,
+    /// `--gait rolling`: extend fully every time, even after the expected tip was sensed (by
+    /// default the bars retract as soon as it is).
+    #[arg(long)]
+    pub full_stroke: bool,
+    /// `--gait rolling`: start the next action as soon as the robot is on the predicted face,
+    /// while the previous bars are still retracting (the fastest gait, with `--window 2.4`).
+    #[arg(long)]
+    pub overlap: bool,
+}
+
+impl Default for RollingArgs {
+    /// The command-line defaults (no heading, no point, 0.1 m tolerance, early retraction, no
+    /// overlap).
+    fn default() -> Self {
+        Self {
+            heading: None,
+            goto: None,
+            goto_tolerance: 0.1,
+            full_stroke: false,
+            overlap: false,
+        }
+    }
+}
+
+/// The gait options of a run command (`simulate`, `demo`, the firmware).
+#[derive(clap::Args, Clone, Debug, Default, PartialEq)]
+pub struct GaitOptions {
+    /// Which gait, its windows and rate limit.
+    #[command(flatten)]
+    pub base: GaitArgs,
+    /// The rolling gait's goal and options.
+    #[command(flatten)]
+    pub rolling: RollingArgs,
+}
+
+/// The stroke of the bars: the retracted (resting, homing, `-`) and extended (`+`) lengths.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stroke {
+    /// Retracted length (m).
+    pub retracted_m: f32,
+    /// Extended length (m).
+    pub extended_m: f32,
+}
+
+impl Stroke {
+    /// The robot's stroke: its bar length and the longest extension (Table 3).
+    pub fn of(params: &RobotParams) -> Self {
+        Self {
+            retracted_m: params.bar_length_m as f32,
+            extended_m: params.bar_max_length_m as f32,
+        }
+    }
+}
+
+/// The rolling gait's settings, validated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RollingSetup {
+    /// Gait configuration.
+    pub config: RollingConfig,
+    /// Where to go.
+    pub goal: Goal,
+}
+
+/// Which gait runs.
+#[derive(Clone, Copy, Debug)]
+// made once per run and moved into the controller by value, as the gaits are: no box
+#[allow(clippy::large_enum_variant)]
+pub enum GaitChoice {
+    /// An open-loop timetable (Table 4 or a file).
+    Timetable(TimetableGait),
+    /// The closed-loop rolling gait ([`sixbar_control::RollingGait`]; its face/action table is
+    /// derived from the robot when the run starts).
+    Rolling(RollingSetup),
+}
+
+/// A validated gait: what [`GaitOptions::build`] makes of the options.
+#[derive(Clone, Debug)]
+pub struct GaitSetup {
+    /// The gait.
+    pub choice: GaitChoice,
+    /// Its name for reports: `Table 4`, the table's file, or `rolling`.
+    pub name: String,
+    /// STEP or STEP5.
+    pub profile: Profile,
+    /// `--max-rate`, if given.
+    pub max_rate_m_per_s: Option<f32>,
+    /// Reference heading of the metrics (rad from +x towards +y): the rolling gait's heading
+    /// (or the direction of its point), else `--heading` if given.
+    pub heading_rad: Option<f64>,
+}
+
+impl GaitSetup {
+    /// The rolling gait's settings, if it is the rolling gait.
+    pub fn rolling(&self) -> Option<RollingSetup> {
+        match self.choice {
+            GaitChoice::Rolling(r) => Some(r),
+            GaitChoice::Timetable(_) => None,
+        }
+    }
+
+    /// Whether a controller with `config` takes this gait (its stroke and peak rate within the
+    /// limits), as [`new_controller`] will check it when the run starts: lets a command that
+    /// starts processes refuse the gait before it starts them. The rolling gait's table is
+    /// derived for `robot` on `plant` for it.
+    pub fn check(
+        &self,
+        config: ControllerConfig,
+        robot: &Robot,
+        plant: &PlantConfig,
+    ) -> anyhow::Result<()> {
+        match self.choice {
+            GaitChoice::Timetable(g) => new_controller(config, g).map(drop),
+            GaitChoice::Rolling(r) => {
+                let table = rolling_table(robot, &TableInputs::of(robot, plant))?;
+                let g = RollingGait::new(&table, r.config, r.goal)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                new_controller(config, g).map(drop)
+            }
+        }
+    }
+}
+
+/// `Controller::new` with its refusal as an error that says what was refused.
+pub fn new_controller<G: Gait>(config: ControllerConfig, gait: G) -> anyhow::Result<Controller<G>> {
+    Controller::new(config, gait).map_err(|e| anyhow::anyhow!("controller configuration: {e}"))
+}
+
+/// The rolling gait's face/action table of `robot` for the strings and bar lengths of `inputs`
+/// (`TableInputs::of(robot, plant)`: the strings as the plant builds them, under its law and
+/// preload pose; the table the run's log header records).
+pub fn rolling_table(robot: &Robot, inputs: &TableInputs) -> anyhow::Result<TipTable> {
+    inputs
+        .derive(robot)
+        .map_err(|e| anyhow::anyhow!("deriving the rolling gait's face/action table: {e}"))
+}
+
+/// `X,Y` in metres.
+pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<&str> = s.split(',').map(str::trim).collect();
+    let [x, y] = v.as_slice() else {
+        return Err(format!("expected X,Y in metres, got `{s}`"));
+    };
+    let p = |t: &str| {
+        t.parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("`{t}` is not a finite number"))
+    };
+    Ok([p(x)?, p(y)?])
+}
+
+/// `step` or `step5`.
+pub fn parse_profile(s: &str) -> Result<Profile, String> {
+    s.parse::<Profile>().map_err(|e| e.to_string())
+}
+
+/// `bidirectional` or `tension-only`.
+pub fn parse_law(s: &str) -> Result<StringLaw, String> {
+    s.parse::<StringLaw>().map_err(|e| format!("`{s}`: {e}"))
+}
+
+/// `I,J,K` (1-based, distinct, 1..=12) to 0-based node indices.
+pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected three node numbers I,J,K, got `{s}`"));
+    }
+    let mut f = [0usize; 3];
+    for (i, p) in parts.iter().enumerate() {
+        let n: usize = p
+            .parse()
+            .map_err(|_| format!("`{p}` is not a node number"))?;
+        if !(1..=12).contains(&n) {
+            return Err(format!("node {n} is not in 1..=12"));
+        }
+        f[i] = n - 1;
+    }
+    if f[0] == f[1] || f[1] == f[2] || f[0] == f[2] {
+        return Err(format!("the three nodes of `{s}` must be distinct"));
+    }
+    Ok(f)
+}
+
+/// `--what` seconds to whole microseconds (1 us .. 1e6 s), refusing anything else.
+pub fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
+    if !(s.is_finite() && s > 0.0) {
+        bail!("--{what} must be a positive number of seconds, got {s}");
+    }
+    let us = (s * 1e6).round();
+    if !(1.0..=1e12).contains(&us) || (us - s * 1e6).abs() > 1e-6 * us {
+        bail!("--{what} must be a whole number of microseconds, got {s} s");
+    }
+    Ok(us as u64)
+}
+
+/// Loads robot parameters from a TOML file (fields of `RobotParams`; missing ones: the
+/// paper's), or the paper's robot; validates them.
+pub fn load_robot(path: Option<&Path>) -> anyhow::Result<Robot> {
+    let params = match path {
+        None => RobotParams::default(),
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str::<RobotParams>(&text)
+                .with_context(|| format!("parsing {}", p.display()))?
+        }
+    };
+    Robot::new(params).map_err(|e| anyhow::anyhow!("invalid robot parameters: {e}"))
+}
+
+/// The plant model of a run (the options of `sixbar simulate` and `sixbar plant`), validated.
+pub fn plant_config(
+    string_law: StringLaw,
+    rest_face: Option<[usize; 3]>,
+    dt_s: Option<f64>,
+    control_period_us: u64,
+) -> anyhow::Result<PlantConfig> {
+    let mut plant = PlantConfig {
+        string_law,
+        rest_face,
+        control_period_us,
+        ..PlantConfig::default()
+    };
+    if let Some(dt) = dt_s {
+        plant.dt_s = dt;
+    }
+    plant.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(plant)
+}
+
+/// The controller's limits for a gait on bars with this stroke at this control period; the
+/// rest (ramps, tracking, sensor timeout) are the defaults.
+pub fn controller_config(
+    stroke: Stroke,
+    control_period_us: u64,
+    max_rate_m_per_s: Option<f32>,
+) -> ControllerConfig {
+    let d = ControllerConfig::default();
+    ControllerConfig {
+        min_length_m: stroke.retracted_m,
+        max_length_m: stroke.extended_m,
+        control_period_us,
+        max_rate_m_per_s: max_rate_m_per_s.unwrap_or(d.max_rate_m_per_s),
+        ..d
+    }
+}
+
+impl GaitArgs {
+    /// Whether `--gait rolling` was asked for.
+    pub fn is_rolling(&self) -> bool {
+        self.gait.as_deref() == Some(Path::new(ROLLING))
+    }
+
+    /// `--window` in whole microseconds.
+    pub fn window_us(&self) -> anyhow::Result<u64> {
+        micros("window", self.window)
+    }
+
+    /// The timetable (Table 4 or the `--gait` file) with these windows, this stroke and
+    /// profile, and its name; refuses `rolling`.
+    pub fn timetable(&self, stroke: Stroke) -> anyhow::Result<(TimetableGait, String)> {
+        let params = ScheduleParams {
+            window_us: self.window_us()?,
+            retracted_length_m: stroke.retracted_m,
+            extended_length_m: stroke.extended_m,
+        };
+        let (schedule, name) = match &self.gait {
+            _ if self.is_rolling() => {
+                bail!("the rolling gait is not a timetable (it needs a plant that rolls)")
+            }
+            None => (
+                Schedule::new(params, Schedule::paper_table4().windows())?,
+                "Table 4".to_string(),
+            ),
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("reading {}", path.display()))?;
+                let s = Schedule::parse(&text, params)
+                    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+                (s, path.display().to_string())
+            }
+        };
+        Ok((TimetableGait::new(schedule, self.profile), name))
+    }
+
+    /// The same options as command-line arguments (for a child process).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = Vec::new();
+        if let Some(g) = &self.gait {
+            a.extend(["--gait".to_string(), g.display().to_string()]);
+        }
+        a.extend([
+            "--profile".to_string(),
+            self.profile.name().to_string(),
+            format!("--window={}", self.window),
+        ]);
+        if let Some(r) = self.max_rate {
+            a.push(format!("--max-rate={r}"));
+        }
+        a
+    }
+}
+
+impl RollingArgs {
+    /// The same options as command-line arguments (for a child process).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = Vec::new();
+        if let Some(h) = self.heading {
+            a.push(format!("--heading={h}"));
+        }
+        if let Some([x, y]) = self.goto {
+            a.push(format!("--goto={x},{y}"));
+        }
+        a.push(format!("--goto-tolerance={}", self.goto_tolerance));
+        if self.full_stroke {
+            a.push("--full-stroke".into());
+        }
+        if self.overlap {
+            a.push("--overlap".into());
+        }
+        a
+    }
+
+    /// The goal: the `--goto` point, else the `--heading` (45 deg by default).
+    fn goal(&self) -> anyhow::Result<Goal> {
+        match self.goto {
+            Some([x, y]) => Goal::point(x, y, self.goto_tolerance).ok_or_else(|| {
+                anyhow::anyhow!(
+                    "--goto-tolerance must be a positive number of metres, got {}",
+                    self.goto_tolerance
+                )
+            }),
+            None => Goal::heading_deg(self.heading.unwrap_or(45.0))
+                .ok_or_else(|| anyhow::anyhow!("invalid --heading")),
+        }
+    }
+}
+
+impl GaitOptions {
+    /// Whether `--gait rolling` was asked for.
+    pub fn is_rolling(&self) -> bool {
+        self.base.is_rolling()
+    }
+
+    /// Validates the options into the gait for bars with this stroke.
+    pub fn build(&self, stroke: Stroke) -> anyhow::Result<GaitSetup> {
+        let (b, r) = (&self.base, &self.rolling);
+        if let Some(h) = r.heading
+            && !h.is_finite()
+        {
+            bail!("--heading must be a finite number of degrees, got {h}");
+        }
+        if let Some(rate) = b.max_rate
+            && !(rate.is_finite() && rate > 0.0)
+        {
+            bail!("--max-rate must be a positive number of m/s, got {rate}");
+        }
+        let (choice, name) = if b.is_rolling() {
+            let config = RollingConfig {
+                retracted_m: stroke.retracted_m,
+                extended_m: stroke.extended_m,
+                window_us: b.window_us()?,
+                profile: b.profile,
+                early_retract: !r.full_stroke,
+                overlap: r.overlap,
+                overlap_rate_rad_s: 0.2,
+                ..RollingConfig::default()
+            };
+            let rolling = RollingSetup {
+                config,
+                goal: r.goal()?,
+            };
+            (GaitChoice::Rolling(rolling), ROLLING.to_string())
+        } else {
+            if r.goto.is_some() || r.full_stroke || r.overlap {
+                bail!("--goto, --full-stroke and --overlap need --gait rolling");
+            }
+            let (gait, name) = b.timetable(stroke)?;
+            (GaitChoice::Timetable(gait), name)
+        };
+        let heading_rad = match choice {
+            GaitChoice::Rolling(RollingSetup {
+                goal: Goal::Heading { unit },
+                ..
+            }) => Some(unit[1].atan2(unit[0])),
+            GaitChoice::Rolling(RollingSetup {
+                goal: Goal::Point { xy_m, .. },
+                ..
+            }) => Some(xy_m[1].atan2(xy_m[0])),
+            GaitChoice::Timetable(_) => r.heading.map(f64::to_radians),
+        };
+        Ok(GaitSetup {
+            choice,
+            name,
+            profile: b.profile,
+            max_rate_m_per_s: b.max_rate,
+            heading_rad,
+        })
+    }
+
+    /// The same options as command-line arguments (for a child process).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = self.base.to_args();
+        a.extend(self.rolling.to_args());
+        a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(clap::Parser)]
+    struct Cli {
+        #[command(flatten)]
+        o: GaitOptions,
+    }
+
+    fn parse(args: &[String]) -> Result<GaitOptions, clap::Error> {
+        Cli::try_parse_from(std::iter::once("x".to_string()).chain(args.iter().cloned()))
+            .map(|c| c.o)
+    }
+
+    fn strs(a: &[&str]) -> Vec<String> {
+        a.iter().map(|s| s.to_string()).collect()
+    }
+
+    const PAPER: Stroke = Stroke {
+        retracted_m: 0.18,
+        extended_m: 0.26,
+    };
+
+    #[test]
+    fn defaults_are_the_command_lines() {
+        assert_eq!(parse(&[]).unwrap(), GaitOptions::default());
+    }
+
+    #[test]
+    fn options_round_trip_through_arguments() {
+        let o = GaitOptions {
+            base: GaitArgs {
+                gait: Some(ROLLING.into()),
+                profile: Profile::Step5,
+                window: 2.4,
+                max_rate: Some(0.0625),
+            },
+            rolling: RollingArgs {
+                heading: None,
+                goto: Some([-0.5, 1.25]),
+                goto_tolerance: 0.05,
+                full_stroke: true,
+                overlap: true,
+            },
+        };
+        assert_eq!(parse(&o.to_args()).unwrap(), o);
+        let h = GaitOptions {
+            rolling: RollingArgs {
+                heading: Some(-30.5),
+                ..RollingArgs::default()
+            },
+            ..GaitOptions::default()
+        };
+        assert_eq!(parse(&h.to_args()).unwrap(), h);
+        assert_eq!(
+            parse(&GaitOptions::default().to_args()).unwrap(),
+            GaitOptions::default()
+        );
+        // a float that has no short decimal form survives too
+        let w = GaitOptions {
+            base: GaitArgs {
+                window: 0.1 + 0.2,
+                ..GaitArgs::default()
+            },
+            ..GaitOptions::default()
+        };
+        assert_eq!(parse(&w.to_args()).unwrap().base.window, 0.1 + 0.2);
+    }
+
+    #[test]
+    fn the_rolling_gait_takes_the_stroke_window_profile_and_goal() {
+        let o = parse(&strs(&[
+            "--gait",
+            "rolling",
+            "--heading",
+            "90",
+            "--window",
+            "2.4",
+            "--profile",
+            "step5",
+            "--overlap",
+        ]))
+        .unwrap();
+        let s = o.build(PAPER).unwrap();
+        let r = s.rolling().unwrap();
+        assert_eq!(r.config.window_us, 2_400_000);
+        assert_eq!(r.config.profile, Profile::Step5);
+        assert!(r.config.overlap && r.config.early_retract);
+        assert_eq!((r.config.retracted_m, r.config.extended_m), (0.18, 0.26));
+        assert_eq!(r.goal, Goal::heading_deg(90.0).unwrap());
+        assert_eq!(s.name, "rolling");
+        let h = s.heading_rad.unwrap();
+        assert!((h - core::f64::consts::FRAC_PI_2).abs() < 1e-12, "{h}");
+
+        let p = parse(&strs(&["--gait", "rolling", "--goto", "-1,1"]))
+            .unwrap()
+            .build(PAPER)
+            .unwrap();
+        assert_eq!(
+            p.rolling().unwrap().goal,
+            Goal::point(-1.0, 1.0, 0.1).unwrap()
+        );
+        let h = p.heading_rad.unwrap();
+        assert!((h - 0.75 * core::f64::consts::PI).abs() < 1e-12);
+        // default heading 45 deg
+        let d = parse(&strs(&["--gait", "rolling"]))
+            .unwrap()
+            .build(PAPER)
+            .unwrap();
+        assert_eq!(d.rolling().unwrap().goal, Goal::heading_deg(45.0).unwrap());
+    }
+
+    #[test]
+    fn a_timetable_takes_the_window_stroke_and_profile() {
+        let s = parse(&strs(&[
+            "--window",
+            "4",
+            "--profile",
+            "step5",
+            "--heading",
+            "30",
+        ]))
+        .unwrap()
+        .build(Stroke {
+            retracted_m: 0.2,
+            extended_m: 0.3,
+        })
+        .unwrap();
+        let GaitChoice::Timetable(g) = s.choice else {
+            panic!("a timetable");
+        };
+        assert_eq!(g.profile(), Profile::Step5);
+        let p = g.schedule().params();
+        assert_eq!(
+            (p.window_us, p.retracted_length_m, p.extended_length_m),
+            (4_000_000, 0.2, 0.3)
+        );
+        assert_eq!(s.name, "Table 4");
+        assert_eq!(s.heading_rad, Some(30f64.to_radians()));
+        assert!(s.rolling().is_none());
+    }
+
+    #[test]
+    fn bad_options_are_refused_with_clear_errors() {
+        let err = |a: &[&str]| match parse(&strs(a)) {
+            Err(e) => e.to_string(),
+            Ok(o) => format!("{:#}", o.build(PAPER).unwrap_err()),
+        };
+        assert!(err(&["--overlap"]).contains("need --gait rolling"));
+        assert!(err(&["--goto", "1,1"]).contains("need --gait rolling"));
+        assert!(err(&["--full-stroke"]).contains("need --gait rolling"));
+        assert!(err(&["--gait", "rolling", "--heading", "nan"]).contains("finite"));
+        assert!(err(&["--gait", "rolling", "--heading", "inf"]).contains("finite"));
+        assert!(
+            err(&[
+                "--gait",
+                "rolling",
+                "--goto",
+                "1,1",
+                "--goto-tolerance",
+                "0"
+            ])
+            .contains("--goto-tolerance must be a positive")
+        );
+        assert!(err(&["--gait", "rolling", "--goto", "1"]).contains("expected X,Y"));
+        assert!(err(&["--gait", "rolling", "--goto", "1,nan"]).contains("not a finite"));
+        assert!(
+            err(&["--gait", "rolling", "--goto", "1,1", "--heading", "3"])
+                .contains("cannot be used with")
+        );
+        for w in ["0", "-1", "nan", "0.0000001"] {
+            let w = format!("--window={w}");
+            assert!(err(&["--gait", "rolling", &w]).contains("--window"), "{w}");
+            assert!(err(&[&w]).contains("--window"), "{w}");
+        }
+        assert!(err(&["--max-rate", "0"]).contains("--max-rate"));
+        assert!(err(&["--max-rate", "nan"]).contains("--max-rate"));
+        assert!(err(&["--profile", "cubic"]).contains("cubic"));
+        assert!(err(&["--gait", "/nonexistent/table.txt"]).contains("/nonexistent/table.txt"));
+    }
+
+    #[test]
+    fn micros_accepts_whole_microseconds_only() {
+        assert_eq!(micros("dt", 0.001).unwrap(), 1_000);
+        assert_eq!(micros("dt", 5.0).unwrap(), 5_000_000);
+        assert_eq!(micros("dt", 0.000_001).unwrap(), 1);
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 0.000_000_5, 0.001_000_4] {
+            assert!(micros("dt", bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn faces_and_points_parse_strictly() {
+        assert_eq!(parse_face("5,11,12").unwrap(), [4, 10, 11]);
+        assert!(parse_face("5,5,12").is_err());
+        assert!(parse_face("0,1,2").is_err());
+        assert!(parse_face("1,2").is_err());
+        assert_eq!(parse_point(" -1.5 , 2").unwrap(), [-1.5, 2.0]);
+        assert!(parse_point("1,2,3").is_err());
+    }
+}
