@@ -47,9 +47,9 @@ pub mod rolling_report;
 use anyhow::{Context, bail};
 pub use clap::Parser;
 use clap::ValueEnum;
+pub use options::PlantModelArgs;
 use options::{
-    GaitChoice, GaitOptions, Stroke, TableInputs, controller_config, load_robot, new_controller,
-    plant_config, rolling_table,
+    GaitChoice, GaitOptions, Stroke, TableInputs, controller_config, new_controller, rolling_table,
 };
 use rolling_report::{RollingLog, RollingReport};
 use sixbar_control::{
@@ -65,7 +65,7 @@ use sixbar_ipc::rt::{
 };
 use sixbar_ipc::{IpcConfig, IpcError, Rx, TelemetryFrame, WaitMode};
 use sixbar_msgs::{CommandLimits, Frame, FrameKind};
-use sixbar_plant::{PlantConfig, StringLaw};
+use sixbar_plant::PlantConfig;
 use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use sixbar_record::{Header, RecordStats};
 use std::path::PathBuf;
@@ -81,26 +81,6 @@ pub enum Clock {
     Lockstep,
     /// Wall-clock deadlines on the monotonic clock.
     Realtime,
-}
-
-/// The plant the firmware runs against, as the plant process is told (`sixbar plant` takes
-/// the same options): the robot is the rolling gait's model and sets the default stroke; all
-/// of it goes into the header of a `--record`ed log.
-#[derive(clap::Args, Clone, Debug, PartialEq)]
-pub struct PlantModelArgs {
-    /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
-    #[arg(long, value_name = "FILE")]
-    pub robot: Option<PathBuf>,
-    /// The plant's physics step (seconds), for the log header.
-    #[arg(long, value_name = "SECONDS")]
-    pub dt: Option<f64>,
-    /// The plant's string law: the rolling gait's table is derived for strings of this law
-    /// (with the plant's preload pose for it), and the log header says it.
-    #[arg(long, default_value = "bidirectional", value_parser = options::parse_law)]
-    pub string_law: StringLaw,
-    /// The plant's first resting face (1-based nodes `I,J,K`), for the log header.
-    #[arg(long, value_name = "I,J,K", value_parser = options::parse_face)]
-    pub rest_face: Option<[usize; 3]>,
 }
 
 /// The sixbar firmware: the gait controller over the shared-memory HAL.
@@ -487,7 +467,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     // everything is checked before the firmware connects: the options as `sixbar simulate`
     // checks them, then the controller, then the log file
-    let robot = load_robot(args.model.robot.as_deref())?;
+    let robot = args.model.load_robot()?;
     let robot_stroke = Stroke::of(robot.params());
     let stroke = Stroke {
         retracted_m: args.min_length_m.unwrap_or(robot_stroke.retracted_m),
@@ -498,15 +478,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // the plant as the log header describes it (checked only when there is a log: the plant
     // process checks its own model)
     let plant = match &args.record {
-        Some(_) => plant_config(
-            args.model.string_law,
-            args.model.rest_face,
-            args.model.dt,
-            period_us,
-        )
-        .context("the plant model for the log header (--robot, --dt, --string-law, --rest-face)")?,
+        Some(_) => args.model.plant_config(period_us).context(
+            "the plant model for the log header (--robot, --dt, --string-law, --preload-pose, --rest-face)",
+        )?,
         None => PlantConfig {
             string_law: args.model.string_law,
+            preload_pose: args.model.preload_pose,
             rest_face: args.model.rest_face,
             control_period_us: period_us,
             ..PlantConfig::default()

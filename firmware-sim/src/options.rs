@@ -10,7 +10,7 @@
 //!   them into a [`GaitSetup`] and [`GaitOptions::to_args`] passes them on to a child process
 //!   (`sixbar demo` -> `sixbar firmware`), so that both sides build the same gait.
 //!
-//! Also the robot loader ([`load_robot`]), the plant model of a run ([`plant_config`]) and the
+//! Also the robot loader ([`load_robot`]), the plant model of a run ([`PlantModelArgs`]) and the
 //! controller limits of a gait ([`controller_config`]) that every run command shares.
 
 use anyhow::{Context, bail};
@@ -19,7 +19,7 @@ use sixbar_control::{
     ScheduleParams, TimetableGait, TipTable,
 };
 use sixbar_model::{Robot, RobotParams};
-use sixbar_plant::{PlantConfig, StringLaw};
+use sixbar_plant::{PlantConfig, PreloadPose, StringLaw};
 pub use sixbar_record::capture::TableInputs;
 use std::path::{Path, PathBuf};
 
@@ -238,6 +238,11 @@ pub fn parse_law(s: &str) -> Result<StringLaw, String> {
     s.parse::<StringLaw>().map_err(|e| format!("`{s}`: {e}"))
 }
 
+/// `table2` or `self-stressed`.
+pub fn parse_preload_pose(s: &str) -> Result<PreloadPose, String> {
+    s.parse::<PreloadPose>().map_err(|e| format!("`{s}`: {e}"))
+}
+
 /// `I,J,K` (1-based, distinct, 1..=12) to 0-based node indices.
 pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
@@ -287,24 +292,73 @@ pub fn load_robot(path: Option<&Path>) -> anyhow::Result<Robot> {
     Robot::new(params).map_err(|e| anyhow::anyhow!("invalid robot parameters: {e}"))
 }
 
-/// The plant model of a run (the options of `sixbar simulate` and `sixbar plant`), validated.
-pub fn plant_config(
-    string_law: StringLaw,
-    rest_face: Option<[usize; 3]>,
-    dt_s: Option<f64>,
-    control_period_us: u64,
-) -> anyhow::Result<PlantConfig> {
-    let mut plant = PlantConfig {
-        string_law,
-        rest_face,
-        control_period_us,
-        ..PlantConfig::default()
-    };
-    if let Some(dt) = dt_s {
-        plant.dt_s = dt;
+/// The plant model of a run: the flags of `sixbar simulate`, `sixbar plant`, `sixbar demo` and
+/// the firmware (which derives the rolling gait's table for these strings and writes them into
+/// its log header), defined once so that every process of a run models the same robot.
+#[derive(clap::Args, Clone, Debug, Default, PartialEq)]
+pub struct PlantModelArgs {
+    /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
+    #[arg(long, value_name = "FILE")]
+    pub robot: Option<PathBuf>,
+    /// Physics step (seconds); must divide the control period.
+    #[arg(long, value_name = "SECONDS")]
+    pub dt: Option<f64>,
+    /// String law: `bidirectional` (ADAMS spring-damper, the paper's model) or `tension-only`
+    /// (cables that go slack).
+    #[arg(long, default_value = "bidirectional", value_parser = parse_law)]
+    pub string_law: StringLaw,
+    /// Pose in which the 10 N string preload is measured: `table2` (the paper) or
+    /// `self-stressed` (d = l/2, a prestressed cable net); default: `table2` for bidirectional
+    /// springs, `self-stressed` for tension-only cables (docs/plant.md).
+    #[arg(long, value_name = "POSE", value_parser = parse_preload_pose)]
+    pub preload_pose: Option<PreloadPose>,
+    /// Hull face put on the ground first, as the paper's 1-based node numbers, e.g. `5,11,12`.
+    #[arg(long, value_name = "I,J,K", value_parser = parse_face)]
+    pub rest_face: Option<[usize; 3]>,
+}
+
+impl PlantModelArgs {
+    /// The robot of `--robot` (or the paper's), validated.
+    pub fn load_robot(&self) -> anyhow::Result<Robot> {
+        load_robot(self.robot.as_deref())
     }
-    plant.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
-    Ok(plant)
+
+    /// The plant configuration at `control_period_us`, validated.
+    pub fn plant_config(&self, control_period_us: u64) -> anyhow::Result<PlantConfig> {
+        let mut plant = PlantConfig {
+            string_law: self.string_law,
+            preload_pose: self.preload_pose,
+            rest_face: self.rest_face,
+            control_period_us,
+            ..PlantConfig::default()
+        };
+        if let Some(dt) = self.dt {
+            plant.dt_s = dt;
+        }
+        plant.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(plant)
+    }
+
+    /// The same options as command-line arguments (for a child process).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut a = vec!["--string-law".to_string(), self.string_law.to_string()];
+        if let Some(p) = &self.robot {
+            a.extend(["--robot".to_string(), p.display().to_string()]);
+        }
+        if let Some(dt) = self.dt {
+            a.extend(["--dt".to_string(), dt.to_string()]);
+        }
+        if let Some(pose) = self.preload_pose {
+            a.extend(["--preload-pose".to_string(), pose.to_string()]);
+        }
+        if let Some([i, j, k]) = self.rest_face {
+            a.extend([
+                "--rest-face".to_string(),
+                format!("{},{},{}", i + 1, j + 1, k + 1),
+            ]);
+        }
+        a
+    }
 }
 
 /// The controller's limits for a gait on bars with this stroke at this control period; the

@@ -144,6 +144,31 @@ fn options_select_the_string_law_rest_face_step_and_gait() {
 }
 
 #[test]
+fn the_preload_pose_decides_whether_a_cable_robot_stands() {
+    let settle = |extra: &[&str]| {
+        let mut a = vec!["--duration", "0.01", "--json", "--string-law", "tension-only"];
+        a.extend_from_slice(extra);
+        let v = json(&sixbar(&a));
+        (
+            v["plant"]["preload_pose"].clone(),
+            v["settle"]["com_height_m"].as_f64().unwrap(),
+            v["settle"]["slack_strings"].as_u64().unwrap(),
+        )
+    };
+    // default for cables: the preload in the self-stressed form; every cable taut
+    let (pose, com, slack) = settle(&[]);
+    assert_eq!(pose, serde_json::Value::Null);
+    assert!(com > 0.08 && slack == 0, "com {com} m, {slack} slack");
+    let (pose, com2, slack2) = settle(&["--preload-pose", "self-stressed"]);
+    assert_eq!(pose, "self-stressed");
+    assert_eq!((com2, slack2), (com, slack));
+    // the paper's reading: no prestress left, the cable net collapses
+    let (pose, com, slack) = settle(&["--preload-pose", "table2"]);
+    assert_eq!(pose, "table2");
+    assert!(com < 0.05 && slack > 0, "com {com} m, {slack} slack");
+}
+
+#[test]
 fn bad_options_are_refused_with_clear_errors() {
     let err = |args: &[&str]| {
         let out = sixbar(args);
@@ -158,6 +183,7 @@ fn bad_options_are_refused_with_clear_errors() {
     assert!(err(&["--rest-face", "1,2"]).contains("three node numbers"));
     assert!(err(&["--rest-face", "0,2,3"]).contains("not in 1..=12"));
     assert!(err(&["--string-law", "rubber"]).contains("unknown string law"));
+    assert!(err(&["--preload-pose", "loose"]).contains("`table2` or `self-stressed`"));
     assert!(err(&["--dt", "0.0003"]).contains("whole number of substeps"));
     assert!(err(&["--duration", "0"]).contains("--duration"));
     assert!(err(&["--every", "0.05"]).contains("at most 0.01"));

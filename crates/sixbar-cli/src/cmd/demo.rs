@@ -21,7 +21,6 @@
 //! (`docs/recording.md`). In lockstep its sensor and command records are those of `simulate
 //! --record`, bit for bit.
 
-use super::plant::PlantOptions;
 use super::simulate::{self, RollingReport, Setup};
 use anyhow::{Context, bail};
 use sixbar_ipc::IpcConfig;
@@ -234,7 +233,7 @@ fn run_in(
     plant
         .arg("--report")
         .arg(&report_path)
-        .args(PlantOptions::from_simulate(sim).to_args());
+        .args(sim.model.to_args());
     plant
         .arg("--duration")
         .arg(sim.duration.to_string())
@@ -265,9 +264,7 @@ fn run_in(
         .arg(args.sensor_timeout_ms.to_string());
     // the same gait options and plant model: the firmware builds the same gait with the same
     // validation (`sixbar_firmware::options`) and describes the same plant in its log
-    firmware
-        .args(sim.gait.to_args())
-        .args(PlantOptions::from_simulate(sim).to_args());
+    firmware.args(sim.gait.to_args()).args(sim.model.to_args());
     if let Some(path) = &sim.record {
         firmware
             .arg("--record")

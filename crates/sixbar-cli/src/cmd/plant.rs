@@ -22,6 +22,7 @@
 
 use super::simulate::{self, Setup};
 use anyhow::{Context, bail};
+use sixbar_firmware::options::PlantModelArgs;
 use sixbar_hal::{BankCommand, BankReadings};
 use sixbar_ipc::gate::CommandGate;
 use sixbar_ipc::rt::{
@@ -35,7 +36,7 @@ use sixbar_msgs::{
 };
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::trajectory::TrajectoryWriter;
-use sixbar_plant::{Plant, PlantConfig, Snapshot, StringLaw, run_lockstep};
+use sixbar_plant::{Plant, PlantConfig, Snapshot, run_lockstep};
 use std::cell::RefCell;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -53,81 +54,31 @@ pub enum PlantClock {
     Realtime,
 }
 
-/// The plant model options: the flags of `sixbar simulate`, built the same way
-/// ([`Setup::from_args`]), so that `sixbar demo` and `sixbar simulate` simulate the same plant.
-#[derive(clap::Args, Clone, Debug, Default)]
-pub struct PlantOptions {
-    /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
-    #[arg(long, value_name = "FILE")]
-    pub robot: Option<PathBuf>,
-    /// Physics step (seconds); must divide the control period.
-    #[arg(long, value_name = "SECONDS")]
-    pub dt: Option<f64>,
-    /// String law: `bidirectional` (ADAMS spring-damper, the paper's model) or `tension-only`.
-    #[arg(long, default_value = "bidirectional")]
-    pub string_law: StringLaw,
-    /// Hull face put on the ground first, as the paper's 1-based node numbers, e.g. `5,11,12`.
-    #[arg(long, value_name = "I,J,K", value_parser = simulate::parse_face)]
-    pub rest_face: Option<[usize; 3]>,
-}
-
-impl PlantOptions {
-    /// The plant options of `sixbar simulate`'s arguments.
-    pub fn from_simulate(a: &simulate::Args) -> Self {
-        Self {
-            robot: a.robot.clone(),
-            dt: a.dt,
-            string_law: a.string_law,
-            rest_face: a.rest_face,
-        }
-    }
-
-    /// `sixbar simulate`'s setup (robot, plant configuration, controller, gait) for these
-    /// options, a gait of `duration_s` and CSV rows every `every_s`.
-    pub fn setup(
-        &self,
-        duration_s: f64,
-        every_s: f64,
-        gait: Option<PathBuf>,
-    ) -> anyhow::Result<Setup> {
-        Setup::from_args(&simulate::Args {
-            duration: duration_s,
-            out: None,
-            every: every_s,
-            json: false,
-            string_law: self.string_law,
-            rest_face: self.rest_face,
-            dt: self.dt,
-            robot: self.robot.clone(),
-            bench: false,
-            record: None,
-            gait: sixbar_firmware::options::GaitOptions {
-                base: sixbar_firmware::options::GaitArgs {
-                    gait,
-                    ..Default::default()
-                },
+/// `sixbar simulate`'s setup (robot, plant configuration, controller, gait) for the plant
+/// model `model` (the flags `sixbar simulate` has too, so that `sixbar demo` and `sixbar
+/// simulate` simulate the same plant), a gait of `duration_s` and CSV rows every `every_s`.
+fn simulate_setup(
+    model: &PlantModelArgs,
+    duration_s: f64,
+    every_s: f64,
+    gait: Option<PathBuf>,
+) -> anyhow::Result<Setup> {
+    Setup::from_args(&simulate::Args {
+        duration: duration_s,
+        out: None,
+        every: every_s,
+        json: false,
+        model: model.clone(),
+        bench: false,
+        record: None,
+        gait: sixbar_firmware::options::GaitOptions {
+            base: sixbar_firmware::options::GaitArgs {
+                gait,
                 ..Default::default()
             },
-        })
-    }
-
-    /// The same options as command-line arguments (for a child process).
-    pub fn to_args(&self) -> Vec<String> {
-        let mut a = vec!["--string-law".to_string(), self.string_law.to_string()];
-        if let Some(p) = &self.robot {
-            a.extend(["--robot".to_string(), p.display().to_string()]);
-        }
-        if let Some(dt) = self.dt {
-            a.extend(["--dt".to_string(), dt.to_string()]);
-        }
-        if let Some([i, j, k]) = self.rest_face {
-            a.extend([
-                "--rest-face".to_string(),
-                format!("{},{},{}", i + 1, j + 1, k + 1),
-            ]);
-        }
-        a
-    }
+            ..Default::default()
+        },
+    })
 }
 
 /// Arguments of `sixbar plant`.
@@ -147,7 +98,7 @@ pub struct Args {
     pub period_us: u64,
     /// The plant model.
     #[command(flatten)]
-    pub plant: PlantOptions,
+    pub plant: PlantModelArgs,
     /// Brake (and report it) after this long without a valid command (milliseconds).
     #[arg(long, default_value_t = 20, value_name = "MS")]
     pub command_timeout_ms: u64,
@@ -511,9 +462,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--period-us must be > 0");
     }
     // simulate's setup validates the options and the recording window the same way
-    let setup = args
-        .plant
-        .setup(args.duration.unwrap_or(60.0), args.every, None)?;
+    let setup = simulate_setup(&args.plant, args.duration.unwrap_or(60.0), args.every, None)?;
     let record_us = args.duration.map(|_| setup.duration_us);
     let config = PlantConfig {
         control_period_us: args.period_us,
@@ -802,6 +751,7 @@ fn serve_realtime(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sixbar_plant::{PreloadPose, StringLaw};
 
     /// Parses `sixbar plant ARGS` the way the CLI does.
     fn parse(args: &[String]) -> Args {
@@ -819,10 +769,11 @@ mod tests {
 
     #[test]
     fn options_round_trip_through_arguments() {
-        let o = PlantOptions {
+        let o = PlantModelArgs {
             robot: Some("r.toml".into()),
             dt: Some(2.5e-4),
             string_law: StringLaw::TensionOnly,
+            preload_pose: Some(PreloadPose::Table2),
             rest_face: Some([4, 10, 11]),
         };
         let a = o.to_args();
@@ -835,15 +786,13 @@ mod tests {
                 "r.toml",
                 "--dt",
                 "0.00025",
+                "--preload-pose",
+                "table2",
                 "--rest-face",
                 "5,11,12"
             ]
         );
-        let back = parse(&a).plant;
-        assert_eq!(
-            (back.robot, back.dt, back.string_law, back.rest_face),
-            (o.robot, o.dt, o.string_law, o.rest_face)
-        );
+        assert_eq!(parse(&a).plant, o);
         let d = parse(&[]);
         assert_eq!(
             (d.plant.string_law, d.plant.rest_face, d.clock, d.period_us),

@@ -9,10 +9,9 @@
 use anyhow::{Context, bail};
 use serde::Serialize;
 use sixbar_control::{Controller, ControllerConfig, Profile, State, TimetableGait};
-pub use sixbar_firmware::options::parse_face;
 use sixbar_firmware::options::{
-    GaitArgs, GaitChoice, GaitOptions, GaitSetup, RollingSetup, Stroke, TableInputs,
-    controller_config, micros, parse_law, plant_config, rolling_table,
+    GaitArgs, GaitChoice, GaitOptions, GaitSetup, PlantModelArgs, RollingSetup, Stroke,
+    TableInputs, controller_config, micros, rolling_table,
 };
 use sixbar_firmware::rolling_report::RollingLog;
 pub use sixbar_firmware::rolling_report::RollingReport;
@@ -21,7 +20,7 @@ use sixbar_model::Robot;
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder, PAPER_CLAIMS, PaperClaims};
 use sixbar_plant::trajectory::TrajectoryWriter;
 use sixbar_plant::{
-    LockstepSummary, Plant, PlantConfig, SettleReport, Snapshot, StringLaw, face_name, run_lockstep,
+    LockstepSummary, Plant, PlantConfig, SettleReport, Snapshot, face_name, run_lockstep,
 };
 use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use std::fs::File;
@@ -45,18 +44,9 @@ pub struct Args {
     /// Print JSON (settle report, metrics, paper claims) instead of the table.
     #[arg(long)]
     pub json: bool,
-    /// String law: `bidirectional` (ADAMS spring-damper, the paper's model) or `tension-only`.
-    #[arg(long, default_value = "bidirectional", value_parser = parse_law)]
-    pub string_law: StringLaw,
-    /// Hull face put on the ground first, as the paper's 1-based node numbers, e.g. `5,11,12`.
-    #[arg(long, value_name = "I,J,K", value_parser = parse_face)]
-    pub rest_face: Option<[usize; 3]>,
-    /// Physics step (seconds); must divide the 1 ms control period.
-    #[arg(long, value_name = "SECONDS")]
-    pub dt: Option<f64>,
-    /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
-    #[arg(long, value_name = "FILE")]
-    pub robot: Option<PathBuf>,
+    /// The plant model (robot, step, strings, resting face).
+    #[command(flatten)]
+    pub model: PlantModelArgs,
     /// Measure physics steps per second and the real-time factor of the run (one core).
     #[arg(long)]
     pub bench: bool,
@@ -100,7 +90,7 @@ pub struct Setup {
 impl Setup {
     /// Builds the setup from `simulate`'s arguments (also used by `sixbar demo`).
     pub fn from_args(args: &Args) -> anyhow::Result<Self> {
-        let robot = crate::cmd::model::load_robot(args.robot.as_deref())?;
+        let robot = args.model.load_robot()?;
         let duration_us = micros("duration", args.duration)?;
         let every_us = micros("every", args.every)?;
         if every_us > 10_000 {
@@ -108,12 +98,9 @@ impl Setup {
                 "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)"
             );
         }
-        let plant = plant_config(
-            args.string_law,
-            args.rest_face,
-            args.dt,
-            PlantConfig::default().control_period_us,
-        )?;
+        let plant = args
+            .model
+            .plant_config(PlantConfig::default().control_period_us)?;
         let stroke = Stroke::of(robot.params());
         let gait = args.gait.build(stroke)?;
         let controller = controller_config(stroke, plant.control_period_us, gait.max_rate_m_per_s);
