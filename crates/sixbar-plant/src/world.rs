@@ -258,8 +258,22 @@ struct FrictionRow {
     lam: Vector2<f64>,
 }
 
-/// A block-row end on a bar: (row, node, J, G, J . axis, G . axis).
-type BarEnd = (usize, usize, V3, V3, f64, f64);
+/// A block-row end on a bar.
+#[derive(Clone, Copy, Debug)]
+struct BarEnd {
+    /// Block row.
+    row: usize,
+    /// Node of the bar.
+    node: usize,
+    /// Measured direction `J` and `J . axis`.
+    j: V3,
+    ju: f64,
+    /// Column of `Y` (`usize::MAX`: none) and the friction part `D = G - J` of the applied
+    /// direction of a sliding contact's normal row, `D . axis`.
+    col: usize,
+    d: V3,
+    du: f64,
+}
 
 /// Which row a block row stands for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -356,17 +370,24 @@ pub struct World {
     nrows: Vec<NormalRow>,
     frows: Vec<FrictionRow>,
     forces: Vec<V3>,
-    /// Rows of the direct block solve and its dense matrix `K^-1 + J W G^T`, factorized in
-    /// place (LU with partial pivoting, pivots in `bperm`).
+    /// Rows of the direct block solve and the Cholesky factor of its symmetric part
+    /// `S0 = K^-1 + J W J^T` (lower triangle, row-major).
     brows: Vec<BRow>,
     bmat: Vec<f64>,
-    bperm: Vec<usize>,
     bres: Vec<f64>,
+    /// The sliding contacts' normal rows (`E`), `Z = S0^-1 Y` (column-major, `n` per column)
+    /// and the LU factors of `C = I + E^T Z` (pivots in `cperm`), see [`World::factor_block`].
+    ycols: Vec<usize>,
+    ymat: Vec<f64>,
+    cmat: Vec<f64>,
+    cperm: Vec<usize>,
+    bsmall: Vec<f64>,
     bscratch: Vec<f64>,
-    /// The block matrix is symmetric (no sliding contact): Cholesky instead of LU.
-    bsym: bool,
-    /// Per bar: the block-row ends on it (row, node, J, G, J . axis, G . axis).
+    /// Bar-bar contacts (normal rows) that stopped sliding in an active-set pass.
+    stopped: Vec<usize>,
+    /// Per bar: the block-row ends on it, and those of sliding contacts' normal rows.
     bar_ends: Vec<Vec<BarEnd>>,
+    slide_ends: Vec<Vec<BarEnd>>,
     /// Centre-of-mass acceleration over the last substep (m/s^2).
     com_accel: V3,
 }
@@ -471,11 +492,16 @@ impl World {
             forces: Vec::with_capacity(n),
             brows: Vec::with_capacity(ns + 3 * n),
             bmat: Vec::with_capacity((ns + 3 * n) * (ns + 3 * n)),
-            bperm: Vec::with_capacity(ns + 3 * n),
-            bscratch: Vec::with_capacity(ns + 3 * n),
-            bsym: true,
             bres: Vec::with_capacity(ns + 3 * n),
+            ycols: Vec::with_capacity(n + 16),
+            ymat: Vec::with_capacity(4 * (ns + 3 * n)),
+            cmat: Vec::with_capacity(16),
+            cperm: Vec::with_capacity(4),
+            bsmall: Vec::with_capacity(4),
+            bscratch: Vec::with_capacity(4),
+            stopped: Vec::with_capacity(16),
             bar_ends: vec![Vec::with_capacity(32); nb],
+            slide_ends: vec![Vec::with_capacity(8); nb],
             com_accel: V3::zeros(),
         })
     }
@@ -1123,41 +1149,11 @@ impl World {
             row.point(r.pi.s, r.e, r.e, r.pi);
             row.point(r.pj.s, -r.e, -r.e, neg);
         }
-        for (i, r) in self.nrows.iter().enumerate() {
-            if r.out {
-                continue;
+        for i in 0..self.nrows.len() {
+            if !self.nrows[i].out {
+                let row = self.normal_brow(i);
+                self.brows.push(row);
             }
-            // the sliding friction of this contact rides on its normal impulse
-            let mut g = r.n;
-            if let Some(f) = self
-                .frows
-                .iter()
-                .find(|f| f.normal == i && f.stick.is_none())
-            {
-                g += f.fdir3 * f.mu;
-            }
-            let ra = if g == r.n {
-                r.pa
-            } else {
-                self.point_resp(r.pa.bar, r.pa.s, g)
-            };
-            let mut row = BRow::new(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
-            row.point(r.pa.s, r.n, g, ra);
-            if let Some(pb) = &r.pb {
-                let rb = if g == r.n {
-                    *pb
-                } else {
-                    self.point_resp(pb.bar, pb.s, g)
-                };
-                let rb = PointResp {
-                    ra: -rb.ra,
-                    rb: -rb.rb,
-                    act: -rb.act,
-                    ..rb
-                };
-                row.point(pb.s, -r.n, -g, rb);
-            }
-            self.brows.push(row);
         }
         for (i, f) in self.frows.iter().enumerate() {
             let Some((hke, b)) = f.stick else { continue };
@@ -1174,11 +1170,53 @@ impl World {
         }
     }
 
+    /// The block row of contact normal `nrows[i]`: measured along the normal, applied along
+    /// the normal plus the Coulomb friction of a sliding contact (`n + mu f`).
+    fn normal_brow(&self, i: usize) -> BRow {
+        let r = &self.nrows[i];
+        // the sliding friction of this contact rides on its normal impulse
+        let mut g = r.n;
+        if let Some(f) = self
+            .frows
+            .iter()
+            .find(|f| f.normal == i && f.stick.is_none())
+        {
+            g += f.fdir3 * f.mu;
+        }
+        let ra = if g == r.n {
+            r.pa
+        } else {
+            self.point_resp(r.pa.bar, r.pa.s, g)
+        };
+        let mut row = BRow::new(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
+        row.point(r.pa.s, r.n, g, ra);
+        if let Some(pb) = &r.pb {
+            let rb = if g == r.n {
+                *pb
+            } else {
+                self.point_resp(pb.bar, pb.s, g)
+            };
+            let rb = PointResp {
+                ra: -rb.ra,
+                rb: -rb.rb,
+                act: -rb.act,
+                ..rb
+            };
+            row.point(pb.s, -r.n, -g, rb);
+        }
+        row
+    }
+
     /// Assembles and factorizes `S = K^-1 + A` of the block rows, `A = J W G^T`. `W` is block
     /// diagonal per bar, so `A` is a sum over bars of the couplings of the row ends on each bar:
     /// `J_p^T W_nn' G_q` with `W_nn = 2/m (2 I - 1.5 u u^T)` and `W_nn' = 2/m (-I + 1.5 u u^T)`
-    /// for the two nodes of a held bar (no `u u^T` terms for a back-driven one). Without
-    /// sliding contacts `S` is symmetric positive definite; LU with partial pivoting serves both.
+    /// for the two nodes of a held bar (no `u u^T` terms for a back-driven one).
+    ///
+    /// `G` differs from `J` only in the normal rows of sliding contacts (`G = n + mu f`), so
+    /// `S = S0 + Y E^T` with the symmetric positive definite `S0 = K^-1 + J W J^T`, `E` selecting
+    /// those `m` rows and `Y = J W (mu f)^T` their friction couplings. `S0` is factorized by
+    /// Cholesky (lower triangle only), and the sliding part is solved exactly by the
+    /// Sherman-Morrison-Woodbury identity: `Z = S0^-1 Y` and the small `C = I + E^T Z` (LU).
     fn factor_block(&mut self) {
         let n = self.brows.len();
         self.bmat.clear();
@@ -1186,13 +1224,40 @@ impl World {
         for e in &mut self.bar_ends {
             e.clear();
         }
+        for e in &mut self.slide_ends {
+            e.clear();
+        }
+        self.ycols.clear();
         for (p, r) in self.brows.iter().enumerate() {
+            let sliding = r.ends[..r.nends].iter().any(|(_, j, g)| j != g);
+            let col = if sliding {
+                self.ycols.push(p);
+                self.ycols.len() - 1
+            } else {
+                usize::MAX
+            };
             for &(node, j, g) in &r.ends[..r.nends] {
                 let k = node / 2;
                 let u = self.u[k];
-                self.bar_ends[k].push((p, node, j, g, j.dot(&u), g.dot(&u)));
+                let d = g - j;
+                let e = BarEnd {
+                    row: p,
+                    node,
+                    j,
+                    ju: j.dot(&u),
+                    col,
+                    d,
+                    du: d.dot(&u),
+                };
+                self.bar_ends[k].push(e);
+                if sliding {
+                    self.slide_ends[k].push(e);
+                }
             }
         }
+        let m = self.ycols.len();
+        self.ymat.clear();
+        self.ymat.resize(m * n, 0.0);
         for k in 0..self.bars.len() {
             let im = self.im[k];
             if im == 0.0 {
@@ -1200,24 +1265,65 @@ impl World {
             }
             let lk = if self.locked[k] { 1.5 } else { 0.0 };
             let ends = &self.bar_ends[k];
-            for &(p, ni, ji, _, jui, _) in ends {
-                for &(q, nj, _, gj, _, guj) in ends {
-                    let (alpha, beta) = if ni == nj { (2.0, -lk) } else { (-1.0, lk) };
-                    self.bmat[p * n + q] += im * (alpha * ji.dot(&gj) + beta * jui * guj);
+            for ea in ends {
+                // lower triangle of S0: the ends are in row order
+                let row = &mut self.bmat[ea.row * n..ea.row * n + ea.row + 1];
+                for eb in ends.iter().take_while(|e| e.row <= ea.row) {
+                    let (alpha, beta) = if ea.node == eb.node {
+                        (2.0, -lk)
+                    } else {
+                        (-1.0, lk)
+                    };
+                    row[eb.row] += im * (alpha * ea.j.dot(&eb.j) + beta * ea.ju * eb.ju);
+                }
+                for eb in &self.slide_ends[k] {
+                    let (alpha, beta) = if ea.node == eb.node {
+                        (2.0, -lk)
+                    } else {
+                        (-1.0, lk)
+                    };
+                    self.ymat[eb.col * n + ea.row] +=
+                        im * (alpha * ea.j.dot(&eb.d) + beta * ea.ju * eb.du);
                 }
             }
         }
         for (p, r) in self.brows.iter().enumerate() {
             self.bmat[p * n + p] += r.inv_k;
         }
-        self.bsym = self
-            .brows
-            .iter()
-            .all(|r| r.ends[..r.nends].iter().all(|(_, j, g)| j == g));
-        if self.bsym {
-            cholesky_in_place(&mut self.bmat, n);
-        } else {
-            lu_in_place(&mut self.bmat, n, &mut self.bperm);
+        cholesky_in_place(&mut self.bmat, n);
+        if m > 0 {
+            for c in 0..m {
+                cholesky_solve(&self.bmat, n, &mut self.ymat[c * n..(c + 1) * n]);
+            }
+        }
+        self.factor_capacitance();
+    }
+
+    /// LU factors of the Woodbury capacitance matrix `C = I + E^T Z` of the sliding rows.
+    fn factor_capacitance(&mut self) {
+        let (n, m) = (self.brows.len(), self.ycols.len());
+        self.cmat.clear();
+        self.cmat.resize(m * m, 0.0);
+        for (a, &qa) in self.ycols.iter().enumerate() {
+            for b in 0..m {
+                self.cmat[a * m + b] = f64::from(u8::from(a == b)) + self.ymat[b * n + qa];
+            }
+        }
+        lu_in_place(&mut self.cmat, m, &mut self.cperm);
+    }
+
+    /// A bar-bar contact `nrows[i]` stopped sliding (its friction is off for this substep):
+    /// its normal row is applied along the normal only. `S0` is unchanged, so only its
+    /// Woodbury column leaves (the result is the same as a refactorization, to the bit).
+    fn drop_sliding_row(&mut self, i: usize) {
+        let n = self.brows.len();
+        let Some(p) = self.brows.iter().position(|r| r.kind == BKind::Nor(i)) else {
+            return;
+        };
+        self.brows[p] = self.normal_brow(i);
+        if let Some(c) = self.ycols.iter().position(|&q| q == p) {
+            self.ycols.remove(c);
+            self.ymat.drain(c * n..(c + 1) * n);
         }
     }
 
@@ -1253,22 +1359,30 @@ impl World {
             };
             self.bres.push(r.inv_k * (r.a - lam) - r.jv(&self.v));
         }
-        if self.bsym {
-            cholesky_solve(&self.bmat, n, &mut self.bres);
-        } else {
+        cholesky_solve(&self.bmat, n, &mut self.bres);
+        let m = self.ycols.len();
+        if m > 0 {
+            // Woodbury: d = z - Z C^-1 E^T z
+            self.bsmall.clear();
+            self.bsmall.extend(self.ycols.iter().map(|&q| self.bres[q]));
             lu_solve(
-                &self.bmat,
-                n,
-                &self.bperm,
-                &mut self.bres,
+                &self.cmat,
+                m,
+                &self.cperm,
+                &mut self.bsmall,
                 &mut self.bscratch,
             );
+            for (c, w) in self.bsmall.iter().enumerate() {
+                for (d, z) in self.bres.iter_mut().zip(&self.ymat[c * n..(c + 1) * n]) {
+                    *d -= z * w;
+                }
+            }
         }
         for p in 0..n {
-            let (r, d) = (self.brows[p], self.bres[p]);
-            r.apply(&mut self.v, d);
-            let lam = self.block_lam(r.kind) + d;
-            self.set_block_lam(r.kind, lam);
+            let (kind, d) = (self.brows[p].kind, self.bres[p]);
+            self.brows[p].apply(&mut self.v, d);
+            let lam = self.block_lam(kind) + d;
+            self.set_block_lam(kind, lam);
         }
     }
 
@@ -1281,10 +1395,10 @@ impl World {
         let mut changed = false;
         let mut p = 0;
         while p < self.brows.len() {
-            let r = self.brows[p];
-            let remove = match r.kind {
+            let kind = self.brows[p].kind;
+            let remove = match kind {
                 BKind::Str(i) => {
-                    let row = self.srows[i];
+                    let row = &self.srows[i];
                     (row.lam < row.lo).then_some(row.lo - row.lam)
                 }
                 BKind::Nor(i) => (self.nrows[i].lam < 0.0).then_some(-self.nrows[i].lam),
@@ -1296,7 +1410,7 @@ impl World {
             };
             match remove {
                 Some(fix) => {
-                    if let BKind::Fric(i, _) = r.kind {
+                    if let BKind::Fric(i, _) = kind {
                         // break away: the pair leaves the block and the contact slides at
                         // mu_s (its speed is below the stiction velocity), the friction
                         // impulse keeping the direction the stiction spring pulled in
@@ -1319,10 +1433,10 @@ impl World {
                         self.brows
                             .retain(|b| !matches!(b.kind, BKind::Fric(j, _) if j == i));
                     } else {
-                        r.apply(&mut self.v, fix);
-                        let lam = self.block_lam(r.kind) + fix;
-                        self.set_block_lam(r.kind, lam);
-                        match r.kind {
+                        self.brows[p].apply(&mut self.v, fix);
+                        let lam = self.block_lam(kind) + fix;
+                        self.set_block_lam(kind, lam);
+                        match kind {
                             BKind::Str(i) => self.srows[i].out = true,
                             BKind::Nor(i) => self.nrows[i].out = true,
                             BKind::Fric(..) => {}
@@ -1350,15 +1464,20 @@ impl World {
         let mut guard = 0;
         loop {
             let mut changed = self.enforce_block_bounds();
+            // only bar-bar contacts stopped sliding: no refactorization (see drop_sliding_row)
+            let mut refactor = changed;
+            self.stopped.clear();
             // a sliding contact whose slip the friction reversed comes to rest: a ground contact
             // sticks, a bar-bar contact loses its friction for this substep
             for r in 0..nf {
-                let f = self.frows[r];
+                let f = &self.frows[r];
                 if f.stick.is_some() || f.switched || f.fdir3 == V3::zeros() {
                     continue;
                 }
-                let nrow = self.nrows[f.normal];
+                let f = *f;
+                let nrow = &self.nrows[f.normal];
                 let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                let node = nrow.node;
                 let vrel = match &f.pb {
                     None => f.pa[0].vel_vec(&self.v),
                     Some(pb) => f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v),
@@ -1375,12 +1494,13 @@ impl World {
                     let row = &mut self.frows[r];
                     row.switched = true;
                     if row.pb.is_none() {
-                        let node = nrow.node;
                         row.stick = Some((Vector2::zeros(), row.b_stick));
                         row.anchor = Some([self.x[node].x, self.x[node].y]);
                         row.mu = self.cfg.static_mu;
+                        refactor = true;
                     } else {
                         row.mu = 0.0;
+                        self.stopped.push(f.normal);
                     }
                     changed = true;
                 }
@@ -1388,8 +1508,15 @@ impl World {
             if !changed || guard >= self.cfg.solver_iterations {
                 break;
             }
-            self.collect_block();
-            self.factor_block();
+            if refactor {
+                self.collect_block();
+                self.factor_block();
+            } else {
+                for c in 0..self.stopped.len() {
+                    self.drop_sliding_row(self.stopped[c]);
+                }
+                self.factor_capacitance();
+            }
             self.solve_block();
             guard += 1;
         }
@@ -1607,9 +1734,25 @@ fn cholesky_in_place(a: &mut [f64], n: usize) {
     }
 }
 
+/// Dot product of two equally long slices, in four interleaved partial sums (so that it
+/// vectorizes; the summation order is fixed, the result deterministic).
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).fold(0.0, |s, (x, y)| s + x * y)
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for i in 0..4 {
+            acc[i] += x[i] * y[i];
+        }
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 /// Solves `L L^T x = b` in place with the factor of [`cholesky_in_place`].
