@@ -375,10 +375,12 @@ pub struct World {
     brows: Vec<BRow>,
     bmat: Vec<f64>,
     bres: Vec<f64>,
-    /// The sliding contacts' normal rows (`E`), `Z = S0^-1 Y` (column-major, `n` per column)
-    /// and the LU factors of `C = I + E^T Z` (pivots in `cperm`), see [`World::factor_block`].
+    /// The sliding contacts' normal rows (`E`), `Q = L^-1 Y` and `P = L^-1 E` (column-major,
+    /// `n` per column) and the LU factors of `C = I + P^T Q` (pivots in `cperm`), see
+    /// [`World::factor_block`].
     ycols: Vec<usize>,
     ymat: Vec<f64>,
+    pmat: Vec<f64>,
     cmat: Vec<f64>,
     cperm: Vec<usize>,
     bsmall: Vec<f64>,
@@ -495,6 +497,7 @@ impl World {
             bres: Vec::with_capacity(ns + 3 * n),
             ycols: Vec::with_capacity(n + 16),
             ymat: Vec::with_capacity(4 * (ns + 3 * n)),
+            pmat: Vec::with_capacity(4 * (ns + 3 * n)),
             cmat: Vec::with_capacity(16),
             cperm: Vec::with_capacity(4),
             bsmall: Vec::with_capacity(4),
@@ -1216,7 +1219,9 @@ impl World {
     /// `S = S0 + Y E^T` with the symmetric positive definite `S0 = K^-1 + J W J^T`, `E` selecting
     /// those `m` rows and `Y = J W (mu f)^T` their friction couplings. `S0` is factorized by
     /// Cholesky (lower triangle only), and the sliding part is solved exactly by the
-    /// Sherman-Morrison-Woodbury identity: `Z = S0^-1 Y` and the small `C = I + E^T Z` (LU).
+    /// Sherman-Morrison-Woodbury identity, `S^-1 = S0^-1 - S0^-1 Y C^-1 E^T S0^-1` with the
+    /// small `C = I + E^T S0^-1 Y = I + P^T Q`, `P = L^-1 E`, `Q = L^-1 Y` (forward solves only;
+    /// `P` is cheap, the sliding normal rows coming after the strings).
     fn factor_block(&mut self) {
         let n = self.brows.len();
         self.bmat.clear();
@@ -1291,22 +1296,31 @@ impl World {
             self.bmat[p * n + p] += r.inv_k;
         }
         cholesky_in_place(&mut self.bmat, n);
-        if m > 0 {
-            for c in 0..m {
-                cholesky_solve(&self.bmat, n, &mut self.ymat[c * n..(c + 1) * n]);
-            }
+        // Q = L^-1 Y and P = L^-1 E (e_q's forward solve starts at row q)
+        self.pmat.clear();
+        self.pmat.resize(m * n, 0.0);
+        for c in 0..m {
+            forward_solve(&self.bmat, n, &mut self.ymat[c * n..(c + 1) * n], 0);
+            let q = self.ycols[c];
+            let col = &mut self.pmat[c * n..(c + 1) * n];
+            col[q] = 1.0;
+            forward_solve(&self.bmat, n, col, q);
         }
         self.factor_capacitance();
     }
 
-    /// LU factors of the Woodbury capacitance matrix `C = I + E^T Z` of the sliding rows.
+    /// LU factors of the Woodbury capacitance matrix `C = I + E^T S0^-1 Y = I + P^T Q` of the
+    /// sliding rows.
     fn factor_capacitance(&mut self) {
         let (n, m) = (self.brows.len(), self.ycols.len());
         self.cmat.clear();
         self.cmat.resize(m * m, 0.0);
-        for (a, &qa) in self.ycols.iter().enumerate() {
+        for a in 0..m {
+            let pa = &self.pmat[a * n..(a + 1) * n];
+            let q = self.ycols[a];
             for b in 0..m {
-                self.cmat[a * m + b] = f64::from(u8::from(a == b)) + self.ymat[b * n + qa];
+                let qb = &self.ymat[b * n..(b + 1) * n];
+                self.cmat[a * m + b] = f64::from(u8::from(a == b)) + dot(&pa[q..], &qb[q..]);
             }
         }
         lu_in_place(&mut self.cmat, m, &mut self.cperm);
@@ -1324,6 +1338,7 @@ impl World {
         if let Some(c) = self.ycols.iter().position(|&q| q == p) {
             self.ycols.remove(c);
             self.ymat.drain(c * n..(c + 1) * n);
+            self.pmat.drain(c * n..(c + 1) * n);
         }
     }
 
@@ -1359,12 +1374,15 @@ impl World {
             };
             self.bres.push(r.inv_k * (r.a - lam) - r.jv(&self.v));
         }
-        cholesky_solve(&self.bmat, n, &mut self.bres);
+        forward_solve(&self.bmat, n, &mut self.bres, 0);
         let m = self.ycols.len();
         if m > 0 {
-            // Woodbury: d = z - Z C^-1 E^T z
+            // Woodbury: y -= Q C^-1 P^T y
             self.bsmall.clear();
-            self.bsmall.extend(self.ycols.iter().map(|&q| self.bres[q]));
+            for (c, &q) in self.ycols.iter().enumerate() {
+                let pc = &self.pmat[c * n..(c + 1) * n];
+                self.bsmall.push(dot(&pc[q..], &self.bres[q..]));
+            }
             lu_solve(
                 &self.cmat,
                 m,
@@ -1378,6 +1396,7 @@ impl World {
                 }
             }
         }
+        backward_solve(&self.bmat, n, &mut self.bres);
         for p in 0..n {
             let (kind, d) = (self.brows[p].kind, self.bres[p]);
             self.brows[p].apply(&mut self.v, d);
@@ -1755,12 +1774,17 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// Solves `L L^T x = b` in place with the factor of [`cholesky_in_place`].
-fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
-    for (i, row) in l.chunks_exact(n).enumerate() {
-        b[i] = (b[i] - dot(&row[..i], &b[..i])) / row[i];
+/// Solves `L y = b` in place with the factor of [`cholesky_in_place`], `b` being zero above
+/// row `from`.
+fn forward_solve(l: &[f64], n: usize, b: &mut [f64], from: usize) {
+    for (i, row) in l.chunks_exact(n).enumerate().skip(from) {
+        b[i] = (b[i] - dot(&row[from..i], &b[from..i])) / row[i];
     }
-    // L^T x = y, column-oriented so that L is read by rows
+}
+
+/// Solves `L^T x = y` in place with the factor of [`cholesky_in_place`] (column-oriented, so
+/// that `L` is read by rows).
+fn backward_solve(l: &[f64], n: usize, b: &mut [f64]) {
     for (i, row) in l.chunks_exact(n).enumerate().rev() {
         let xi = b[i] / row[i];
         b[i] = xi;
