@@ -333,6 +333,15 @@ impl BRow {
         self.resp[self.nresp] = resp;
         self.nresp += 1;
     }
+    /// [`BRow::point`] at a node (`s` is 0 or 1): one end, no weights.
+    #[inline]
+    fn node(&mut self, j: V3, g: V3, resp: PointResp) {
+        let node = if resp.s == 0.0 { resp.a } else { resp.a + 1 };
+        self.ends[self.nends] = (node, j, g);
+        self.nends += 1;
+        self.resp[self.nresp] = resp;
+        self.nresp += 1;
+    }
     #[inline]
     fn jv(&self, v: &[V3]) -> f64 {
         self.ends[..self.nends]
@@ -1149,8 +1158,8 @@ impl World {
             };
             self.brows.push(BRow::new(BKind::Str(i), 0.0, 1.0 / r.ch));
             let row = self.brows.last_mut().expect("just pushed");
-            row.point(r.pi.s, r.e, r.e, r.pi);
-            row.point(r.pj.s, -r.e, -r.e, neg);
+            row.node(r.e, r.e, r.pi);
+            row.node(-r.e, -r.e, neg);
         }
         for i in 0..self.nrows.len() {
             if !self.nrows[i].out {
@@ -1166,9 +1175,10 @@ impl World {
                 } else {
                     (f.t2, f.pa[1])
                 };
-                let mut row = BRow::new(BKind::Fric(i, c), -hke[c], 1.0 / b);
-                row.point(p.s, t, t, p);
-                self.brows.push(row);
+                self.brows
+                    .push(BRow::new(BKind::Fric(i, c), -hke[c], 1.0 / b));
+                let row = self.brows.last_mut().expect("just pushed");
+                row.node(t, t, p);
             }
         }
     }
@@ -1192,7 +1202,11 @@ impl World {
             self.point_resp(r.pa.bar, r.pa.s, g)
         };
         let mut row = BRow::new(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
-        row.point(r.pa.s, r.n, g, ra);
+        if r.node == GROUND {
+            row.point(r.pa.s, r.n, g, ra);
+        } else {
+            row.node(r.n, g, ra);
+        }
         if let Some(pb) = &r.pb {
             let rb = if g == r.n {
                 *pb
