@@ -8,24 +8,29 @@
 #       lld-22 qemu-system-arm ca-certificates
 #
 # Steps (each command is printed before it runs):
-#   0. host side of the rolling-gait check (processor-in-the-loop replay): run the trace format's
-#      unit tests; run the closed-loop rolling gait against the plant with `sixbar simulate
+#   0. host side of the rolling-gait check (processor-in-the-loop replay): run the unit tests of
+#      the tip table's encoding (sixbar-control, feature postcard: the firmware embeds the table
+#      derived at build time) and of the trace format; run the closed-loop rolling gait against
+#      the plant with `sixbar simulate
 #      ... --record` (PIL_SIM_ARGS); turn the log into a compact trace of every reading the
 #      controller saw plus the host's command digest (crates/sixbar-record/examples/pil_trace.rs,
 #      which also checks that the run has at least PIL_MIN_TIPS confirmed tip-overs);
 #   1. cross-build firmware-sim/cortex-m for thumbv7em-none-eabihf with Debian's toolchain,
 #      selected per command (rustup's cargo/rustc stay the default for the host workspace), into
-#      firmware-sim/cortex-m/target; also two self-test images with an injected panic and an
-#      injected HardFault;
+#      firmware-sim/cortex-m/target; its build.rs derives the rolling gait's tip table on the
+#      host and embeds its postcard encoding. The checked image has the `derive-check` feature;
+#      also two self-test images with an injected panic and an injected HardFault;
 #   2. run the firmware in QEMU (mps2-an386: Cortex-M4 + FPU, semihosting, instruction counting)
-#      under a timeout: the whole Table 4 cycle at 1 kHz against the no_std MockBank, then the
-#      rolling gait: its tip table derived on the target, the unchanged Controller<RollingGait>
-#      fed the embedded trace tick by tick; it must exit 0 and print `result: ok`. The self-test
-#      images (built without the trace) must exit 1 with `result: FAIL`;
+#      under a timeout: the whole Table 4 cycle at 1 kHz against the no_std MockBank; the
+#      embedded tip table decoded and validated (what a board does at boot); the rolling gait,
+#      the unchanged Controller<RollingGait> with that table fed the embedded trace tick by
+#      tick; then the table derived once more on the target, which must equal the embedded
+#      (host-derived) one bit for bit. It must exit 0 and print `result: ok`. The self-test
+#      images (built without the trace and the derive check) must exit 1 with `result: FAIL`;
 #   3. compute the host digest with `sixbar gait --digest` (same controller, same reference run);
 #   4. compare the digests (they must be bit-identical), for Table 4 and for the rolling gait
 #      (and its counters and events); print flash/RAM use, stack depth, instructions per
-#      controller tick and of deriving the tip table;
+#      controller tick, of decoding the tip table and of deriving it;
 #   5. audit the image for panicking paths inlined from the sixbar crates (there must be none).
 # Exits non-zero on any failure or mismatch.
 #
@@ -124,8 +129,14 @@ panic_sites() {
 }
 
 # --- 0. host: the closed-loop rolling run and its trace ---------------------------------------
-echo "== 0. host: closed-loop rolling run (sixbar simulate ${PIL_ARGS[*]}) and its trace"
+echo "== 0. host: tip table encoding tests; closed-loop rolling run (sixbar simulate ${PIL_ARGS[*]}) and its trace"
 mkdir -p "$FW/target"
+printf '+ %s > %s\n' "cargo test --quiet --locked -p sixbar-control --features postcard --lib tipmodel::" \
+    "firmware-sim/cortex-m/target/table-tests.log" >&2
+(cd "$ROOT" && cargo test --quiet --locked -p sixbar-control --features postcard --lib tipmodel::) \
+    >"$FW/target/table-tests.log" 2>&1 ||
+    die "the tip table's tests failed: $(tail -n 20 "$FW/target/table-tests.log")"
+echo "  tip table tests: $(grep -m1 -o 'test result: .*passed[^;]*' "$FW/target/table-tests.log")"
 printf '+ %s > %s\n' "cargo test --quiet --locked -p sixbar-record --example pil_trace" \
     "firmware-sim/cortex-m/target/pil-tests.log" >&2
 (cd "$ROOT" && cargo test --quiet --locked -p sixbar-record --example pil_trace) >"$FW/target/pil-tests.log" 2>&1 ||
@@ -146,7 +157,7 @@ if cmp -s "$TRACE.new" "$TRACE"; then rm "$TRACE.new"; else mv "$TRACE.new" "$TR
 echo "== 1. cross-build ($("$DEB_RUSTC" --version))"
 build_fw inject-panic inject-panic
 build_fw inject-hardfault inject-hardfault
-build_fw firmware "" "$TRACE" # last, so that target/.../release/sixbar-firmware-cortex-m is the real image
+build_fw firmware derive-check "$TRACE" # last, so that target/.../release/sixbar-firmware-cortex-m is the real image
 ELF="$FW/target/firmware.elf"
 
 # --- 2. run in QEMU ---------------------------------------------------------------------------
@@ -224,15 +235,21 @@ printf '    of which the embedded rolling-gait trace       %8d bytes (flash with
     "${TRACE_BYTES:-0}" $((VT + TEXT + RODATA + DATA - ${TRACE_BYTES:-0}))
 printf '  static RAM (.data + .bss + .uninit)              %8d bytes\n' $((DATA + BSS + UNINIT))
 echo "stack     $(fw_field stack)"
+echo "          $(fw_field tip-table-stack)"
 echo "          $(fw_field rolling-stack)"
 echo "per tick  $(fw_field instructions-per-tick)"
 echo "          mock HAL $(fw_field instructions-mock)"
 echo "          loop     $(fw_field instructions-loop)"
 echo "          profile  $(fw_field instructions-profile)"
 echo "          rolling  $(fw_field instructions-rolling)"
-echo "derive    $(fw_field rolling-derive)"
-DERIVE_I="$(fw_field rolling-derive | sed -n 's/^TipTable::derive(paper robot) \([0-9]*\) instructions.*/\1/p')"
-[ -n "$DERIVE_I" ] && echo "          = $((DERIVE_I / 100000)) ms at 100 MHz and one instruction per cycle (a lower bound)"
+echo "table     $(fw_field tip-table)"
+LOAD_I="$(fw_field tip-table | sed -n 's/.* decoded and validated in \([0-9]*\) instructions.*/\1/p')"
+[ -n "$LOAD_I" ] || die "the firmware printed no 'tip-table: ... decoded and validated in N instructions'"
+echo "          = $((LOAD_I / 100)) us at 100 MHz and one instruction per cycle (a lower bound), at boot"
+echo "derive    $(fw_field tip-table-derive)"
+DERIVE_I="$(fw_field tip-table-derive | sed -n 's/^TipTable::derive(paper robot) on the target \([0-9]*\) instructions.*bit for bit.*/\1/p')"
+[ -n "$DERIVE_I" ] || die "the firmware did not show that its own TipTable::derive equals the embedded table bit for bit"
+echo "          = $((DERIVE_I / 100000)) ms at 100 MHz and one instruction per cycle (a lower bound), if it were derived at boot"
 echo "state     $(fw_field state)"
 echo "          $(fw_field rolling-sizes)"
 

@@ -146,7 +146,13 @@ fn options_select_the_string_law_rest_face_step_and_gait() {
 #[test]
 fn the_preload_pose_decides_whether_a_cable_robot_stands() {
     let settle = |extra: &[&str]| {
-        let mut a = vec!["--duration", "0.01", "--json", "--string-law", "tension-only"];
+        let mut a = vec![
+            "--duration",
+            "0.01",
+            "--json",
+            "--string-law",
+            "tension-only",
+        ];
         a.extend_from_slice(extra);
         let v = json(&sixbar(&a));
         (

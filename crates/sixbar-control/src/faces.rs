@@ -16,8 +16,9 @@
 
 use crate::geom::{V3, cross, dot, rotate_inv, sub, unit, unit_quat};
 use crate::shape::Shape;
+use crate::tipmodel::TableError;
 use sixbar_model::hull::{Hull, MAX_FACES};
-use sixbar_model::{BARS, CORRECTED_STRINGS, NODE_COUNT, NodeMatrix};
+use sixbar_model::{BAR_COUNT, BARS, CORRECTED_STRINGS, NODE_COUNT, NodeMatrix};
 
 /// Number of hull faces of a six-bar tensegrity in general position.
 pub const FACE_COUNT: usize = MAX_FACES;
@@ -41,10 +42,11 @@ pub enum FaceError {
 /// The hull faces of the rest shape with their geometry in the body frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FaceSet {
-    nodes: [[u8; 3]; FACE_COUNT],
-    normal: [V3; FACE_COUNT],
-    bar: [Option<u8>; FACE_COUNT],
-    partner: [FaceId; FACE_COUNT],
+    // crate-visible for the tip table's validation tests
+    pub(crate) nodes: [[u8; 3]; FACE_COUNT],
+    pub(crate) normal: [V3; FACE_COUNT],
+    pub(crate) bar: [Option<u8>; FACE_COUNT],
+    pub(crate) partner: [FaceId; FACE_COUNT],
 }
 
 /// How the sensed face was decided.
@@ -75,6 +77,33 @@ pub(crate) fn to_matrix(x: &Shape) -> NodeMatrix {
     NodeMatrix::from_fn(|r, c| x[c][r])
 }
 
+/// The nodes of bar `b`'s rhombus as a bit set: its two ends and every node strung to both of
+/// them (two in a six-bar tensegrity; [`CORRECTED_STRINGS`]). Empty for `b >= BAR_COUNT`.
+fn rhombus_bits(b: usize) -> u16 {
+    let Some(&(s, e)) = BARS.get(b) else {
+        return 0;
+    };
+    let strung = |x: usize, y: usize| {
+        CORRECTED_STRINGS
+            .iter()
+            .any(|&(p, q)| (p, q) == (x, y) || (q, p) == (x, y))
+    };
+    let mut rhombus = (1u16 << s) | (1u16 << e);
+    for c in 0..NODE_COUNT {
+        if strung(s, c) && strung(e, c) {
+            rhombus |= 1 << c;
+        }
+    }
+    rhombus
+}
+
+/// Three node indices as a bit set (indices of 16 and more are dropped).
+fn node_bits(n: [u8; 3]) -> u16 {
+    n.iter().fold(0u16, |m, &i| {
+        m | 1u16.checked_shl(u32::from(i)).unwrap_or(0)
+    })
+}
+
 impl FaceSet {
     /// The hull faces of `rest` (body frame, e.g. [`crate::shape::solve`] of the Table 2 pose).
     pub fn from_shape(rest: &Shape) -> Result<Self, FaceError> {
@@ -97,32 +126,19 @@ impl FaceSet {
         // rhombi from the string network: bar (a, b) and the two nodes strung to both ends
         let mut bar = [None; FACE_COUNT];
         let mut partner: [FaceId; FACE_COUNT] = core::array::from_fn(|k| k as FaceId);
-        for (b, &(s, e)) in BARS.iter().enumerate() {
-            let strung = |x: usize, y: usize| {
-                CORRECTED_STRINGS
-                    .iter()
-                    .any(|&(p, q)| (p, q) == (x, y) || (q, p) == (x, y))
-            };
-            let mut rhombus = (1u16 << s) | (1u16 << e);
-            let mut wings = 0;
-            for c in 0..NODE_COUNT {
-                if strung(s, c) && strung(e, c) {
-                    rhombus |= 1 << c;
-                    wings += 1;
-                }
-            }
+        for b in 0..BAR_COUNT {
+            let rhombus = rhombus_bits(b);
             let mut on = [0usize; 2];
             let mut n = 0;
             for (k, f) in nodes.iter().enumerate() {
-                let bits = f.iter().fold(0u16, |m, &i| m | (1 << i));
-                if bits & !rhombus == 0 {
+                if node_bits(*f) & !rhombus == 0 {
                     if n < 2 {
                         on[n] = k;
                     }
                     n += 1;
                 }
             }
-            if wings != 2 || n != 2 {
+            if rhombus.count_ones() != 4 || n != 2 {
                 return Err(FaceError::BarNotOnHull { bar: b as u8 });
             }
             for (f, other) in [(on[0], on[1]), (on[1], on[0])] {
@@ -138,6 +154,78 @@ impl FaceSet {
             bar,
             partner,
         })
+    }
+
+    /// Checks what [`from_shape`](Self::from_shape) guarantees and the gait relies on, for a
+    /// face set that was stored and read back rather than derived: every face has three
+    /// distinct nodes `< NODE_COUNT` and no two faces the same three; every normal is a finite
+    /// unit vector; a face's partner is a face whose partner it is; a face has a bar exactly
+    /// when its partner is another face, both name the same bar, and together they cover that
+    /// bar's rhombus (its ends and its two wing nodes), each bar on exactly two faces.
+    /// (Whether the normals belong to a shape is [`TipTable::validate`]'s check.)
+    ///
+    /// [`TipTable::validate`]: crate::TipTable::validate
+    pub fn validate(&self) -> Result<(), TableError> {
+        for (k, n) in self.nodes.iter().enumerate() {
+            let face = k as FaceId;
+            let distinct = n[0] != n[1] && n[1] != n[2] && n[0] != n[2];
+            let repeated = self
+                .nodes
+                .iter()
+                .take(k)
+                .any(|m| node_bits(*m) == node_bits(*n));
+            if !distinct || n.iter().any(|&i| usize::from(i) >= NODE_COUNT) || repeated {
+                return Err(TableError::FaceNodes { face });
+            }
+        }
+        for (k, n) in self.normal.iter().enumerate() {
+            let len2 = dot(*n, *n);
+            if !(n.iter().all(|c| c.is_finite()) && (len2 - 1.0).abs() <= 1e-9) {
+                return Err(TableError::FaceNormal { face: k as FaceId });
+            }
+        }
+        let mut faces_of_bar = [0u8; BAR_COUNT];
+        for (k, (&bar, &partner)) in self.bar.iter().zip(&self.partner).enumerate() {
+            let face = k as FaceId;
+            let bad = Err(TableError::Rhombus { face });
+            let Some(&back) = self.partner.get(usize::from(partner)) else {
+                return bad;
+            };
+            match bar {
+                None if partner == face => {}
+                Some(b) if partner != face && back == face => {
+                    let (Some(count), Some(other)) = (
+                        faces_of_bar.get_mut(usize::from(b)),
+                        self.bar.get(usize::from(partner)),
+                    ) else {
+                        return bad;
+                    };
+                    let rhombus = rhombus_bits(usize::from(b));
+                    let (a, c) = (
+                        self.nodes.get(k).copied().map(node_bits),
+                        self.nodes.get(usize::from(partner)).copied().map(node_bits),
+                    );
+                    let covers = matches!((a, c), (Some(a), Some(c)) if a | c == rhombus);
+                    if *other != bar || !covers || rhombus.count_ones() != 4 {
+                        return bad;
+                    }
+                    *count += 1;
+                }
+                _ => return bad,
+            }
+        }
+        if let Some(b) = faces_of_bar.iter().position(|&n| n != 2) {
+            // a bar named by other than two faces: report its first face (or face 0)
+            let face = self
+                .bar
+                .iter()
+                .position(|&x| x == Some(b as u8))
+                .unwrap_or(0);
+            return Err(TableError::Rhombus {
+                face: face as FaceId,
+            });
+        }
+        Ok(())
     }
 
     /// Nodes of face `f` (0-based), ordered so that the normal points outward.
@@ -252,6 +340,37 @@ impl FaceSet {
             by: SensedBy::Imu,
             alignment: Some(c),
         })
+    }
+}
+
+/// The stored form of a [`FaceSet`] (serde): its fields in declaration order. Deserializing a
+/// `FaceSet` checks it with [`FaceSet::validate`]; [`FaceSetDef`](wire::FaceSetDef) reads one
+/// unchecked, for a caller that validates the whole table ([`crate::TipTable`]) itself.
+#[cfg(feature = "serde")]
+pub(crate) mod wire {
+    use super::{FACE_COUNT, FaceId, FaceSet, V3};
+
+    #[derive(serde::Serialize, serde::Deserialize)]
+    #[serde(remote = "FaceSet")]
+    pub(crate) struct FaceSetDef {
+        nodes: [[u8; 3]; FACE_COUNT],
+        normal: [V3; FACE_COUNT],
+        bar: [Option<u8>; FACE_COUNT],
+        partner: [FaceId; FACE_COUNT],
+    }
+
+    impl serde::Serialize for FaceSet {
+        fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            FaceSetDef::serialize(self, s)
+        }
+    }
+
+    impl<'de> serde::Deserialize<'de> for FaceSet {
+        fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            let f = FaceSetDef::deserialize(d)?;
+            f.validate().map_err(serde::de::Error::custom)?;
+            Ok(f)
+        }
     }
 }
 

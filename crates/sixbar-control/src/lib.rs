@@ -57,4 +57,6 @@ pub use schedule::{
 pub use state::{
     Channel, FaultReason, OperatorCommand, Refusal, RefusalReason, State, StateKind, UnknownCommand,
 };
-pub use tipmodel::{ModelError, Outcome, Strings, TipTable};
+#[cfg(feature = "postcard")]
+pub use tipmodel::DecodeError;
+pub use tipmodel::{ModelError, Outcome, Strings, TableError, TipTable};

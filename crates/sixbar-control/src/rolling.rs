@@ -139,6 +139,12 @@ pub struct RollingConfig {
     pub max_actions: u32,
     /// Fault when no face was sensed for this long (us). Default 5 s.
     pub lost_timeout_us: u64,
+    /// Jam limit (N): when an extending bar's measured force exceeds it, the extension is
+    /// abandoned (the bars retract at once); if the robot did not tip, the action is not tried
+    /// from that face again.
+    /// Default 320 N, 80 % of a 400 N actuator, so the gait backs off before the actuator's
+    /// own over-force fault stops the controller.
+    pub jam_force_n: f32,
 }
 
 impl Default for RollingConfig {
@@ -157,6 +163,7 @@ impl Default for RollingConfig {
             overlap_rate_rad_s: 0.2,
             max_actions: 0,
             lost_timeout_us: 5_000_000,
+            jam_force_n: 320.0,
         }
     }
 }
@@ -168,6 +175,8 @@ pub enum RollingError {
     BadLengths,
     /// The window is zero.
     ZeroWindow,
+    /// The jam force is not a positive number.
+    BadJamForce,
 }
 
 impl core::fmt::Display for RollingError {
@@ -175,6 +184,7 @@ impl core::fmt::Display for RollingError {
         f.write_str(match self {
             Self::BadLengths => "rolling gait lengths must be finite with 0 < retracted < extended",
             Self::ZeroWindow => "rolling gait window must be > 0",
+            Self::BadJamForce => "rolling gait jam force must be a positive number of newtons",
         })
     }
 }
@@ -216,6 +226,8 @@ pub struct RollEvent {
     pub position_m: [f64; 2],
     /// The displacement the table predicted for it, in the world (m).
     pub predicted_m: [f64; 2],
+    /// The extension was abandoned at the jam force ([`RollingConfig::jam_force_n`]).
+    pub jammed: bool,
 }
 
 /// Counters of a run.
@@ -247,6 +259,7 @@ struct Plan {
     q: [f64; 4],
     started_us: u64,
     tip_us: Option<u64>,
+    jammed: bool,
 }
 
 /// One bar's current STEP: from `from_m` at `since_us` to `to_m` over `duration_us`.
@@ -321,6 +334,9 @@ impl<'t> RollingGait<'t> {
         }
         if cfg.window_us == 0 {
             return Err(RollingError::ZeroWindow);
+        }
+        if !ok(cfg.jam_force_n) {
+            return Err(RollingError::BadJamForce);
         }
         let mut g = Self {
             table,
@@ -625,7 +641,13 @@ impl<'t> RollingGait<'t> {
             tip_sensed_us: plan.tip_us,
             position_m: self.position,
             predicted_m: plan.world_disp,
+            jammed: plan.jammed,
         });
+        if plan.jammed && result == Confirmation::Missed {
+            // the actuators cannot do it from here: do not try it again from this face (a jam
+            // that still tipped the robot counts as the tip it was)
+            self.failures[s][a] = MAX_FAILURES;
+        }
     }
 
     /// The ground displacement of a roll from face `from` (orientation `q0`) to face `to` (the
@@ -745,6 +767,7 @@ impl<'t> RollingGait<'t> {
             q,
             started_us: t,
             tip_us: None,
+            jammed: false,
         });
         self.stats.actions += 1;
         self.move_bars(ACTIONS[a % ACTION_COUNT], self.cfg.extended_m, t)?;
@@ -831,8 +854,19 @@ impl<'t> RollingGait<'t> {
                 let extended = (0..BAR_COUNT)
                     .filter(|b| mask & (1 << b) != 0)
                     .all(|b| self.segs[b].done(t));
+                let jammed = input.fresh
+                    && input.readings.actuators.iter().enumerate().any(|(b, a)| {
+                        mask & (1 << b) != 0 && a.force_n.abs() > self.cfg.jam_force_n
+                    });
                 if self.cfg.early_retract && expected && !extended {
                     self.stats.early_retractions += 1;
+                    self.move_bars(mask, self.cfg.retracted_m, t)?;
+                    self.phase = Phase::Retract;
+                } else if jammed && !extended {
+                    self.plan = Some(Plan {
+                        jammed: true,
+                        ..plan
+                    });
                     self.move_bars(mask, self.cfg.retracted_m, t)?;
                     self.phase = Phase::Retract;
                 } else if extended {
@@ -1047,6 +1081,66 @@ mod tests {
         let fi = usize::from(f);
         assert!(g.failures[fi].iter().all(|&n| n <= MAX_FAILURES));
         assert!(g.failures[fi].iter().filter(|&&n| n > 0).count() >= 2);
+    }
+
+    #[test]
+    fn a_jammed_extension_is_abandoned_and_not_tried_again() {
+        let cfg = RollingConfig {
+            window_us: 2_400_000,
+            ..Default::default()
+        };
+        let mut g = RollingGait::new(table(), cfg, Goal::heading_deg(45.0).unwrap()).unwrap();
+        let f = default_face();
+        let ccfg = ControllerConfig::default();
+        let mut last = [0.18f32; 6];
+        let mut longest = 0.18f32;
+        let mut events = std::vec::Vec::new();
+        let mut t = 0;
+        // the robot never tips, and a bar pushed past 0.21 m meets 350 N (a jam)
+        while t <= 20_000_000 {
+            let mut r = resting_on(f, t);
+            for (a, &l) in r.actuators.iter_mut().zip(&last) {
+                a.length_m = l;
+                a.force_n = if l > 0.21 { 350.0 } else { 20.0 };
+            }
+            if let GaitStep::Continue {
+                target_length_m, ..
+            } = g.update(&input(t, &r, &last, &ccfg))
+            {
+                last = target_length_m;
+                longest = last.iter().fold(longest, |m, &l| m.max(l));
+            }
+            if let Some(e) = g.last_event()
+                && events.last() != Some(&e)
+            {
+                events.push(e);
+            }
+            t += 1000;
+        }
+        assert!(events.len() >= 2, "{events:?}");
+        let first = events[0];
+        assert!(
+            first.jammed && first.result == Confirmation::Missed,
+            "{first:?}"
+        );
+        // it backed off within a tick of the jam force, far from the full 0.26 m
+        assert!(longest < 0.22, "extended to {longest} m");
+        // never the same action from this face again
+        let a = ACTIONS.iter().position(|&m| m == first.bars).unwrap();
+        assert_eq!(g.failures[usize::from(f)][a], MAX_FAILURES);
+        assert!(
+            events[1..].iter().all(|e| e.bars != first.bars),
+            "{events:?}"
+        );
+        // a jam force that is not a number of newtons is refused
+        let bad = RollingConfig {
+            jam_force_n: f32::NAN,
+            ..Default::default()
+        };
+        assert_eq!(
+            RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(),
+            Some(RollingError::BadJamForce)
+        );
     }
 
     #[test]

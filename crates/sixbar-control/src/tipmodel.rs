@@ -32,7 +32,7 @@ use crate::faces::{FACE_COUNT, FaceError, FaceId, FaceSet, to_matrix};
 use crate::geom::{M3, V3, cross, dot, mul_mtv, mul_mv, scale, sub, unit};
 use crate::shape::{Shape, ShapeError, centre_of_mass, solve_with};
 use sixbar_model::hull::Hull;
-use sixbar_model::{BAR_COUNT, PreloadPose, Robot, StringLaw, node_position};
+use sixbar_model::{BAR_COUNT, NODE_COUNT, PreloadPose, Robot, StringLaw, node_position};
 
 /// Steps of the stroke in the quasi-static path (each way).
 pub const PATH_STEPS: usize = 16;
@@ -103,10 +103,106 @@ impl core::fmt::Display for ModelError {
     }
 }
 
+/// Why a stored table was refused ([`TipTable::validate`], [`FaceSet::validate`]): which
+/// invariant of a derived table it breaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TableError {
+    /// The action lengths are not finite and positive with `retracted < extended`.
+    Lengths,
+    /// A node of the rest shape is not finite.
+    RestShape {
+        /// The node (0-based).
+        node: u8,
+    },
+    /// A face names a node out of range or twice, or the same three nodes as an earlier face.
+    FaceNodes {
+        /// The face.
+        face: FaceId,
+    },
+    /// A face's normal is not a finite unit vector, not the outward normal of its nodes in the
+    /// rest shape, or the rest shape is not on its inner side (not a hull face).
+    FaceNormal {
+        /// The face.
+        face: FaceId,
+    },
+    /// A face's bar and partner do not make it one of the two faces of that bar's rhombus.
+    Rhombus {
+        /// The face.
+        face: FaceId,
+    },
+    /// An outcome names a face or node out of range, an extended face that does not hold the
+    /// extended support, a first tip past the path or without a tip, or is not finite.
+    Outcome {
+        /// The start face.
+        face: FaceId,
+        /// The action (index into [`ACTIONS`]).
+        action: u8,
+    },
+}
+
+impl core::fmt::Display for TableError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Lengths => {
+                f.write_str("tip table: action lengths not finite, positive, increasing")
+            }
+            Self::RestShape { node } => {
+                write!(f, "tip table: rest shape node {node} not finite")
+            }
+            Self::FaceNodes { face } => {
+                write!(f, "tip table: face {face} has bad or repeated nodes")
+            }
+            Self::FaceNormal { face } => {
+                write!(
+                    f,
+                    "tip table: face {face} is not an outward hull face of the rest shape"
+                )
+            }
+            Self::Rhombus { face } => {
+                write!(
+                    f,
+                    "tip table: face {face} has an inconsistent bar or partner"
+                )
+            }
+            Self::Outcome { face, action } => {
+                write!(
+                    f,
+                    "tip table: outcome of action {action} from face {face} is inconsistent"
+                )
+            }
+        }
+    }
+}
+
+/// Why an encoded table was refused ([`TipTable::from_postcard`]).
+#[cfg(feature = "postcard")]
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum DecodeError {
+    /// Not a postcard encoding of a table: truncated, a bad variant tag or boolean, ...
+    Encoding(postcard::Error),
+    /// Bytes left after the table (how many).
+    TrailingBytes(usize),
+    /// Well-formed, but not a consistent table.
+    Invalid(TableError),
+}
+
+#[cfg(feature = "postcard")]
+impl core::fmt::Display for DecodeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::Encoding(e) => write!(f, "tip table encoding: {e}"),
+            Self::TrailingBytes(n) => write!(f, "tip table encoding: {n} bytes after the table"),
+            Self::Invalid(e) => e.fmt(f),
+        }
+    }
+}
+
 /// What one action does from one start face, according to the model.
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Outcome {
-    /// Extension step (`1..=PATH_STEPS`) of the first tip; `None` if the extension tips nothing.
+    /// Extension step (`1..=PATH_STEPS`; `0` if the start face itself is not stable) of the
+    /// first tip; `None` if the extension tips nothing.
     pub first_tip_step: Option<u8>,
     /// Support triangle at full extension (node indices, sorted).
     pub extended_support: [u8; 3],
@@ -125,6 +221,13 @@ pub struct Outcome {
 }
 
 /// The derived face-to-action table.
+///
+/// Derived with [`derive`](Self::derive) (and its variants), or, with the `serde` feature,
+/// serialized once and read back (e.g. derived at build time and kept in flash, as the
+/// Cortex-M firmware does: `firmware-sim/cortex-m/build.rs`): deserializing checks the table
+/// with [`validate`](Self::validate), so a stored table carries the invariants of a derived
+/// one. `from_postcard` and `from_postcard_into` (feature `postcard`) decode and validate
+/// with a precise error.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TipTable {
     faces: FaceSet,
@@ -542,6 +645,337 @@ impl TipTable {
     pub fn outcome(&self, face: FaceId, action: usize) -> Option<&Outcome> {
         self.outcome.get(usize::from(face))?.get(action)?.as_ref()
     }
+
+    /// Checks that a table that was stored and read back (rather than derived) has the
+    /// invariants of a derived one, so that the gait can trust it: finite, positive lengths
+    /// with `retracted < extended`; a finite rest shape; a consistent face set
+    /// ([`FaceSet::validate`]) whose faces are outward hull faces of the rest shape (each
+    /// normal within 1e-9 of its nodes' outward normal, every node at most 1 nm outside its
+    /// plane); and outcomes that name faces `< FACE_COUNT` and sorted, distinct support nodes
+    /// `< NODE_COUNT`, an extended face whose rhombus holds the extended support, a first tip
+    /// within the path (and then at least one tip), and finite numbers. A derived table always
+    /// passes. It cannot tell a wrong but consistent table from the right one: that is what
+    /// comparing with [`derive`](Self::derive) is for.
+    pub fn validate(&self) -> Result<(), TableError> {
+        /// Tolerances of the hull checks (unit normals, m).
+        const NORMAL_TOL: f64 = 1e-9;
+        const PLANE_TOL_M: f64 = 1e-9;
+        let (r, e) = (self.retracted_m, self.extended_m);
+        if !(r.is_finite() && e.is_finite() && r > 0.0 && e > r) {
+            return Err(TableError::Lengths);
+        }
+        if let Some(node) = self
+            .rest
+            .iter()
+            .position(|p| !p.iter().all(|c| c.is_finite()))
+        {
+            return Err(TableError::RestShape { node: node as u8 });
+        }
+        self.faces.validate()?;
+        for face in 0..FACE_COUNT as FaceId {
+            let [a, b, c] = self.faces.nodes(face);
+            let n = self.faces.normal(face);
+            let (Some(pa), Some(pb), Some(pc)) = (
+                node(&self.rest, a),
+                node(&self.rest, b),
+                node(&self.rest, c),
+            ) else {
+                return Err(TableError::FaceNodes { face });
+            };
+            let outward = unit(cross(sub(pb, pa), sub(pc, pa)))
+                .is_some_and(|m| dot(m, n) >= 1.0 - NORMAL_TOL);
+            let supporting = self.rest.iter().all(|&p| dot(n, sub(p, pa)) <= PLANE_TOL_M);
+            if !(outward && supporting) {
+                return Err(TableError::FaceNormal { face });
+            }
+        }
+        for (f, row) in self.outcome.iter().enumerate() {
+            for (a, o) in row.iter().enumerate() {
+                if o.as_ref().is_some_and(|o| !self.consistent(o)) {
+                    return Err(TableError::Outcome {
+                        face: f as FaceId,
+                        action: a as u8,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// [`validate`](Self::validate)'s checks of one outcome, against a validated face set.
+    fn consistent(&self, o: &Outcome) -> bool {
+        let is_face = |f: FaceId| usize::from(f) < FACE_COUNT;
+        let [s0, s1, s2] = o.extended_support;
+        let support = s0 < s1 && s1 < s2 && usize::from(s2) < NODE_COUNT;
+        let bits = (1u16 << (s0 % 16)) | (1u16 << (s1 % 16)) | (1u16 << (s2 % 16));
+        let extended = o
+            .extended_face
+            .is_none_or(|f| is_face(f) && bits & !self.faces.region_bits(f) == 0);
+        let first_tip = o
+            .first_tip_step
+            .is_none_or(|k| usize::from(k) <= PATH_STEPS && o.tips >= 1);
+        let finite =
+            o.displacement_body.iter().all(|c| c.is_finite()) && o.end_margin_m.is_finite();
+        support && extended && first_tip && finite && is_face(o.end_face)
+    }
+
+    /// Encodes the table with postcard into `buf` (the format of the `serde` derive: every
+    /// field in declaration order, `f64` as its 8 little-endian bytes, so the encoding is
+    /// exact); returns the used part. The paper robot's table takes about 19 KB.
+    #[cfg(feature = "postcard")]
+    pub fn to_postcard<'b>(&self, buf: &'b mut [u8]) -> Result<&'b mut [u8], postcard::Error> {
+        postcard::to_slice(self, buf)
+    }
+
+    /// Decodes a table written by [`to_postcard`](Self::to_postcard) and
+    /// [validates](Self::validate) it: all of `bytes` must be one table. A truncated,
+    /// padded or damaged encoding is an error, never a panic. (A damage that still decodes to
+    /// a consistent table, e.g. a changed low bit of a displacement, is not detected: the
+    /// encoding has no checksum, see `docs/embedded.md`.)
+    ///
+    /// The fields are decoded in place, array element by element (not built by value
+    /// through serde's array impls): besides the table, decoding takes about 2 KB of stack on
+    /// the Cortex-M4F. Returning the table by value may take room for a second copy;
+    /// [`from_postcard_into`](Self::from_postcard_into) avoids that.
+    #[cfg(feature = "postcard")]
+    pub fn from_postcard(bytes: &[u8]) -> Result<Self, DecodeError> {
+        let mut table = Self::placeholder();
+        table.decode_postcard_over(bytes)?;
+        Ok(table)
+    }
+
+    /// As [`from_postcard`](Self::from_postcard), decoding into `place` rather than returning
+    /// the table by value: for a caller that keeps the table in a long-lived place (a `static`,
+    /// `main`'s frame) and should not need room for a second 21 KB copy while it is returned.
+    /// On success `place` holds the table and a reference to it is returned; after an error it
+    /// is `None` (never a partly decoded table).
+    #[cfg(feature = "postcard")]
+    pub fn from_postcard_into<'p>(
+        bytes: &[u8],
+        place: &'p mut Option<Self>,
+    ) -> Result<&'p Self, DecodeError> {
+        if let Err(e) = place
+            .insert(Self::placeholder())
+            .decode_postcard_over(bytes)
+        {
+            *place = None;
+            return Err(e);
+        }
+        // `place` holds the decoded, validated table: this returns it (the closure never runs)
+        Ok(place.get_or_insert_with(Self::placeholder))
+    }
+
+    /// [`from_postcard`](Self::from_postcard) over `self`, which holds garbage after an error.
+    #[cfg(feature = "postcard")]
+    fn decode_postcard_over(&mut self, bytes: &[u8]) -> Result<(), DecodeError> {
+        use serde::de::DeserializeSeed;
+        let mut de = postcard::Deserializer::from_bytes(bytes);
+        wire::DecodeInto(self)
+            .deserialize(&mut de)
+            .map_err(DecodeError::Encoding)?;
+        let rest = de.finalize().map_err(DecodeError::Encoding)?;
+        if !rest.is_empty() {
+            return Err(DecodeError::TrailingBytes(rest.len()));
+        }
+        self.validate().map_err(DecodeError::Invalid)
+    }
+
+    /// Zeros, invalid (zero lengths): what [`from_postcard`](Self::from_postcard) decodes over;
+    /// never returned. Built at run time (filled in place), not kept as a 21 KB constant.
+    #[cfg(feature = "postcard")]
+    fn placeholder() -> Self {
+        Self {
+            faces: FaceSet {
+                nodes: [[0; 3]; FACE_COUNT],
+                normal: [[0.0; 3]; FACE_COUNT],
+                bar: [None; FACE_COUNT],
+                partner: [0; FACE_COUNT],
+            },
+            rest: [[0.0; 3]; NODE_COUNT],
+            outcome: [[None; ACTION_COUNT]; FACE_COUNT],
+            retracted_m: 0.0,
+            extended_m: 0.0,
+        }
+    }
+}
+
+/// The stored form of a [`TipTable`] (serde): its fields in declaration order, the face set's
+/// included. Deserializing a `TipTable` validates it ([`TipTable::validate`]).
+#[cfg(feature = "serde")]
+mod wire {
+    use super::{ACTION_COUNT, FACE_COUNT, FaceSet, Outcome, Shape, TipTable};
+    use crate::faces::wire::FaceSetDef;
+
+    #[derive(serde::Serialize, serde::Deserialize)]
+    #[serde(remote = "TipTable")]
+    struct TipTableDef {
+        // read unchecked: TipTable::validate checks the face set too, with a precise error
+        #[serde(with = "FaceSetDef")]
+        faces: FaceSet,
+        rest: Shape,
+        outcome: [[Option<Outcome>; ACTION_COUNT]; FACE_COUNT],
+        retracted_m: f64,
+        extended_m: f64,
+    }
+
+    impl serde::Serialize for TipTable {
+        fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            TipTableDef::serialize(self, s)
+        }
+    }
+
+    impl<'de> serde::Deserialize<'de> for TipTable {
+        fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            let t = TipTableDef::deserialize(d)?;
+            t.validate().map_err(serde::de::Error::custom)?;
+            Ok(t)
+        }
+    }
+
+    /// Decodes the wire form of [`TipTableDef`] over an existing table, field by field and
+    /// array element by array element in loops (for `TipTable::from_postcard`, which
+    /// validates the result). Serde's own array impls would build every array by value with
+    /// one unrolled call per element; on the Cortex-M4F this decoder needs about 4 KB of stack
+    /// besides the table. Reads the sequence form that non-self-describing formats such as
+    /// postcard use for structs and arrays.
+    #[cfg(feature = "postcard")]
+    pub(super) struct DecodeInto<'a>(pub(super) &'a mut TipTable);
+
+    #[cfg(feature = "postcard")]
+    mod into {
+        use super::super::{FaceSet, Outcome, TipTable};
+        use super::DecodeInto;
+        use core::fmt;
+        use core::marker::PhantomData;
+        use serde::de::{DeserializeSeed, Deserializer, Error, Expected, SeqAccess, Visitor};
+
+        /// "`n` elements", for the length errors.
+        struct Elements(usize);
+
+        impl Expected for Elements {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "{} elements", self.0)
+            }
+        }
+
+        /// Element `index` of `n` through `seed`; a missing one is an error.
+        fn next<'de, A: SeqAccess<'de>, S: DeserializeSeed<'de>>(
+            seq: &mut A,
+            seed: S,
+            index: usize,
+            n: usize,
+        ) -> Result<S::Value, A::Error> {
+            seq.next_element_seed(seed)?
+                .ok_or_else(|| Error::invalid_length(index, &Elements(n)))
+        }
+
+        /// `[T; N]` over an existing array, element by element (each `T` by value).
+        struct ArrayOver<'a, T, const N: usize>(&'a mut [T; N]);
+
+        impl<'de, T: serde::Deserialize<'de>, const N: usize> DeserializeSeed<'de> for ArrayOver<'_, T, N> {
+            type Value = ();
+            fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+                d.deserialize_tuple(N, self)
+            }
+        }
+
+        impl<'de, T: serde::Deserialize<'de>, const N: usize> Visitor<'de> for ArrayOver<'_, T, N> {
+            type Value = ();
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "an array of {N} elements")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+                for (i, slot) in self.0.iter_mut().enumerate() {
+                    *slot = next(&mut seq, PhantomData, i, N)?;
+                }
+                Ok(())
+            }
+        }
+
+        /// The outcome array over an existing one, row by row.
+        struct RowsOver<'a, const R: usize, const C: usize>(&'a mut [[Option<Outcome>; C]; R]);
+
+        impl<'de, const R: usize, const C: usize> DeserializeSeed<'de> for RowsOver<'_, R, C> {
+            type Value = ();
+            fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+                d.deserialize_tuple(R, self)
+            }
+        }
+
+        impl<'de, const R: usize, const C: usize> Visitor<'de> for RowsOver<'_, R, C> {
+            type Value = ();
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "{R} rows of {C} outcomes")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+                for (i, row) in self.0.iter_mut().enumerate() {
+                    next(&mut seq, ArrayOver(row), i, R)?;
+                }
+                Ok(())
+            }
+        }
+
+        /// The face set over an existing one (its fields as `FaceSetDef` writes them).
+        struct FacesOver<'a>(&'a mut FaceSet);
+
+        impl<'de> DeserializeSeed<'de> for FacesOver<'_> {
+            type Value = ();
+            fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+                const FIELDS: &[&str] = &["nodes", "normal", "bar", "partner"];
+                d.deserialize_struct("FaceSet", FIELDS, self)
+            }
+        }
+
+        impl<'de> Visitor<'de> for FacesOver<'_> {
+            type Value = ();
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a face set")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+                let FaceSet {
+                    nodes,
+                    normal,
+                    bar,
+                    partner,
+                } = self.0;
+                next(&mut seq, ArrayOver(nodes), 0, 4)?;
+                next(&mut seq, ArrayOver(normal), 1, 4)?;
+                next(&mut seq, ArrayOver(bar), 2, 4)?;
+                next(&mut seq, ArrayOver(partner), 3, 4)
+            }
+        }
+
+        impl<'de> DeserializeSeed<'de> for DecodeInto<'_> {
+            type Value = ();
+            fn deserialize<D: Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+                const FIELDS: &[&str] = &["faces", "rest", "outcome", "retracted_m", "extended_m"];
+                d.deserialize_struct("TipTable", FIELDS, self)
+            }
+        }
+
+        impl<'de> Visitor<'de> for DecodeInto<'_> {
+            type Value = ();
+            fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str("a tip table")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+                // every field, in TipTableDef's order (a new field fails to compile here)
+                let TipTable {
+                    faces,
+                    rest,
+                    outcome,
+                    retracted_m,
+                    extended_m,
+                } = self.0;
+                next(&mut seq, FacesOver(faces), 0, 5)?;
+                next(&mut seq, ArrayOver(rest), 1, 5)?;
+                next(&mut seq, RowsOver(outcome), 2, 5)?;
+                *retracted_m = next(&mut seq, PhantomData, 3, 5)?;
+                *extended_m = next(&mut seq, PhantomData, 4, 5)?;
+                Ok(())
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -650,6 +1084,285 @@ mod tests {
         };
         assert_eq!(n(&taut), 0);
         assert!(n(paper()) > 100);
+    }
+
+    #[test]
+    fn derived_tables_are_valid() {
+        assert_eq!(paper().validate(), Ok(()));
+        let r = Robot::paper();
+        let taut = TipTable::derive_with(&r, 0.225, 0.26).unwrap();
+        assert_eq!(taut.validate(), Ok(()));
+        let cables = Strings::of(&r, StringLaw::TensionOnly, PreloadPose::SelfStressed);
+        let t = TipTable::derive_for(&r, cables, 0.18, 0.26).unwrap();
+        assert_eq!(t.validate(), Ok(()));
+    }
+
+    /// `paper()` with one change; the change must be refused with `want`.
+    fn refused(change: impl FnOnce(&mut TipTable), want: TableError) {
+        let mut t = *paper();
+        change(&mut t);
+        assert_eq!(t.validate(), Err(want));
+        #[cfg(feature = "postcard")]
+        {
+            let mut buf = std::vec![0u8; 32 * 1024];
+            let bytes = t.to_postcard(&mut buf).unwrap();
+            assert_eq!(
+                TipTable::from_postcard(bytes),
+                Err(DecodeError::Invalid(want))
+            );
+            // serde's own entry point validates too
+            assert!(postcard::from_bytes::<TipTable>(bytes).is_err());
+        }
+    }
+
+    /// A face with a bar and a closed face, and the start face and action of an outcome.
+    fn samples() -> (FaceId, FaceId, usize, usize) {
+        let fs = paper().faces();
+        let rh = (0..FACE_COUNT as FaceId)
+            .find(|&f| fs.bar(f).is_some())
+            .unwrap();
+        let closed = (0..FACE_COUNT as FaceId)
+            .find(|&f| fs.bar(f).is_none())
+            .unwrap();
+        let (f, a) = (0..FACE_COUNT)
+            .flat_map(|f| (0..ACTION_COUNT).map(move |a| (f, a)))
+            .find(|&(f, a)| paper().outcome[f][a].is_some_and(|o| o.extended_face.is_some()))
+            .unwrap();
+        (rh, closed, f, a)
+    }
+
+    #[test]
+    fn tables_that_break_an_invariant_are_refused() {
+        let (rh, closed, f, a) = samples();
+        let (rhu, cu) = (usize::from(rh), usize::from(closed));
+        let at = TableError::Outcome {
+            face: f as FaceId,
+            action: a as u8,
+        };
+        refused(|t| t.extended_m = t.retracted_m, TableError::Lengths);
+        refused(|t| t.retracted_m = f64::NAN, TableError::Lengths);
+        refused(|t| t.extended_m = f64::INFINITY, TableError::Lengths);
+        refused(
+            |t| t.rest[7][1] = f64::NAN,
+            TableError::RestShape { node: 7 },
+        );
+        // faces: a node out of range, a node twice, two faces with the same nodes
+        refused(
+            |t| t.faces.nodes[3][1] = 12,
+            TableError::FaceNodes { face: 3 },
+        );
+        refused(
+            |t| t.faces.nodes[3][1] = t.faces.nodes[3][0],
+            TableError::FaceNodes { face: 3 },
+        );
+        refused(
+            |t| {
+                t.faces.nodes[5] = t.faces.nodes[2];
+                t.faces.nodes[5].rotate_left(1);
+            },
+            TableError::FaceNodes { face: 5 },
+        );
+        // normals: not unit, reversed, not the face's (the hull's neighbour's)
+        refused(
+            |t| t.faces.normal[4][0] *= 1.01,
+            TableError::FaceNormal { face: 4 },
+        );
+        refused(
+            |t| t.faces.normal[4] = scale(t.faces.normal[4], -1.0),
+            TableError::FaceNormal { face: 4 },
+        );
+        refused(
+            |t| t.faces.nodes[4].swap(0, 1),
+            TableError::FaceNormal { face: 4 },
+        );
+        refused(
+            |t| t.faces.normal.swap(4, 9),
+            TableError::FaceNormal { face: 4 },
+        );
+        // rhombi: a partner out of range, a closed face with a partner, a rhombus face
+        // without its bar, a bar of another rhombus, a partner that is not its partner's
+        refused(
+            |t| t.faces.partner[rhu] = 20,
+            TableError::Rhombus { face: rh },
+        );
+        refused(
+            |t| t.faces.partner[cu] = rh,
+            TableError::Rhombus { face: closed },
+        );
+        refused(
+            |t| t.faces.bar[rhu] = None,
+            TableError::Rhombus { face: rh },
+        );
+        refused(
+            |t| t.faces.bar[rhu] = t.faces.bar[rhu].map(|b| (b + 1) % 6),
+            TableError::Rhombus { face: rh },
+        );
+        refused(
+            |t| t.faces.bar[rhu] = Some(6),
+            TableError::Rhombus { face: rh },
+        );
+        refused(
+            |t| {
+                let p = t.faces.partner[rhu];
+                t.faces.partner[rhu] = closed;
+                t.faces.bar[cu] = t.faces.bar[rhu];
+                t.faces.partner[cu] = rh;
+                let _ = p;
+            },
+            TableError::Rhombus {
+                face: rh.min(closed),
+            },
+        );
+        // outcomes: faces and nodes out of range, unsorted support, an extended face that does
+        // not hold the support, a first tip past the path or without a tip, non-finite numbers
+        fn pick(t: &mut TipTable, f: usize, a: usize) -> &mut Outcome {
+            t.outcome[f][a].as_mut().unwrap()
+        }
+        refused(|t| pick(t, f, a).end_face = 20, at);
+        refused(|t| pick(t, f, a).extended_face = Some(200), at);
+        refused(|t| pick(t, f, a).extended_support = [0, 1, 12], at);
+        refused(|t| pick(t, f, a).extended_support.swap(0, 2), at);
+        refused(
+            |t| {
+                let e = pick(t, f, a).extended_face.unwrap();
+                let far = (0..FACE_COUNT as FaceId)
+                    .find(|&g| t.faces.region_bits(g) & t.faces.region_bits(e) == 0)
+                    .unwrap();
+                pick(t, f, a).extended_face = Some(far);
+            },
+            at,
+        );
+        refused(
+            |t| pick(t, f, a).first_tip_step = Some(PATH_STEPS as u8 + 1),
+            at,
+        );
+        refused(
+            |t| {
+                pick(t, f, a).first_tip_step = Some(3);
+                pick(t, f, a).tips = 0;
+            },
+            at,
+        );
+        refused(|t| pick(t, f, a).displacement_body[2] = f64::INFINITY, at);
+        refused(|t| pick(t, f, a).end_margin_m = f64::NAN, at);
+    }
+
+    #[cfg(feature = "postcard")]
+    fn encoded(t: &TipTable) -> std::vec::Vec<u8> {
+        let mut buf = std::vec![0u8; 32 * 1024];
+        t.to_postcard(&mut buf).unwrap().to_vec()
+    }
+
+    #[cfg(feature = "postcard")]
+    #[test]
+    fn postcard_round_trip_is_exact() {
+        let bytes = encoded(paper());
+        let back = TipTable::from_postcard(&bytes).unwrap();
+        assert_eq!(&back, paper());
+        // bit for bit: the decoded table encodes to the same bytes
+        assert_eq!(encoded(&back), bytes);
+        // smaller than the table in memory (no padding, u8 fields as one byte)
+        assert!(
+            bytes.len() < core::mem::size_of::<TipTable>(),
+            "{}",
+            bytes.len()
+        );
+        // the serde entry point gives the same table
+        assert_eq!(&postcard::from_bytes::<TipTable>(&bytes).unwrap(), paper());
+        // a too small buffer is an error
+        let mut small = [0u8; 1000];
+        assert_eq!(
+            paper().to_postcard(&mut small),
+            Err(postcard::Error::SerializeBufferFull)
+        );
+    }
+
+    #[cfg(feature = "postcard")]
+    #[test]
+    fn decoding_in_place_gives_the_table_or_nothing() {
+        let bytes = encoded(paper());
+        let mut place = None;
+        assert_eq!(
+            TipTable::from_postcard_into(&bytes, &mut place),
+            Ok(paper())
+        );
+        assert_eq!(place.as_ref(), Some(paper()));
+        // over an existing table, a damaged encoding leaves nothing behind
+        let mut bad = bytes.clone();
+        bad[0] = 12; // face 0, node 12
+        assert_eq!(
+            TipTable::from_postcard_into(&bad, &mut place),
+            Err(DecodeError::Invalid(TableError::FaceNodes { face: 0 }))
+        );
+        assert_eq!(place, None);
+        let mut place = Some(*paper());
+        assert!(TipTable::from_postcard_into(&bytes[..100], &mut place).is_err());
+        assert_eq!(place, None);
+    }
+
+    #[cfg(feature = "postcard")]
+    #[test]
+    fn truncated_padded_or_garbage_encodings_are_refused() {
+        let bytes = encoded(paper());
+        for n in 0..bytes.len() {
+            assert!(
+                matches!(
+                    TipTable::from_postcard(&bytes[..n]),
+                    Err(DecodeError::Encoding(_))
+                ),
+                "prefix of {n} bytes"
+            );
+        }
+        let mut padded = bytes.clone();
+        padded.extend_from_slice(&[0, 0, 0]);
+        assert_eq!(
+            TipTable::from_postcard(&padded),
+            Err(DecodeError::TrailingBytes(3))
+        );
+        assert!(TipTable::from_postcard(&[0xff; 64]).is_err());
+        assert!(TipTable::from_postcard(&std::vec![0u8; bytes.len()]).is_err());
+    }
+
+    #[cfg(feature = "postcard")]
+    #[test]
+    fn every_damaged_byte_is_refused_or_decodes_to_exactly_what_it_encodes() {
+        let bytes = encoded(paper());
+        let mut refused = 0usize;
+        for i in 0..bytes.len() {
+            for flip in [0x01u8, 0x80, 0xff] {
+                let mut b = bytes.clone();
+                b[i] ^= flip;
+                match TipTable::from_postcard(&b) {
+                    Err(_) => refused += 1,
+                    // accepted: a consistent table that encodes to exactly these bytes, so it
+                    // differs from the original in some bit (PartialEq cannot tell: the sign of
+                    // a zero coordinate)
+                    Ok(t) => assert!(encoded(&t) == b, "byte {i} ^ {flip:#x}"),
+                }
+            }
+            // the face nodes come first: any damage there is refused
+            if i < 3 * FACE_COUNT {
+                let mut b = bytes.clone();
+                b[i] ^= 0xff;
+                assert!(TipTable::from_postcard(&b).is_err(), "node byte {i}");
+            }
+        }
+        std::println!("{refused} of {} damaged encodings refused", 3 * bytes.len());
+        assert!(refused > 0);
+    }
+
+    #[cfg(feature = "postcard")]
+    #[test]
+    fn a_face_set_deserializes_only_when_consistent() {
+        let fs = *paper().faces();
+        let mut buf = [0u8; 2048];
+        let bytes = postcard::to_slice(&fs, &mut buf).unwrap();
+        assert_eq!(postcard::from_bytes::<FaceSet>(bytes), Ok(fs));
+        let mut bad = fs;
+        bad.partner.swap(0, 1);
+        assert_eq!(bad.validate(), Err(TableError::Rhombus { face: 0 }));
+        let bytes = postcard::to_slice(&bad, &mut buf).unwrap();
+        assert!(postcard::from_bytes::<FaceSet>(bytes).is_err());
     }
 
     #[test]

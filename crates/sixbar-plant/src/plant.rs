@@ -5,7 +5,9 @@ use nalgebra::UnitQuaternion;
 use serde::Serialize;
 use sixbar_hal::{ActuatorReading, BAR_COUNT, BankCommand, BankReadings, ImuReading, Status};
 use sixbar_model::hull::Hull;
-use sixbar_model::{CORRECTED_STRINGS, NODE_COUNT, NodeMatrix, Robot, STRING_COUNT};
+use sixbar_model::{
+    CORRECTED_STRINGS, NODE_COUNT, NodeMatrix, PreloadPose, Robot, STRING_COUNT, table2_nodes,
+};
 
 use crate::config::PlantConfig;
 use crate::imu;
@@ -90,8 +92,12 @@ pub struct SettleReport {
     pub slack_strings: usize,
     /// Actuator forces after settling (N).
     pub actuator_forces_n: [f64; BAR_COUNT],
-    /// Face put down first (0-based).
+    /// Face asked to be put down first (0-based).
     pub rest_face: [usize; 3],
+    /// Face actually put down (0-based): the rest face, or, when the relaxation changed the
+    /// hull so that it is no longer a face (tension-only cables contract to the self-stressed
+    /// form), the relaxed hull's face whose outward normal is closest to the rest face's.
+    pub placed_face: [usize; 3],
     /// Nodes touching the ground after settling (0-based).
     pub contact_nodes: Vec<usize>,
     /// Whether the nodes touching the ground are exactly the rest face.
@@ -140,6 +146,31 @@ fn pair_spacings(x: &[V3]) -> [f64; 3] {
     })
 }
 
+/// The face of the hull of `nodes` to put down for the requested `rest` triple: the triple
+/// itself if it is a hull face, else the hull face whose outward normal is closest to the
+/// triple's (oriented away from the centre of mass); the triple if the hull is degenerate.
+fn placement_face(nodes: &[V3], rest: [usize; 3]) -> [usize; 3] {
+    let m = matrix(nodes);
+    let Some(hull) = Hull::of_any(&m) else {
+        return rest;
+    };
+    if let Some(f) = hull.find(rest) {
+        return f.0;
+    }
+    let c = nodes.iter().sum::<V3>() / nodes.len() as f64;
+    let [a, b, d] = rest;
+    let mut n = (nodes[b] - nodes[a]).cross(&(nodes[d] - nodes[a]));
+    if n.dot(&((nodes[a] + nodes[b] + nodes[d]) / 3.0 - c)) < 0.0 {
+        n = -n;
+    }
+    hull.faces()
+        .iter()
+        .map(|f| (f.normal(&m).dot(&n), f.0))
+        .filter(|(cos, _)| cos.is_finite())
+        .max_by(|x, y| x.0.total_cmp(&y.0))
+        .map_or(rest, |(_, f)| f)
+}
+
 /// Rotates `nodes` so that the outward normal of the triangle `face` points down, then shifts
 /// them so that the face's nodes sit at height `radius` and the centre of mass is above the
 /// origin. The rotation is the smallest one that does it.
@@ -175,12 +206,29 @@ impl Plant {
         p.validate()?;
         let hull = Hull::of(robot.nodes()).ok_or(PlantError::DegenerateHull)?;
         let want = config.rest_face.unwrap_or(DEFAULT_REST_FACE);
-        let face = hull.find(want).ok_or_else(|| PlantError::UnknownRestFace {
-            face: want,
-            valid: hull.faces().iter().map(|f| f.sorted()).collect(),
-        })?;
+        // a rest face is a face of the Table 2 hull or, for strings prestressed in the
+        // self-stressed form (which the robot contracts to before it is put down), of that form's
+        let relaxed_hull = match config.preload_pose() {
+            PreloadPose::Table2 => None,
+            PreloadPose::SelfStressed => {
+                Hull::of_any(&table2_nodes(0.5 * p.bar_length_m, p.bar_length_m))
+            }
+        };
+        let known =
+            hull.find(want).is_some() || relaxed_hull.is_some_and(|h| h.find(want).is_some());
+        if !known {
+            let mut valid: Vec<[usize; 3]> = hull
+                .faces()
+                .iter()
+                .chain(relaxed_hull.iter().flat_map(|h| h.faces()))
+                .map(|f| f.sorted())
+                .collect();
+            valid.sort_unstable();
+            valid.dedup();
+            return Err(PlantError::UnknownRestFace { face: want, valid });
+        }
         let reference = columns(robot.nodes());
-        let positions = place_on_face(&reference, face.0, p.bar_radius_m);
+        let positions = place_on_face(&reference, placement_face(&reference, want), p.bar_radius_m);
         let bars = vec![
             BarSpec {
                 mass_kg: p.bar_mass_kg,
@@ -335,10 +383,7 @@ impl Plant {
         let relaxed = self.world.positions().to_vec();
         let relaxed_spacing = pair_spacings(&relaxed);
         // 2. put down on the rest face and settle
-        let face = Hull::of(&matrix(&relaxed))
-            .and_then(|h| h.find(self.rest_face))
-            .map(|f| f.0)
-            .unwrap_or(self.rest_face);
+        let face = placement_face(&relaxed, self.rest_face);
         let placed = place_on_face(&relaxed, face, self.robot.params().bar_radius_m);
         *self.world.config_mut() = cfg;
         self.world.set_state(&placed, &zero);
@@ -389,6 +434,7 @@ impl Plant {
             slack_strings: snap.string_slack.iter().filter(|&&s| s).count(),
             actuator_forces_n: snap.actuator_forces_n,
             rest_face: self.rest_face,
+            placed_face: face,
             contact_is_rest_face: contact_nodes == sorted_face,
             contact_nodes,
             com_height_m: snap.com_m[2],

@@ -206,13 +206,14 @@ fn print(name: &str, r: &Run) {
     let mut prev = r.start_com;
     for (e, com) in &r.events {
         println!(
-            "   #{} L{:06b} {:>2}->{:>2} (exp {:>2}) {:?} t={:.1}..{:.1}s tip@{:?} com ({:+.3},{:+.3}) d=({:+.3},{:+.3}) pred ({:+.3},{:+.3}) est ({:+.3},{:+.3})",
+            "   #{} L{:06b} {:>2}->{:>2} (exp {:>2}) {:?}{} t={:.1}..{:.1}s tip@{:?} com ({:+.3},{:+.3}) d=({:+.3},{:+.3}) pred ({:+.3},{:+.3}) est ({:+.3},{:+.3})",
             e.index,
             e.bars,
             e.start,
             e.sensed,
             e.expected,
             e.result,
+            if e.jammed { " (jammed)" } else { "" },
             e.started_us as f64 * 1e-6,
             e.confirmed_us as f64 * 1e-6,
             e.tip_sensed_us
@@ -342,6 +343,39 @@ fn rolls_with_tension_only_cables() {
     assert!(along > 0.3, "along the heading {along} m in 40 s");
     let net: f64 = progress_per_action(&r, 45.0).iter().sum();
     assert!(net > 0.3, "{net}");
+}
+
+#[test]
+fn cables_keep_rolling_with_friction_varied_and_noisy_sensors() {
+    let noise = Noise {
+        flip: 0.02,
+        tilt_rad: 0.05,
+        rate_rad_s: 0.03,
+    };
+    for (label, k, noise) in [
+        ("friction x0.7", 0.7, None),
+        ("friction x1.3", 1.3, None),
+        ("noisy sensors", 1.0, Some(noise)),
+    ] {
+        let p = RobotParams::default();
+        let params = RobotParams {
+            static_friction: p.static_friction * k,
+            dynamic_friction: p.dynamic_friction * k,
+            ..p
+        };
+        let r = run(&Setup {
+            law: StringLaw::TensionOnly,
+            params,
+            noise,
+            rolling: fast(),
+            seconds: 12.0,
+            ..Default::default()
+        });
+        print(&format!("tension-only, {label}"), &r);
+        let progress: f64 = progress_per_action(&r, 45.0).iter().sum();
+        assert!(r.events.len() >= 3, "{label}: {} actions", r.events.len());
+        assert!(progress > 0.3, "{label}: {progress:.3} m along the heading");
+    }
 }
 
 #[test]
@@ -651,6 +685,62 @@ fn sweep_robustness() {
         });
         sweep_line(&format!("tension-only, {label}"), &r);
         print("tension-only", &r);
+    }
+}
+
+#[test]
+#[ignore = "tension-only: every resting face, friction, noise; --release -- --ignored --nocapture"]
+fn sweep_robustness_tension_only() {
+    let faces: Vec<[usize; 3]> = (0..20u8)
+        .map(|f| table_for(StringLaw::TensionOnly).faces().nodes(f))
+        .collect();
+    let cables = |s: Setup| Setup {
+        law: StringLaw::TensionOnly,
+        seconds: 60.0,
+        ..s
+    };
+    for (label, cfg) in [
+        ("2.4 s STEP, overlap", fast()),
+        ("5 s STEP", RollingConfig::default()),
+    ] {
+        for &face in &faces {
+            let r = run(&cables(Setup {
+                face: Some(face),
+                rolling: cfg,
+                ..Default::default()
+            }));
+            sweep_line(
+                &format!("cables, {label}, face {:?}", face.map(|i| i + 1)),
+                &r,
+            );
+        }
+    }
+    for k in [0.7, 0.85, 1.15, 1.3] {
+        let p = RobotParams::default();
+        let params = RobotParams {
+            static_friction: p.static_friction * k,
+            dynamic_friction: p.dynamic_friction * k,
+            ..p
+        };
+        let r = run(&cables(Setup {
+            params,
+            rolling: fast(),
+            ..Default::default()
+        }));
+        sweep_line(&format!("cables, friction x{k}"), &r);
+    }
+    for (flip, tilt) in [(0.01, 0.02), (0.02, 0.05), (0.05, 0.1)] {
+        let noise = Noise {
+            flip,
+            tilt_rad: tilt,
+            rate_rad_s: 0.03,
+        };
+        let r = run(&cables(Setup {
+            noise: Some(noise),
+            rolling: fast(),
+            ..Default::default()
+        }));
+        sweep_line(&format!("cables, noise flip {flip} tilt {tilt} rad"), &r);
     }
 }
 

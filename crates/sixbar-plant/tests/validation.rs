@@ -517,6 +517,28 @@ fn bad_parameters_are_refused_with_clear_errors() {
         "{msg}"
     );
     assert!(matches!(e, PlantError::UnknownRestFace { ref valid, .. } if valid.len() == 20));
+    // cables prestressed in the self-stressed form may also rest on that form's faces (n1, n3,
+    // n5 is one of them, not a Table 2 face); a triple of neither is still refused
+    let cables = |face| PlantConfig {
+        string_law: StringLaw::TensionOnly,
+        rest_face: Some(face),
+        ..Default::default()
+    };
+    assert!(Plant::new(Robot::paper(), cables([0, 2, 4])).is_ok());
+    assert!(matches!(
+        Plant::new(
+            Robot::paper(),
+            PlantConfig {
+                preload_pose: Some(PreloadPose::Table2),
+                ..cables([0, 2, 4])
+            }
+        ),
+        Err(PlantError::UnknownRestFace { .. })
+    ));
+    assert!(matches!(
+        Plant::new(Robot::paper(), cables([0, 1, 2])),
+        Err(PlantError::UnknownRestFace { ref valid, .. }) if valid.len() > 20
+    ));
     assert!(
         cfg_err(|c| c.rest_face = Some([0, 1, 12]))
             .to_string()
@@ -761,8 +783,12 @@ fn tension_only_cables_prestressed_in_the_self_stressed_form_stand() {
     for d in r.bar_pair_spacing_m {
         assert!((d - 0.5 * l).abs() < 0.01, "spacing {d}");
     }
-    // it stands: COM near the form's own inscribed height, not collapsed
-    assert!(r.com_height_m > 0.05, "{}", r.com_height_m);
+    // it stands on a face of its own hull (the requested n5, n11, n12 is not one in this
+    // form), all three nodes down, COM near the form's inscribed height, not collapsed
+    assert_ne!(r.placed_face, r.rest_face);
+    assert!(r.contact_nodes.len() >= 3, "{:?}", r.contact_nodes);
+    assert!(r.com_height_m > 0.08, "{}", r.com_height_m);
+    assert!(r.settle_time_s < 2.0, "{}", r.settle_time_s);
     // and stays put
     let com0 = s.com_m;
     p.advance(2_000_000);

@@ -11,11 +11,16 @@
 //! * `instructions-*:` instruction counts from SysTick under QEMU's `-icount` (see [`meter`]):
 //!   the controller's `tick` alone, a whole `drive` (mock read + tick + command), the loop, and
 //!   the cost of one STEP;
+//! * `tip-table:`: the rolling gait's [`TipTable`], derived on the host at build time
+//!   (`build.rs`) and embedded as its postcard encoding, decoded and validated here
+//!   ([`TipTable::from_postcard_into`]), with the instructions and the stack that takes; with the
+//!   `derive-check` feature, `tip-table-derive:`: the table derived again on the target
+//!   ([`TipTable::derive`]), which must encode to exactly the embedded bytes;
 //! * with a rolling-gait trace embedded (`build.rs`, `SIXBAR_PIL_TRACE`): the closed-loop
-//!   [`RollingGait`], unchanged, fed the readings of a closed-loop host run tick by tick
-//!   ([`trace`]), after deriving its [`TipTable`] here: `rolling-digest:` (to compare with the
-//!   host's), `rolling-stats:`, `rolling-event:` (every tip-over), `instructions-rolling:`,
-//!   `rolling-derive:` (the table's cost), `rolling-stack:`;
+//!   [`RollingGait`], unchanged, with the decoded table, fed the readings of a closed-loop host
+//!   run tick by tick ([`trace`]): `rolling-digest:` (to compare with the host's),
+//!   `rolling-stats:`, `rolling-event:` (every tip-over), `instructions-rolling:`,
+//!   `rolling-stack:`;
 //! * `stack:` stack high-water marks from stack painting (see [`stack`]);
 //! * `result: ok`, then it exits QEMU with status 0. Any failure (a refused configuration, a
 //!   fault, a digest that differs between the two passes, a panic, a HardFault) prints
@@ -23,7 +28,8 @@
 //!
 //! No allocator, no `std`; `unsafe` only in `meter` and `stack` (register and SP access) and in
 //! the exception handler signatures cortex-m-rt requires. The only interrupt is SysTick's, and
-//! only while [`Meter::long`] times the tip table's derivation.
+//! only while [`Meter::long_start`] .. [`Meter::long_stop`] time the tip table's decoding or
+//! derivation.
 #![no_std]
 #![no_main]
 
@@ -36,8 +42,8 @@ use cortex_m_rt::{ExceptionFrame, entry, exception};
 use cortex_m_semihosting::{debug, hprintln};
 use meter::{Calibration, Meter, Stats};
 use sixbar_control::{
-    CommandDigest, Controller, ControllerConfig, OperatorCommand, RollEvent, RollingGait,
-    RollingStats, RunReport, State, TimetableGait, TipTable, run_on_mock,
+    CommandDigest, Controller, ControllerConfig, DecodeError, OperatorCommand, RollEvent,
+    RollingGait, RollingStats, RunReport, State, TimetableGait, TipTable, run_on_mock,
 };
 use sixbar_hal::mock::MockBank;
 use sixbar_hal::{ActuatorBank, BankCommand, Error as _};
@@ -54,6 +60,11 @@ const SAMPLE_TIMES_US: [u64; 6] = [0, 2_500_000, 5_000_000, 7_500_000, 57_500_00
 /// The processor-in-the-loop trace of the rolling-gait check, embedded by `build.rs` from
 /// `SIXBAR_PIL_TRACE` (empty without it): the readings of a closed-loop host run.
 static PIL_TRACE: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/pil.trace"));
+
+/// The rolling gait's tip table of the paper robot, derived on the host by `build.rs` and
+/// encoded with [`TipTable::to_postcard`]: a constant of the robot model, so it is computed at
+/// build time instead of at every boot (4.9 G instructions on this core).
+static TIP_TABLE: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/tip_table.postcard"));
 
 /// Rolling-gait events kept for the report (the run of the check has a handful).
 const MAX_EVENTS: usize = 32;
@@ -215,14 +226,76 @@ fn profile_costs(meter: &Meter) -> (Stats, Stats) {
     (step, at)
 }
 
-/// Derives the rolling gait's tip table of the paper robot on the target (form finding and
-/// hulls in `f64`, soft-float here), timed over SysTick wraps.
+/// Decodes and validates the embedded tip table ([`TIP_TABLE`]) into `place`: what a board
+/// does at boot. In place ([`TipTable::from_postcard_into`]), so the 21 KB table exists once,
+/// in the caller's frame; not inlined, so that the decoder's stack is below that frame
+/// (measured).
 #[inline(never)]
-fn derive_table(meter: &mut Meter) -> (TipTable, u64) {
+fn load_table<'p>(place: &'p mut Option<TipTable>) -> Result<&'p TipTable, DecodeError> {
+    TipTable::from_postcard_into(TIP_TABLE, place)
+}
+
+/// A postcard output that compares the bytes written with `expected` instead of storing them:
+/// its result is the offset of the first difference (`None`: the same bytes, the same length).
+#[cfg(feature = "derive-check")]
+struct CompareWith<'a> {
+    expected: &'a [u8],
+    at: usize,
+    first_difference: Option<usize>,
+}
+
+#[cfg(feature = "derive-check")]
+impl postcard::ser_flavors::Flavor for CompareWith<'_> {
+    type Output = Option<usize>;
+
+    fn try_push(&mut self, byte: u8) -> postcard::Result<()> {
+        if self.first_difference.is_none() && self.expected.get(self.at) != Some(&byte) {
+            self.first_difference = Some(self.at);
+        }
+        self.at = self.at.saturating_add(1);
+        Ok(())
+    }
+
+    fn finalize(self) -> postcard::Result<Option<usize>> {
+        Ok(self
+            .first_difference
+            .or((self.at != self.expected.len()).then_some(self.at)))
+    }
+}
+
+/// Derives the tip table of the paper robot on the target (form finding and hulls in `f64`,
+/// soft-float here), timed over SysTick wraps, and requires it to be the embedded one: equal
+/// as values and, compared byte by byte while it is encoded, bit for bit (`PartialEq` cannot
+/// tell `0.0` from `-0.0`). This shows that the derivation gives the same bits on the host
+/// (build.rs) and on the target. Fails the run otherwise; returns the SysTick counts of the
+/// derivation.
+#[cfg(feature = "derive-check")]
+#[inline(never)]
+fn derive_check(meter: &mut Meter, embedded: &TipTable) -> u64 {
     let robot = Robot::paper();
-    match meter.long(|| TipTable::derive(&robot)) {
-        (Ok(t), counts) => (t, counts),
-        (Err(e), _) => fail(format_args!("TipTable::derive: {e}")),
+    let start = meter.long_start();
+    let derived = TipTable::derive(&robot);
+    let counts = meter.long_stop(start);
+    let derived = match &derived {
+        Ok(t) => t,
+        Err(e) => fail(format_args!("TipTable::derive: {e}")),
+    };
+    if derived != embedded {
+        fail(format_args!(
+            "the tip table derived on the target differs from the embedded one"
+        ));
+    }
+    let compare = CompareWith {
+        expected: TIP_TABLE,
+        at: 0,
+        first_difference: None,
+    };
+    match postcard::serialize_with_flavor(derived, compare) {
+        Ok(None) => counts,
+        Ok(Some(at)) => fail(format_args!(
+            "the tip table derived on the target encodes differently from the embedded one from byte {at}"
+        )),
+        Err(e) => fail(format_args!("encoding the derived tip table: {e}")),
     }
 }
 
@@ -304,18 +377,81 @@ fn rolling_replay(meter: &Meter, table: &TipTable, tr: &trace::Trace<'_>) -> Rol
     }
 }
 
-/// The rolling-gait check: derives the tip table, replays the embedded trace, compares with
-/// the host, prints the figures. Returns the stack depths (from the top of the stack, frames
-/// above included) of the derivation and of the replay, or `None` without a trace. Not inlined:
-/// the tip table lives in its frame, not in `main`'s.
+/// Stack depths of the table and rolling-gait checks, from the top of the stack (bytes).
+#[derive(Clone, Copy, Default)]
+struct RollingStacks {
+    /// Decoding and validating the embedded table.
+    load: usize,
+    /// The replay (0 without a trace).
+    replay: usize,
+    /// Deriving the table on the target (0 without the `derive-check` feature).
+    derive: usize,
+}
+
+/// The tip table and the rolling-gait check: decodes and validates the embedded table (what a
+/// board does at boot); replays the embedded trace with it and compares with the host (when a
+/// trace is embedded); derives the table on the target and compares it with the embedded one
+/// (with the `derive-check` feature); prints the figures. Not inlined: the table lives in its
+/// frame, not in `main`'s.
 #[inline(never)]
-fn rolling_check(meter: &mut Meter, cal: &Calibration) -> Option<(usize, usize)> {
+fn rolling_check(meter: &mut Meter, cal: &Calibration) -> RollingStacks {
+    let here = stack::top().saturating_sub(stack::sp());
+    let mut place = None;
+    let mark = stack::Mark::paint();
+    let start = meter.long_start();
+    let loaded = load_table(&mut place);
+    let counts = meter.long_stop(start);
+    let load_stack = mark.depth();
+    let table = match loaded {
+        Ok(t) => t,
+        Err(e) => fail(format_args!("embedded tip table refused: {e}")),
+    };
+    let mut stacks = RollingStacks {
+        load: here + load_stack,
+        ..RollingStacks::default()
+    };
+    hprintln!(
+        "tip-table: {} bytes embedded (postcard, derived on the host by build.rs), decoded and validated in {} instructions ({} SysTick counts); TipTable {} bytes",
+        TIP_TABLE.len(),
+        cal.instructions(counts),
+        counts,
+        core::mem::size_of::<TipTable>()
+    );
+    hprintln!(
+        "tip-table-stack: {} bytes from the top of the stack to the frame holding the table, decoding {} bytes below it",
+        here,
+        load_stack
+    );
     if PIL_TRACE.is_empty() {
         hprintln!(
             "rolling: no trace embedded (build with SIXBAR_PIL_TRACE, see scripts/check-embedded.sh)"
         );
-        return None;
+    } else {
+        let replay_stack = rolling(meter, cal, table);
+        stacks.replay = here + replay_stack;
     }
+    #[cfg(feature = "derive-check")]
+    {
+        let (counts, derive_stack) = stack::measure(|| derive_check(meter, table));
+        hprintln!(
+            "tip-table-derive: TipTable::derive(paper robot) on the target {} instructions ({} SysTick counts), {} bytes of stack below the table's frame; equal to the embedded table, bit for bit ({} bytes)",
+            cal.instructions(counts),
+            counts,
+            derive_stack,
+            TIP_TABLE.len()
+        );
+        stacks.derive = here + derive_stack;
+    }
+    #[cfg(not(feature = "derive-check"))]
+    hprintln!("tip-table-derive: not checked on the target (build with --features derive-check)");
+    stacks
+}
+
+/// The rolling-gait replay of the embedded trace with `table`: parses the trace, replays it,
+/// compares with the host, prints the figures. Returns the replay's stack below the caller's
+/// frame. Inlined, so that its locals are in the frame holding the table.
+#[inline(always)]
+fn rolling(meter: &Meter, cal: &Calibration, table: &TipTable) -> usize {
     let tr = match trace::Trace::parse(PIL_TRACE) {
         Ok(t) => t,
         Err(e) => fail(format_args!("rolling trace: {e}")),
@@ -334,19 +470,9 @@ fn rolling_check(meter: &mut Meter, cal: &Calibration) -> Option<(usize, usize)>
         sc.overlap,
         sc.period_us
     );
-    let here = stack::top().saturating_sub(stack::sp());
-    let ((table, counts), derive_stack) = stack::measure(|| derive_table(meter));
-    let derive_instr = cal.instructions(counts);
+    let (run, replay_stack) = stack::measure(|| rolling_replay(meter, table, &tr));
     hprintln!(
-        "rolling-derive: TipTable::derive(paper robot) {} instructions ({} SysTick counts)",
-        derive_instr,
-        counts
-    );
-    let (run, replay_stack) = stack::measure(|| rolling_replay(meter, &table, &tr));
-    hprintln!(
-        "rolling-stack: {} bytes from the top of the stack to the frame holding the tip table, derive {} bytes and replay {} bytes below it",
-        here,
-        derive_stack,
+        "rolling-stack: replay {} bytes below the frame holding the tip table",
         replay_stack
     );
     for e in run.events.iter().take(run.n_events).flatten() {
@@ -395,7 +521,7 @@ fn rolling_check(meter: &mut Meter, cal: &Calibration) -> Option<(usize, usize)>
     if matches!(run.state, State::Fault(_)) {
         fail(format_args!("rolling controller ended in {:?}", run.state));
     }
-    Some((here + derive_stack, here + replay_stack))
+    replay_stack
 }
 
 /// `name mean M min A max B` in instructions.
@@ -569,22 +695,25 @@ fn main() -> ! {
         core::mem::size_of::<Controller<TimetableGait>>(),
         core::mem::size_of::<MockBank>()
     );
-    let rolling = rolling_check(&mut meter, &cal);
+    let rs = rolling_check(&mut meter, &cal);
     // Each measurement repaints below main's frame; the worst case since reset is the deepest
     // of them on top of main's frame, or what the last scan (timed pass and output) saw.
     let main_frame = stack::top().saturating_sub(frame_sp);
-    let (derive_stack, replay_stack) = rolling.unwrap_or((0, 0));
-    let worst = (main_frame + model_stack.max(run_stack))
-        .max(derive_stack)
-        .max(replay_stack)
+    let boot = (main_frame + model_stack.max(run_stack))
+        .max(rs.load)
+        .max(rs.replay);
+    let worst = boot
+        .max(rs.derive)
         .max(stack::top().saturating_sub(stack::lowest_used()));
     hprintln!(
-        "stack: reference run {} bytes (controller and mock bank included), model check {} bytes, rolling derive {} bytes and rolling replay {} bytes (from the top of the stack, the tip table included), main frame {} bytes, worst since reset {} bytes (of {} bytes)",
+        "stack: reference run {} bytes (controller and mock bank included), model check {} bytes, tip table decoding {} bytes, rolling replay {} bytes and target derive {} bytes (these three from the top of the stack, the tip table included), main frame {} bytes, worst without the derive check {} bytes, worst since reset {} bytes (of {} bytes)",
         run_stack,
         model_stack,
-        derive_stack,
-        replay_stack,
+        rs.load,
+        rs.replay,
+        rs.derive,
         main_frame,
+        boot,
         worst,
         stack::top() - stack::limit()
     );

@@ -21,7 +21,8 @@ const MASK: u32 = 0x00FF_FFFF;
 /// instructions, 3.2 M counts at `S = 6`, well inside one 24-bit wrap.
 const CALIBRATION_ITERATIONS: u32 = 1_000_000;
 
-/// SysTick wraps counted by the SysTick exception while [`Meter::long`] runs.
+/// SysTick wraps counted by the SysTick exception between [`Meter::long_start`] and
+/// [`Meter::long_stop`].
 static WRAPS: AtomicU32 = AtomicU32::new(0);
 
 /// Called by the SysTick exception handler: one more wrap of the 24-bit counter.
@@ -95,21 +96,28 @@ impl Meter {
         span(start, self.now())
     }
 
-    /// Runs `f` and returns its result and the SysTick counts it took, for spans longer than
-    /// one wrap of the 24-bit counter (e.g. deriving the tip table): the SysTick exception
-    /// counts the wraps meanwhile (interrupt enabled for the duration only, so the short spans
-    /// measured with [`now`](Self::now) never include a handler). The handler and its
-    /// exception entry and return add a few instructions per wrap (one wrap per 10 M
-    /// instructions at `-icount shift=6`).
-    pub fn long<R>(&mut self, f: impl FnOnce() -> R) -> (R, u64) {
+    /// Starts timing a span longer than one wrap of the 24-bit counter (e.g. deriving the tip
+    /// table): the SysTick exception counts the wraps until [`long_stop`](Self::long_stop)
+    /// (interrupt enabled for the duration only, so the short spans measured with
+    /// [`now`](Self::now) never include a handler). The handler and its exception entry and
+    /// return add a few instructions per wrap (one wrap per 10 M instructions at `-icount
+    /// shift=6`). Two calls rather than one taking a closure, so that a large result (the tip
+    /// table) lands in the caller's variable directly instead of passing through a return value.
+    #[inline(always)]
+    pub fn long_start(&mut self) -> u64 {
         WRAPS.store(0, Ordering::Relaxed);
         self.syst.clear_current();
         self.syst.enable_interrupt();
-        let start = Self::long_now();
-        let r = f();
+        Self::long_now()
+    }
+
+    /// The SysTick counts since `start` ([`long_start`](Self::long_start)), wraps included;
+    /// stops counting wraps.
+    #[inline(always)]
+    pub fn long_stop(&mut self, start: u64) -> u64 {
         let end = Self::long_now();
         self.syst.disable_interrupt();
-        (r, end.saturating_sub(start))
+        end.saturating_sub(start)
     }
 
     /// Counts elapsed since the last [`clear_current`](SYST::clear_current), wraps included.

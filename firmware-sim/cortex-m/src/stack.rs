@@ -73,6 +73,28 @@ pub fn lowest_used() -> usize {
     top()
 }
 
+/// A stack depth measurement in progress: [`Mark::paint`] repaints below the current stack
+/// pointer, [`Mark::depth`] is the stack used below it since. The same as [`measure`] for code
+/// whose result is large: it lands in the caller's variable directly instead of passing through
+/// `measure`'s return value (a 21 KB tip table would be copied once more).
+pub struct Mark(usize);
+
+impl Mark {
+    /// Repaints below the stack pointer and remembers it.
+    #[inline(always)]
+    pub fn paint() -> Self {
+        let frame = sp();
+        repaint_below_sp();
+        Self(frame)
+    }
+
+    /// Bytes used below the painted stack pointer since [`paint`](Self::paint).
+    #[inline(always)]
+    pub fn depth(&self) -> usize {
+        self.0.saturating_sub(lowest_used())
+    }
+}
+
 /// Runs `f` and returns its result and the stack it used below the caller's stack pointer
 /// (bytes). `f` should call `#[inline(never)]` functions: locals inlined into the caller's frame
 /// are above the measured region.

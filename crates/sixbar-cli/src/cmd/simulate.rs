@@ -701,7 +701,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!(
                 "  limit: the dense implicit solve of each step (string damping, contacts and friction in one"
             );
-            println!("  ~35 x 35 factorization); one core, deterministic, no threads.");
+            println!(
+                "  ~33-row Cholesky factorization, sliding friction by Woodbury); one core, deterministic, no threads."
+            );
         }
         return Ok(());
     }
