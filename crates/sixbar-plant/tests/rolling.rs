@@ -627,75 +627,24 @@ fn sweep_headings_and_speeds() {
 }
 
 #[test]
-#[ignore = "every resting face, friction, noise, string laws; --release -- --ignored --nocapture"]
+#[ignore = "every resting face, friction, noise; --release -- --ignored --nocapture"]
 fn sweep_robustness() {
-    let faces: Vec<[usize; 3]> = (0..20u8).map(|f| table().faces().nodes(f)).collect();
-    for (label, cfg) in [
-        ("2.4 s STEP, overlap", fast()),
-        ("5 s STEP", RollingConfig::default()),
-    ] {
-        for &face in &faces {
-            let r = run(&Setup {
-                face: Some(face),
-                rolling: cfg,
-                seconds: 60.0,
-                ..Default::default()
-            });
-            sweep_line(&format!("{label}, face {:?}", face.map(|i| i + 1)), &r);
-        }
-    }
-    for k in [0.7, 0.85, 1.15, 1.3] {
-        let p = RobotParams::default();
-        let params = RobotParams {
-            static_friction: p.static_friction * k,
-            dynamic_friction: p.dynamic_friction * k,
-            ..p
-        };
-        let r = run(&Setup {
-            params,
-            rolling: fast(),
-            seconds: 60.0,
-            ..Default::default()
-        });
-        sweep_line(&format!("friction x{k}"), &r);
-    }
-    for (flip, tilt) in [(0.01, 0.02), (0.02, 0.05), (0.05, 0.1)] {
-        let noise = Noise {
-            flip,
-            tilt_rad: tilt,
-            rate_rad_s: 0.03,
-        };
-        let r = run(&Setup {
-            noise: Some(noise),
-            rolling: fast(),
-            seconds: 60.0,
-            ..Default::default()
-        });
-        sweep_line(&format!("noise flip {flip} tilt {tilt} rad"), &r);
-    }
-    for (label, cfg) in [
-        ("5 s STEP", RollingConfig::default()),
-        ("2.4 s STEP, overlap", fast()),
-    ] {
-        let r = run(&Setup {
-            law: StringLaw::TensionOnly,
-            rolling: cfg,
-            seconds: 60.0,
-            ..Default::default()
-        });
-        sweep_line(&format!("tension-only, {label}"), &r);
-        print("tension-only", &r);
-    }
+    robustness_sweep(StringLaw::Bidirectional, "");
 }
 
 #[test]
 #[ignore = "tension-only: every resting face, friction, noise; --release -- --ignored --nocapture"]
 fn sweep_robustness_tension_only() {
-    let faces: Vec<[usize; 3]> = (0..20u8)
-        .map(|f| table_for(StringLaw::TensionOnly).faces().nodes(f))
-        .collect();
-    let cables = |s: Setup| Setup {
-        law: StringLaw::TensionOnly,
+    robustness_sweep(StringLaw::TensionOnly, "cables, ");
+}
+
+/// 60 s runs at 45 deg for docs/gaits.md with strings of `law`: from every face of the table's
+/// hull at both speeds, with the friction coefficients scaled, and under sensor noise.
+fn robustness_sweep(law: StringLaw, prefix: &str) {
+    let table = table_for(law);
+    let faces: Vec<[usize; 3]> = (0..20u8).map(|f| table.faces().nodes(f)).collect();
+    let setup = |s: Setup| Setup {
+        law,
         seconds: 60.0,
         ..s
     };
@@ -704,13 +653,13 @@ fn sweep_robustness_tension_only() {
         ("5 s STEP", RollingConfig::default()),
     ] {
         for &face in &faces {
-            let r = run(&cables(Setup {
+            let r = run(&setup(Setup {
                 face: Some(face),
                 rolling: cfg,
                 ..Default::default()
             }));
             sweep_line(
-                &format!("cables, {label}, face {:?}", face.map(|i| i + 1)),
+                &format!("{prefix}{label}, face {:?}", face.map(|i| i + 1)),
                 &r,
             );
         }
@@ -722,12 +671,12 @@ fn sweep_robustness_tension_only() {
             dynamic_friction: p.dynamic_friction * k,
             ..p
         };
-        let r = run(&cables(Setup {
+        let r = run(&setup(Setup {
             params,
             rolling: fast(),
             ..Default::default()
         }));
-        sweep_line(&format!("cables, friction x{k}"), &r);
+        sweep_line(&format!("{prefix}friction x{k}"), &r);
     }
     for (flip, tilt) in [(0.01, 0.02), (0.02, 0.05), (0.05, 0.1)] {
         let noise = Noise {
@@ -735,12 +684,12 @@ fn sweep_robustness_tension_only() {
             tilt_rad: tilt,
             rate_rad_s: 0.03,
         };
-        let r = run(&cables(Setup {
+        let r = run(&setup(Setup {
             noise: Some(noise),
             rolling: fast(),
             ..Default::default()
         }));
-        sweep_line(&format!("cables, noise flip {flip} tilt {tilt} rad"), &r);
+        sweep_line(&format!("{prefix}noise flip {flip} tilt {tilt} rad"), &r);
     }
 }
 
