@@ -383,6 +383,8 @@ pub struct World {
     /// `S0 = K^-1 + J W J^T` (lower triangle, row-major).
     brows: Vec<BRow>,
     bmat: Vec<f64>,
+    /// Reciprocals of the diagonal of that factor (the triangular solves multiply by them).
+    bdinv: Vec<f64>,
     bres: Vec<f64>,
     /// The sliding contacts' normal rows (`E`), `Q = L^-1 Y` and `P = L^-1 E` (column-major,
     /// `n` per column) and the LU factors of `C = I + P^T Q` (pivots in `cperm`), see
@@ -503,6 +505,7 @@ impl World {
             forces: Vec::with_capacity(n),
             brows: Vec::with_capacity(ns + 3 * n),
             bmat: Vec::with_capacity((ns + 3 * n) * (ns + 3 * n)),
+            bdinv: Vec::with_capacity(ns + 3 * n),
             bres: Vec::with_capacity(ns + 3 * n),
             ycols: Vec::with_capacity(n + 16),
             ymat: Vec::with_capacity(4 * (ns + 3 * n)),
@@ -761,7 +764,7 @@ impl World {
 
     /// Velocity changes of the two nodes of bar `k` for generalized impulses `ja`, `jb`, and the
     /// actuator impulse they cause.
-    #[inline]
+    #[inline(always)]
     fn response(&self, k: usize, ja: V3, jb: V3) -> (V3, V3, f64) {
         let im = self.im[k];
         let mut dva = (ja * 2.0 - jb) * im;
@@ -1238,8 +1241,11 @@ impl World {
     /// `P` is cheap, the sliding normal rows coming after the strings).
     fn factor_block(&mut self) {
         let n = self.brows.len();
-        self.bmat.clear();
+        // only the lower triangle is ever read (assembly, factor, solves): zero just that
         self.bmat.resize(n * n, 0.0);
+        for p in 0..n {
+            self.bmat[p * n..=p * n + p].fill(0.0);
+        }
         for e in &mut self.bar_ends {
             e.clear();
         }
@@ -1285,40 +1291,41 @@ impl World {
             let lk = if self.locked[k] { 1.5 } else { 0.0 };
             let ends = &self.bar_ends[k];
             for ea in ends {
+                // `im (alpha ja.jb + beta ua ub)` with `alpha ja` and `beta ua` taken per end:
+                // alpha is 2 or -1, so `(alpha ja).jb` is `alpha (ja.jb)` to the bit
+                let same = (ea.j * 2.0, -lk * ea.ju);
+                let other = (-ea.j, lk * ea.ju);
                 // lower triangle of S0: the ends are in row order
                 let row = &mut self.bmat[ea.row * n..ea.row * n + ea.row + 1];
                 for eb in ends.iter().take_while(|e| e.row <= ea.row) {
-                    let (alpha, beta) = if ea.node == eb.node {
-                        (2.0, -lk)
-                    } else {
-                        (-1.0, lk)
-                    };
-                    row[eb.row] += im * (alpha * ea.j.dot(&eb.j) + beta * ea.ju * eb.ju);
+                    let (ja, bu) = if ea.node == eb.node { same } else { other };
+                    row[eb.row] += im * (ja.dot(&eb.j) + bu * eb.ju);
                 }
                 for eb in &self.slide_ends[k] {
-                    let (alpha, beta) = if ea.node == eb.node {
-                        (2.0, -lk)
-                    } else {
-                        (-1.0, lk)
-                    };
-                    self.ymat[eb.col * n + ea.row] +=
-                        im * (alpha * ea.j.dot(&eb.d) + beta * ea.ju * eb.du);
+                    let (ja, bu) = if ea.node == eb.node { same } else { other };
+                    self.ymat[eb.col * n + ea.row] += im * (ja.dot(&eb.d) + bu * eb.du);
                 }
             }
         }
         for (p, r) in self.brows.iter().enumerate() {
             self.bmat[p * n + p] += r.inv_k;
         }
-        cholesky_in_place(&mut self.bmat, n);
+        cholesky_in_place(&mut self.bmat, n, &mut self.bdinv);
         // Q = L^-1 Y and P = L^-1 E (e_q's forward solve starts at row q)
         self.pmat.clear();
         self.pmat.resize(m * n, 0.0);
         for c in 0..m {
-            forward_solve(&self.bmat, n, &mut self.ymat[c * n..(c + 1) * n], 0);
+            forward_solve(
+                &self.bmat,
+                &self.bdinv,
+                n,
+                &mut self.ymat[c * n..(c + 1) * n],
+                0,
+            );
             let q = self.ycols[c];
             let col = &mut self.pmat[c * n..(c + 1) * n];
             col[q] = 1.0;
-            forward_solve(&self.bmat, n, col, q);
+            forward_solve(&self.bmat, &self.bdinv, n, col, q);
         }
         self.factor_capacitance();
     }
@@ -1388,7 +1395,7 @@ impl World {
             };
             self.bres.push(r.inv_k * (r.a - lam) - r.jv(&self.v));
         }
-        forward_solve(&self.bmat, n, &mut self.bres, 0);
+        forward_solve(&self.bmat, &self.bdinv, n, &mut self.bres, 0);
         let m = self.ycols.len();
         if m > 0 {
             // Woodbury: y -= Q C^-1 P^T y
@@ -1410,7 +1417,7 @@ impl World {
                 }
             }
         }
-        backward_solve(&self.bmat, n, &mut self.bres);
+        backward_solve(&self.bmat, &self.bdinv, n, &mut self.bres);
         for p in 0..n {
             let (kind, d) = (self.brows[p].kind, self.bres[p]);
             self.brows[p].apply(&mut self.v, d);
@@ -1751,9 +1758,11 @@ impl World {
 }
 
 /// In-place Cholesky `S = L L^T` of the dense symmetric positive-definite `n x n` matrix `a`
-/// (row-major); the lower triangle receives `L`. A non-positive pivot (impossible for `S`, kept
-/// as a guard) is replaced by a tiny positive one.
-fn cholesky_in_place(a: &mut [f64], n: usize) {
+/// (row-major, only the lower triangle is read); the lower triangle receives `L` and `dinv` the
+/// reciprocals of its diagonal. A non-positive pivot (impossible for `S`, kept as a guard) is
+/// replaced by a tiny positive one.
+fn cholesky_in_place(a: &mut [f64], n: usize, dinv: &mut Vec<f64>) {
+    dinv.clear();
     for j in 0..n {
         let (_, rest) = a.split_at_mut(j * n);
         let (row_j, below) = rest.split_at_mut(n);
@@ -1761,6 +1770,7 @@ fn cholesky_in_place(a: &mut [f64], n: usize) {
         let d = if d > 0.0 { d.sqrt() } else { 1e-150 };
         row_j[j] = d;
         let inv = 1.0 / d;
+        dinv.push(inv);
         for row_i in below.chunks_exact_mut(n) {
             row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv;
         }
@@ -1788,19 +1798,20 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     s
 }
 
-/// Solves `L y = b` in place with the factor of [`cholesky_in_place`], `b` being zero above
-/// row `from`.
-fn forward_solve(l: &[f64], n: usize, b: &mut [f64], from: usize) {
+/// Solves `L y = b` in place with the factor of [`cholesky_in_place`] (`dinv`: the reciprocals
+/// of its diagonal; a multiplication instead of a division keeps the serial dependency chain
+/// of the substitution short), `b` being zero above row `from`.
+fn forward_solve(l: &[f64], dinv: &[f64], n: usize, b: &mut [f64], from: usize) {
     for (i, row) in l.chunks_exact(n).enumerate().skip(from) {
-        b[i] = (b[i] - dot(&row[from..i], &b[from..i])) / row[i];
+        b[i] = (b[i] - dot(&row[from..i], &b[from..i])) * dinv[i];
     }
 }
 
 /// Solves `L^T x = y` in place with the factor of [`cholesky_in_place`] (column-oriented, so
 /// that `L` is read by rows).
-fn backward_solve(l: &[f64], n: usize, b: &mut [f64]) {
+fn backward_solve(l: &[f64], dinv: &[f64], n: usize, b: &mut [f64]) {
     for (i, row) in l.chunks_exact(n).enumerate().rev() {
-        let xi = b[i] / row[i];
+        let xi = b[i] * dinv[i];
         b[i] = xi;
         for (bk, lik) in b[..i].iter_mut().zip(&row[..i]) {
             *bk -= lik * xi;
