@@ -65,7 +65,6 @@ use sixbar_ipc::rt::{
 };
 use sixbar_ipc::{IpcConfig, IpcError, Rx, TelemetryFrame, WaitMode};
 use sixbar_msgs::{CommandLimits, Frame, FrameKind};
-use sixbar_plant::PlantConfig;
 use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use sixbar_record::{Header, RecordStats};
 use std::path::PathBuf;
@@ -481,13 +480,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(_) => args.model.plant_config(period_us).context(
             "the plant model for the log header (--robot, --dt, --string-law, --preload-pose, --rest-face)",
         )?,
-        None => PlantConfig {
-            string_law: args.model.string_law,
-            preload_pose: args.model.preload_pose,
-            rest_face: args.model.rest_face,
-            control_period_us: period_us,
-            ..PlantConfig::default()
-        },
+        None => args.model.config(period_us),
     };
     let config = ControllerConfig {
         sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),

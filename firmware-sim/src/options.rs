@@ -323,18 +323,23 @@ impl PlantModelArgs {
         load_robot(self.robot.as_deref())
     }
 
-    /// The plant configuration at `control_period_us`, validated.
-    pub fn plant_config(&self, control_period_us: u64) -> anyhow::Result<PlantConfig> {
-        let mut plant = PlantConfig {
+    /// The plant configuration at `control_period_us`, not validated (see
+    /// [`plant_config`](Self::plant_config)).
+    pub fn config(&self, control_period_us: u64) -> PlantConfig {
+        let d = PlantConfig::default();
+        PlantConfig {
+            dt_s: self.dt.unwrap_or(d.dt_s),
             string_law: self.string_law,
             preload_pose: self.preload_pose,
             rest_face: self.rest_face,
             control_period_us,
-            ..PlantConfig::default()
-        };
-        if let Some(dt) = self.dt {
-            plant.dt_s = dt;
+            ..d
         }
+    }
+
+    /// The plant configuration at `control_period_us`, validated.
+    pub fn plant_config(&self, control_period_us: u64) -> anyhow::Result<PlantConfig> {
+        let plant = self.config(control_period_us);
         plant.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
         Ok(plant)
     }

@@ -146,6 +146,20 @@ fn pair_spacings(x: &[V3]) -> [f64; 3] {
     })
 }
 
+/// Unit normal of the triangle `face` of `nodes`, pointing away from their centre of mass.
+fn outward_normal(nodes: &[V3], face: [usize; 3]) -> V3 {
+    let c = nodes.iter().sum::<V3>() / nodes.len() as f64;
+    let [a, b, d] = face;
+    let n = (nodes[b] - nodes[a])
+        .cross(&(nodes[d] - nodes[a]))
+        .normalize();
+    if n.dot(&((nodes[a] + nodes[b] + nodes[d]) / 3.0 - c)) < 0.0 {
+        -n
+    } else {
+        n
+    }
+}
+
 /// The face of the hull of `nodes` to put down for the requested `rest` triple: the triple
 /// itself if it is a hull face, else the hull face whose outward normal is closest to the
 /// triple's (oriented away from the centre of mass); the triple if the hull is degenerate.
@@ -157,12 +171,7 @@ fn placement_face(nodes: &[V3], rest: [usize; 3]) -> [usize; 3] {
     if let Some(f) = hull.find(rest) {
         return f.0;
     }
-    let c = nodes.iter().sum::<V3>() / nodes.len() as f64;
-    let [a, b, d] = rest;
-    let mut n = (nodes[b] - nodes[a]).cross(&(nodes[d] - nodes[a]));
-    if n.dot(&((nodes[a] + nodes[b] + nodes[d]) / 3.0 - c)) < 0.0 {
-        n = -n;
-    }
+    let n = outward_normal(nodes, rest);
     hull.faces()
         .iter()
         .map(|f| (f.normal(&m).dot(&n), f.0))
@@ -177,12 +186,7 @@ fn placement_face(nodes: &[V3], rest: [usize; 3]) -> [usize; 3] {
 fn place_on_face(nodes: &[V3], face: [usize; 3], radius: f64) -> Vec<V3> {
     let c = nodes.iter().sum::<V3>() / nodes.len() as f64;
     let [a, b, d] = face;
-    let mut n = (nodes[b] - nodes[a])
-        .cross(&(nodes[d] - nodes[a]))
-        .normalize();
-    if n.dot(&((nodes[a] + nodes[b] + nodes[d]) / 3.0 - c)) < 0.0 {
-        n = -n;
-    }
+    let n = outward_normal(nodes, face);
     let down = -V3::z();
     let q = UnitQuaternion::rotation_between(&n, &down)
         .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&V3::x_axis(), core::f64::consts::PI));

@@ -231,6 +231,16 @@ fn print(name: &str, r: &Run) {
     }
 }
 
+/// The paper's robot with both friction coefficients scaled by `k`.
+fn friction_scaled(k: f64) -> RobotParams {
+    let p = RobotParams::default();
+    RobotParams {
+        static_friction: p.static_friction * k,
+        dynamic_friction: p.dynamic_friction * k,
+        ..p
+    }
+}
+
 fn heading(deg: f64) -> Goal {
     Goal::heading_deg(deg).unwrap()
 }
@@ -357,12 +367,7 @@ fn cables_keep_rolling_with_friction_varied_and_noisy_sensors() {
         ("friction x1.3", 1.3, None),
         ("noisy sensors", 1.0, Some(noise)),
     ] {
-        let p = RobotParams::default();
-        let params = RobotParams {
-            static_friction: p.static_friction * k,
-            dynamic_friction: p.dynamic_friction * k,
-            ..p
-        };
+        let params = friction_scaled(k);
         let r = run(&Setup {
             law: StringLaw::TensionOnly,
             params,
@@ -451,12 +456,7 @@ fn rolls_from_other_resting_faces() {
 #[test]
 fn rolls_with_friction_varied_by_30_percent() {
     for k in [0.7, 1.3] {
-        let p = RobotParams::default();
-        let params = RobotParams {
-            static_friction: p.static_friction * k,
-            dynamic_friction: p.dynamic_friction * k,
-            ..p
-        };
+        let params = friction_scaled(k);
         let r = run(&Setup {
             params,
             rolling: fast(),
@@ -665,12 +665,7 @@ fn robustness_sweep(law: StringLaw, prefix: &str) {
         }
     }
     for k in [0.7, 0.85, 1.15, 1.3] {
-        let p = RobotParams::default();
-        let params = RobotParams {
-            static_friction: p.static_friction * k,
-            dynamic_friction: p.dynamic_friction * k,
-            ..p
-        };
+        let params = friction_scaled(k);
         let r = run(&setup(Setup {
             params,
             rolling: fast(),
