@@ -3,7 +3,9 @@
 //! * `cargo run --release -p sixbar-plant --example study -- faces DT_S` : metrics and the
 //!   sequence of resting faces for one physics step;
 //! * `... -- mirror SECONDS` : Table 4 against its mirror image (L1 <-> L2), COM error per second;
-//! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM.
+//! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM;
+//! * `... -- halving DT_S SECONDS` : Table 4 at `DT` and `DT/2` side by side, the COM gap and the
+//!   resting face of each every half second (where and how fast two steps part).
 
 use sixbar_hal::BankCommand;
 use sixbar_model::Robot;
@@ -119,6 +121,36 @@ fn translate(dx: f64) {
     );
 }
 
+fn halving(dt: f64, seconds: f64) {
+    let (mut a, mut b) = (settled(dt), settled(dt / 2.0));
+    let (mut ma, mut mb) = (
+        MetricsRecorder::new(a.robot().params()),
+        MetricsRecorder::new(b.robot().params()),
+    );
+    for i in 0..(seconds * 1000.0) as u64 {
+        let cmd = table4(i as f64 * 1e-3, false);
+        for (p, m) in [(&mut a, &mut ma), (&mut b, &mut mb)] {
+            p.apply_command(&cmd).expect("in stroke");
+            p.advance(1000);
+            m.record(&p.snapshot());
+        }
+        if (i + 1) % 500 == 0 {
+            let (ca, cb) = (a.snapshot().com_m, b.snapshot().com_m);
+            let gap = ((ca[0] - cb[0]).powi(2) + (ca[1] - cb[1]).powi(2)).sqrt();
+            println!(
+                "t = {:>5.1} s: COM ({:+.5}, {:+.5}) vs ({:+.5}, {:+.5}), gap {gap:.2e} m, tips {} vs {}",
+                (i + 1) as f64 * 1e-3,
+                ca[0],
+                ca[1],
+                cb[0],
+                cb[1],
+                ma.clone().finish().tip_overs,
+                mb.clone().finish().tip_overs,
+            );
+        }
+    }
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let num = |i: usize, default: f64| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(default);
@@ -126,6 +158,9 @@ fn main() {
         Some("faces") => faces(num(2, 1e-3)),
         Some("mirror") => mirror(num(2, 30.0)),
         Some("translate") => translate(num(2, 0.5)),
-        _ => eprintln!("usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M]"),
+        Some("halving") => halving(num(2, 1e-3), num(3, 60.0)),
+        _ => eprintln!(
+            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS]"
+        ),
     }
 }

@@ -1463,6 +1463,9 @@ impl World {
                         } else {
                             Vector2::zeros()
                         };
+                        // from here on the Coulomb impulse rides on the normal row (the block
+                        // is re-collected), is reported and counted in the actuator forces
+                        f.fdir3 = f.t1 * f.fdir.x + f.t2 * f.fdir.y;
                         // take the stick impulse back: the Coulomb impulse replaces it
                         let lam = f.lam;
                         f.lam = Vector2::zeros();

@@ -321,6 +321,38 @@ fn bar_slides_above_the_friction_angle_with_dynamic_friction() {
     }
 }
 
+/// The substep in which a sticking contact breaks away reports (and counts) its Coulomb
+/// friction like any other: tilting past the friction angle, the friction at each foot never
+/// drops out while the bar is loaded downhill.
+#[test]
+fn friction_is_reported_through_break_away() {
+    let mut w = bar_on_slope(0.0);
+    let theta = f64::to_radians(50.0);
+    let mut slid = false;
+    for i in 0..=1500 {
+        let th = step(i as f64 * 1e-3, 0.0, 0.0, 1.0, theta);
+        w.config_mut().gravity_m_s2 = V3::new(G * th.sin(), 0.0, -G * th.cos());
+        w.step_period(1e-3, 1);
+        slid |= w.com_velocity().x > 1e-3;
+        if th < f64::to_radians(40.0) {
+            continue;
+        }
+        for (n, c) in w.node_contacts().iter().enumerate() {
+            assert!(c.touching, "node {n} lifted at step {i}");
+            let ratio = c.friction_n.norm() / c.normal_n;
+            // sticking: the downhill load (tan 40 deg = 0.84 of N); sliding: 0.7..0.9 of N
+            assert!(
+                (0.69..=0.901).contains(&ratio),
+                "step {i} ({:.2} deg), node {n}: friction {:.3} N for normal {:.3} N",
+                th.to_degrees(),
+                c.friction_n.norm(),
+                c.normal_n
+            );
+        }
+    }
+    assert!(slid, "the bar broke away and slid");
+}
+
 // ---- 5. convergence --------------------------------------------------------------------------
 
 fn com_after(dt: f64, seconds: f64) -> [f64; 3] {
