@@ -5,10 +5,14 @@
 //! * `... -- mirror SECONDS` : Table 4 against its mirror image (L1 <-> L2), COM error per second;
 //! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM;
 //! * `... -- halving DT_S SECONDS` : Table 4 at `DT` and `DT/2` side by side, the COM gap and the
-//!   resting face of each every half second (where and how fast two steps part).
+//!   resting face of each every half second (where and how fast two steps part);
+//! * `... -- ensemble DT_S` : 60 s of Table 4 for nine robots whose friction coefficients or bar
+//!   mass differ from the paper's by 0.1-0.2 %: mean, spread and range of the distance (how
+//!   well-conditioned the 60 s displacement is, and what a step converges to in distribution).
 
 use sixbar_hal::BankCommand;
-use sixbar_model::Robot;
+use sixbar_model::{Robot, RobotParams};
+use sixbar_plant::ensemble::{Spread, perturbed_params};
 use sixbar_plant::metrics::MetricsRecorder;
 use sixbar_plant::world::step;
 use sixbar_plant::{Plant, PlantConfig, face_name};
@@ -121,6 +125,37 @@ fn translate(dx: f64) {
     );
 }
 
+fn ensemble(dt: f64) {
+    let mut d = Vec::new();
+    for (name, params) in perturbed_params(&RobotParams::default()) {
+        let mut p = Plant::new(
+            Robot::new(params).expect("valid perturbed robot"),
+            PlantConfig {
+                dt_s: dt,
+                ..Default::default()
+            },
+        )
+        .expect("valid step");
+        p.settle();
+        let mut m = MetricsRecorder::new(p.robot().params());
+        m.record(&p.snapshot());
+        for i in 0..60_000u64 {
+            p.apply_command(&table4(i as f64 * 1e-3, false))
+                .expect("in stroke");
+            p.advance(1000);
+            m.record(&p.snapshot());
+        }
+        let r = m.finish();
+        println!(
+            "{name:>12}: D = {:.4} m at {:.1} deg, {} tip-overs, peak contact {:.1} N",
+            r.distance_m, r.direction_deg, r.tip_overs, r.peak_contact_force_n
+        );
+        d.push(r.distance_m);
+    }
+    let s = Spread::of(&d).expect("finite distances");
+    println!("dt = {dt} s: D (m) {s}");
+}
+
 fn halving(dt: f64, seconds: f64) {
     let (mut a, mut b) = (settled(dt), settled(dt / 2.0));
     let (mut ma, mut mb) = (
@@ -159,8 +194,9 @@ fn main() {
         Some("mirror") => mirror(num(2, 30.0)),
         Some("translate") => translate(num(2, 0.5)),
         Some("halving") => halving(num(2, 1e-3), num(3, 60.0)),
+        Some("ensemble") => ensemble(num(2, 1e-3)),
         _ => eprintln!(
-            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS]"
+            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] | ensemble [DT_S]"
         ),
     }
 }

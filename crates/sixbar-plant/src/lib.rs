@@ -10,7 +10,8 @@
 //!   [`Plant::snapshot`]: the ground truth ([`Snapshot`]).
 //! * [`PlantBank`]: the plant behind the HAL's [`ActuatorBank`] for in-process lockstep, and
 //!   [`run_lockstep`], the one loop that `sixbar simulate` and the two-process demo share.
-//! * [`metrics`]: the locomotion metrics of section 3.2; [`trajectory`]: the CSV writer.
+//! * [`metrics`]: the locomotion metrics of section 3.2; [`trajectory`]: the CSV writer;
+//!   [`ensemble`]: perturbed robots and spreads for sensitivity and convergence studies.
 //!
 //! Units are SI; world `z` is up and the ground is the plane `z = 0`. Node indices are 0-based
 //! (`n1` is index 0) as everywhere in code; user-facing text uses the paper's 1-based names.
@@ -18,6 +19,7 @@
 #![warn(missing_docs)]
 
 pub mod config;
+pub mod ensemble;
 mod imu;
 mod lockstep;
 pub mod metrics;

@@ -732,3 +732,43 @@ fn explore() {
     };
     print(&format!("heading {h}"), &run(&s));
 }
+
+/// Convergence in distribution: a single 60 s result is decided by near-ties (a 0.1 % change of
+/// a friction coefficient moves it by 10-20 %, `docs/plant.md`), so the default step is judged
+/// on the mean progress of nine such robots, against a step four times finer (a bias like Table
+/// 4's 25 % at 1 ms would be over 5 standard errors; 3 are allowed). Release, about a
+/// minute: `cargo test --release -p sixbar-plant --test rolling -- --ignored --nocapture converges`.
+#[test]
+#[ignore = "long: 18 runs of 60 s"]
+fn rolling_progress_converges_in_distribution_with_the_step() {
+    use sixbar_plant::ensemble::{Spread, perturbed_params};
+    let ensemble = |dt_s: f64| {
+        let along: Vec<f64> = perturbed_params(&RobotParams::default())
+            .iter()
+            .map(|(name, params)| {
+                let r = run(&Setup {
+                    params: *params,
+                    seconds: 60.0,
+                    dt_s,
+                    ..Default::default()
+                });
+                assert!(
+                    matches!(r.state, State::Running { .. }),
+                    "{name} at {dt_s} s: {:?}",
+                    r.state
+                );
+                print(&format!("dt {dt_s} s, {name}"), &r);
+                r.metrics.along_heading_m
+            })
+            .collect();
+        Spread::of(&along).expect("finite")
+    };
+    let (coarse, fine) = (ensemble(PlantConfig::default().dt_s), ensemble(0.25e-3));
+    println!("default step: along (m) {coarse}\n0.25 ms:      along (m) {fine}");
+    assert!(coarse.mean > 0.5 && fine.mean > 0.5, "the robot rolls");
+    let sep = coarse.separation(&fine);
+    assert!(
+        sep < 3.0,
+        "the default step's mean progress is {sep:.1} standard errors from the 0.25 ms one"
+    );
+}
