@@ -19,7 +19,7 @@ use sixbar_control::{
     ScheduleParams, TimetableGait, TipTable,
 };
 use sixbar_model::{Robot, RobotParams};
-use sixbar_plant::{PlantConfig, PreloadPose, StringLaw};
+use sixbar_plant::{FrictionParams, PlantConfig, PreloadPose, StringLaw};
 pub use sixbar_record::capture::TableInputs;
 use std::path::{Path, PathBuf};
 
@@ -315,6 +315,11 @@ pub struct PlantModelArgs {
     /// Hull face put on the ground first, as the paper's 1-based node numbers, e.g. `5,11,12`.
     #[arg(long, value_name = "I,J,K", value_parser = parse_face)]
     pub rest_face: Option<[usize; 3]>,
+    /// Turn a sliding contact's friction with its slip inside the physics step (implicit
+    /// direction, `FrictionParams::implicit_direction`): ten times less sensitive 60 s results;
+    /// off, the model the measured figures were made with (docs/plant.md).
+    #[arg(long)]
+    pub implicit_friction: bool,
 }
 
 impl PlantModelArgs {
@@ -333,6 +338,10 @@ impl PlantModelArgs {
             preload_pose: self.preload_pose,
             rest_face: self.rest_face,
             control_period_us,
+            friction: FrictionParams {
+                implicit_direction: self.implicit_friction,
+                ..d.friction
+            },
             ..d
         }
     }
@@ -361,6 +370,9 @@ impl PlantModelArgs {
                 "--rest-face".to_string(),
                 format!("{},{},{}", i + 1, j + 1, k + 1),
             ]);
+        }
+        if self.implicit_friction {
+            a.push("--implicit-friction".to_string());
         }
         a
     }

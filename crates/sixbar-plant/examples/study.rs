@@ -6,16 +6,19 @@
 //! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM;
 //! * `... -- halving DT_S SECONDS` : Table 4 at `DT` and `DT/2` side by side, the COM gap and the
 //!   resting face of each every half second (where and how fast two steps part);
-//! * `... -- ensemble DT_S` : 60 s of Table 4 for nine robots whose friction coefficients or bar
-//!   mass differ from the paper's by 0.1-0.2 %: mean, spread and range of the distance (how
-//!   well-conditioned the 60 s displacement is, and what a step converges to in distribution).
+//! * `... -- ensemble DT_S [K C S]` : 60 s of Table 4 for nine robots whose friction
+//!   coefficients or bar mass differ from the paper's by 0.1-0.2 %: mean, spread and range of the
+//!   distance (how well-conditioned the 60 s displacement is, and what a step converges to in
+//!   distribution); optionally with the ground stiffness, the ground damping and the stiction
+//!   deformation scaled by K, C and S (how much the result depends on the contact model), and
+//!   with `implicit` the friction direction of `FrictionParams::implicit_direction`.
 
 use sixbar_hal::BankCommand;
 use sixbar_model::{Robot, RobotParams};
 use sixbar_plant::ensemble::{Spread, perturbed_params};
 use sixbar_plant::metrics::MetricsRecorder;
 use sixbar_plant::world::step;
-use sixbar_plant::{Plant, PlantConfig, face_name};
+use sixbar_plant::{ContactParams, Plant, PlantConfig, face_name};
 
 const T4: [&str; 6] = [
     "+-000000+-00",
@@ -125,17 +128,23 @@ fn translate(dx: f64) {
     );
 }
 
-fn ensemble(dt: f64) {
+fn ensemble(dt: f64, [k, c, s]: [f64; 3], implicit_direction: bool) {
+    let mut cfg = PlantConfig {
+        dt_s: dt,
+        ..Default::default()
+    };
+    let g = ContactParams::GROUND;
+    cfg.ground = Some(ContactParams {
+        stiffness: g.stiffness * k,
+        max_damping_n_s_per_m: g.max_damping_n_s_per_m * c,
+        ..g
+    });
+    cfg.friction.stiction_deformation_m *= s;
+    cfg.friction.implicit_direction = implicit_direction;
     let mut d = Vec::new();
     for (name, params) in perturbed_params(&RobotParams::default()) {
-        let mut p = Plant::new(
-            Robot::new(params).expect("valid perturbed robot"),
-            PlantConfig {
-                dt_s: dt,
-                ..Default::default()
-            },
-        )
-        .expect("valid step");
+        let mut p = Plant::new(Robot::new(params).expect("valid perturbed robot"), cfg)
+            .expect("valid configuration");
         p.settle();
         let mut m = MetricsRecorder::new(p.robot().params());
         m.record(&p.snapshot());
@@ -152,8 +161,10 @@ fn ensemble(dt: f64) {
         );
         d.push(r.distance_m);
     }
-    let s = Spread::of(&d).expect("finite distances");
-    println!("dt = {dt} s: D (m) {s}");
+    let spread = Spread::of(&d).expect("finite distances");
+    println!(
+        "dt = {dt} s, ground stiffness x {k}, damping x {c}, stiction deformation x {s}, implicit friction direction {implicit_direction}: D (m) {spread}"
+    );
 }
 
 fn halving(dt: f64, seconds: f64) {
@@ -194,9 +205,13 @@ fn main() {
         Some("mirror") => mirror(num(2, 30.0)),
         Some("translate") => translate(num(2, 0.5)),
         Some("halving") => halving(num(2, 1e-3), num(3, 60.0)),
-        Some("ensemble") => ensemble(num(2, 1e-3)),
+        Some("ensemble") => ensemble(
+            num(2, 1e-3),
+            [num(3, 1.0), num(4, 1.0), num(5, 1.0)],
+            args.get(6).is_some_and(|a| a == "implicit"),
+        ),
         _ => eprintln!(
-            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] | ensemble [DT_S]"
+            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] | ensemble [DT_S] [K C S] [implicit]"
         ),
     }
 }

@@ -103,6 +103,12 @@ pub struct FrictionParams {
     pub stiction_deformation_m: f64,
     /// Friction coefficient between two bars (not in the paper; 0.3, tube on tube).
     pub bar_bar_mu: f64,
+    /// Turn a sliding ground contact's Coulomb force with its slip within the step (implicit
+    /// direction: across the slip it is a damper `mu N / |v|` in the direct solve). Off by
+    /// default: the explicit direction of the start of the step is what the measured figures
+    /// and the rolling gait's tests were made with; on, 60 s results are about ten times less
+    /// sensitive to 0.1 % parameter changes (`docs/plant.md`, "Convergence and sensitivity").
+    pub implicit_direction: bool,
 }
 
 impl Default for FrictionParams {
@@ -112,6 +118,7 @@ impl Default for FrictionParams {
             transition_velocity_m_s: 1e-2,
             stiction_deformation_m: 5e-5,
             bar_bar_mu: 0.3,
+            implicit_direction: false,
         }
     }
 }

@@ -250,6 +250,11 @@ struct FrictionRow {
     fdir: Vector2<f64>,
     /// Sliding: unit direction of the friction impulse on A (3-D; zero: no friction).
     fdir3: V3,
+    /// Sliding (ground): the Coulomb force's turn towards the slip of the end of the substep,
+    /// linearised: a damper across the slip, direction, response and `h mu N / |v|`.
+    drag: Option<(V3, PointResp, f64)>,
+    /// Impulse of the `drag` row.
+    drag_lam: f64,
     /// The anchor the row sticks to (ground).
     anchor: Option<[f64; 2]>,
     /// Stick/slip changed in this substep (at most once, no cycling).
@@ -284,6 +289,8 @@ enum BKind {
     Nor(usize),
     /// Component `c` of the sticking friction row `frows[i]`.
     Fric(usize, usize),
+    /// The damper across the slip of the sliding friction row `frows[i]`.
+    Drag(usize),
 }
 
 /// A soft row of the direct block solve: impulse `lam = a - k (J v+)`, `J v` the sum of
@@ -1018,6 +1025,15 @@ impl World {
                             -vt / speed,
                         ),
                     };
+                    // optionally, a sliding contact's friction turns with its slip within the
+                    // step: across the slip it acts as a damper `mu N / |v|` (implicit, like the
+                    // strings' damping; the explicit direction resolves it only for
+                    // h < 2 m |v| / (mu N), a fraction of a ms at the slip speeds of Table 4)
+                    let drag = (fr.implicit_direction && stick.is_none()).then(|| {
+                        let across = V3::new(-vt.y, vt.x, 0.0) / speed;
+                        let c = mu * (hf0 / h) / speed.max(fr.stiction_velocity_m_s);
+                        (across, self.node_resp(i, across), h * c)
+                    });
                     self.frows.push(FrictionRow {
                         normal: ni,
                         t1: V3::x(),
@@ -1028,6 +1044,8 @@ impl World {
                         b_stick,
                         fdir,
                         fdir3: V3::new(fdir.x, fdir.y, 0.0),
+                        drag,
+                        drag_lam: 0.0,
                         anchor,
                         switched: false,
                         mu,
@@ -1137,6 +1155,8 @@ impl World {
             b_stick: 0.0,
             fdir: Vector2::new(fdir3.dot(&t1), fdir3.dot(&t2)),
             fdir3,
+            drag: None,
+            drag_lam: 0.0,
             anchor: None,
             switched: false,
             mu,
@@ -1168,6 +1188,15 @@ impl World {
             if !self.nrows[i].out {
                 let row = self.normal_brow(i);
                 self.brows.push(row);
+            }
+        }
+        for (i, f) in self.frows.iter().enumerate() {
+            if let (None, Some((dir, resp, b))) = (f.stick, f.drag)
+                && !self.nrows[f.normal].out
+            {
+                self.brows.push(BRow::new(BKind::Drag(i), 0.0, 1.0 / b));
+                let row = self.brows.last_mut().expect("just pushed");
+                row.node(dir, dir, resp);
             }
         }
         for (i, f) in self.frows.iter().enumerate() {
@@ -1368,6 +1397,7 @@ impl World {
             BKind::Str(i) => self.srows[i].lam,
             BKind::Nor(i) => self.nrows[i].lam,
             BKind::Fric(i, c) => self.frows[i].lam[c],
+            BKind::Drag(i) => self.frows[i].drag_lam,
         }
     }
 
@@ -1376,6 +1406,7 @@ impl World {
             BKind::Str(i) => self.srows[i].lam = lam,
             BKind::Nor(i) => self.nrows[i].lam = lam,
             BKind::Fric(i, c) => self.frows[i].lam[c] = lam,
+            BKind::Drag(i) => self.frows[i].drag_lam = lam,
         }
     }
 
@@ -1392,6 +1423,7 @@ impl World {
                 BKind::Str(i) => self.srows[i].lam,
                 BKind::Nor(i) => self.nrows[i].lam,
                 BKind::Fric(i, c) => self.frows[i].lam[c],
+                BKind::Drag(i) => self.frows[i].drag_lam,
             };
             self.bres.push(r.inv_k * (r.a - lam) - r.jv(&self.v));
         }
@@ -1447,6 +1479,11 @@ impl World {
                     let bound = f.mu * self.nrows[f.normal].lam.max(0.0);
                     (f.lam.norm() > bound).then_some(0.0)
                 }
+                // the damper across the slip leaves with its contact's normal row
+                BKind::Drag(i) => {
+                    let f = &self.frows[i];
+                    self.nrows[f.normal].out.then_some(-f.drag_lam)
+                }
             };
             match remove {
                 Some(fix) => {
@@ -1482,7 +1519,7 @@ impl World {
                         match kind {
                             BKind::Str(i) => self.srows[i].out = true,
                             BKind::Nor(i) => self.nrows[i].out = true,
-                            BKind::Fric(..) => {}
+                            BKind::Fric(..) | BKind::Drag(_) => {}
                         }
                         self.brows.remove(p);
                     }
@@ -1534,8 +1571,12 @@ impl World {
                         self.point_resp(pb[0].bar, pb[0].s, fr)
                             .apply(&mut self.v, 1.0);
                     }
+                    if let Some((_, resp, _)) = f.drag {
+                        resp.apply(&mut self.v, -f.drag_lam);
+                    }
                     let row = &mut self.frows[r];
                     row.switched = true;
+                    row.drag_lam = 0.0;
                     if row.pb.is_none() {
                         row.stick = Some((Vector2::zeros(), row.b_stick));
                         row.anchor = Some([self.x[node].x, self.x[node].y]);
@@ -1569,7 +1610,10 @@ impl World {
             if f.stick.is_none() {
                 let nrow = self.nrows[f.normal];
                 let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
-                let fr = f.fdir3 * (f.mu * lam_n);
+                let mut fr = f.fdir3 * (f.mu * lam_n);
+                if let Some((across, _, _)) = f.drag {
+                    fr += across * f.drag_lam;
+                }
                 self.frows[i].lam = Vector2::new(fr.dot(&f.t1), fr.dot(&f.t2));
             }
         }

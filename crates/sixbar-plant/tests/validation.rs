@@ -353,6 +353,64 @@ fn friction_is_reported_through_break_away() {
     assert!(slid, "the bar broke away and slid");
 }
 
+/// A bar lying along x on a slope tilted sideways by `theta` (downhill +y), extending at
+/// `rate`, so that both end caps slide apart along x at `rate / 2` under a sideways load: Coulomb
+/// friction opposing the slip gives a sideways creep `v_y = (rate / 2) tan(theta) / mu`.
+fn sideways_creep(implicit_direction: bool, theta: f64, rate: f64) -> f64 {
+    let mut w = bar_on_slope(0.0);
+    let cfg = w.config_mut();
+    cfg.static_mu = 0.7;
+    cfg.dynamic_mu = 0.7;
+    cfg.friction.implicit_direction = implicit_direction;
+    cfg.actuator.max_speed_m_s = rate;
+    // bar_on_slope lays the bar along y: turn it along x
+    let (x, v) = (w.positions().to_vec(), w.velocities().to_vec());
+    let turned: Vec<V3> = x.iter().map(|p| V3::new(p.y, -p.x, p.z)).collect();
+    w.set_state(&turned, &v);
+    for _ in 0..200 {
+        w.step_period(1e-3, 1);
+    }
+    tilt_sideways(&mut w, theta);
+    w.set_target(0, 0.26);
+    // past the start of the extension, then average the sideways speed over 2 s
+    for _ in 0..500 {
+        w.step_period(1e-3, 1);
+    }
+    let (t0, y0) = (w.time_s(), w.com().y);
+    for _ in 0..2000 {
+        w.step_period(1e-3, 1);
+    }
+    (w.com().y - y0) / (w.time_s() - t0)
+}
+
+fn tilt_sideways(w: &mut World, theta: f64) {
+    for i in 0..=1000 {
+        let th = step(i as f64 * 1e-3, 0.0, 0.0, 1.0, theta);
+        w.config_mut().gravity_m_s2 = V3::new(0.0, G * th.sin(), -G * th.cos());
+        w.step_period(1e-3, 1);
+    }
+}
+
+#[test]
+fn sliding_friction_turns_with_the_slip_when_implicit() {
+    // 5 mm/s of slip per end: across the slip the friction is a damper mu N / |v| = 100 N s/m
+    // on an end of 40 g, which a 1 ms step resolves only implicitly
+    let (theta, rate) = (f64::to_radians(3.0), 0.01);
+    let r = theta.tan() / 0.7;
+    let expect = 0.5 * rate * r / (1.0 - r * r).sqrt();
+    let implicit = sideways_creep(true, theta, rate);
+    let explicit = sideways_creep(false, theta, rate);
+    eprintln!(
+        "sideways creep: law {expect:.3e}, implicit {implicit:.3e}, explicit {explicit:.3e} m/s"
+    );
+    // measured: 2.9 % low at 1 ms, 0.6 % at 0.5 ms, 0.1 % at 0.25 ms (first order); the
+    // explicit direction is 39 % low at 1 ms and does not converge (64 %, 34 % low)
+    assert!(
+        (implicit / expect - 1.0).abs() < 0.05,
+        "implicit direction: {implicit:e} m/s against {expect:e}"
+    );
+}
+
 // ---- 5. convergence --------------------------------------------------------------------------
 
 fn com_after(dt: f64, seconds: f64) -> [f64; 3] {

@@ -775,6 +775,7 @@ mod tests {
             string_law: StringLaw::TensionOnly,
             preload_pose: Some(PreloadPose::Table2),
             rest_face: Some([4, 10, 11]),
+            implicit_friction: true,
         };
         let a = o.to_args();
         assert_eq!(
@@ -789,10 +790,12 @@ mod tests {
                 "--preload-pose",
                 "table2",
                 "--rest-face",
-                "5,11,12"
+                "5,11,12",
+                "--implicit-friction"
             ]
         );
         assert_eq!(parse(&a).plant, o);
+        assert!(o.config(1000).friction.implicit_direction);
         let d = parse(&[]);
         assert_eq!(
             (d.plant.string_law, d.plant.rest_face, d.clock, d.period_us),
