@@ -387,9 +387,14 @@ pub struct World {
     frows: Vec<FrictionRow>,
     forces: Vec<V3>,
     /// Rows of the direct block solve and the Cholesky factor of its symmetric part
-    /// `S0 = K^-1 + J W J^T` (lower triangle, row-major).
+    /// `S0 = K^-1 + J W J^T` (lower triangle, row-major, row stride `bstride`).
     brows: Vec<BRow>,
     bmat: Vec<f64>,
+    /// Row stride of `bmat`: fixed while the block fits, so that the leading rows of the factor
+    /// stay in place when later rows change.
+    bstride: usize,
+    /// The rows the factor in `bmat` was computed for.
+    fkinds: Vec<BKind>,
     /// Reciprocals of the diagonal of that factor (the triangular solves multiply by them).
     bdinv: Vec<f64>,
     bres: Vec<f64>,
@@ -511,7 +516,9 @@ impl World {
             frows: Vec::with_capacity(n + 16),
             forces: Vec::with_capacity(n),
             brows: Vec::with_capacity(ns + 3 * n),
-            bmat: Vec::with_capacity((ns + 3 * n) * (ns + 3 * n)),
+            bmat: vec![0.0; (ns + 3 * n) * (ns + 3 * n)],
+            bstride: ns + 3 * n,
+            fkinds: Vec::with_capacity(ns + 3 * n),
             bdinv: Vec::with_capacity(ns + 3 * n),
             bres: Vec::with_capacity(ns + 3 * n),
             ycols: Vec::with_capacity(n + 16),
@@ -1268,12 +1275,34 @@ impl World {
     /// Sherman-Morrison-Woodbury identity, `S^-1 = S0^-1 - S0^-1 Y C^-1 E^T S0^-1` with the
     /// small `C = I + E^T S0^-1 Y = I + P^T Q`, `P = L^-1 E`, `Q = L^-1 Y` (forward solves only;
     /// `P` is cheap, the sliding normal rows coming after the strings).
-    fn factor_block(&mut self) {
+    ///
+    /// `reuse`: the factor in `bmat` is of an earlier active-set pass of this substep. `S0`'s
+    /// row of a block row depends only on that row and the bars (unchanged within a substep),
+    /// and row `p` of the Cholesky factor only on rows `0..=p` of `S0`, so the rows before the
+    /// first one that differs from that factor's rows are kept (the same bits as a
+    /// refactorization: the rows that change in a pass are usually the trailing contact rows).
+    fn factor_block(&mut self, reuse: bool) {
         let n = self.brows.len();
+        let mut keep = if reuse {
+            self.fkinds
+                .iter()
+                .zip(&self.brows)
+                .take_while(|(k, r)| **k == r.kind)
+                .count()
+        } else {
+            0
+        };
+        if n > self.bstride {
+            self.bstride = n;
+            self.bmat.resize(n * n, 0.0);
+            keep = 0;
+        }
+        let ld = self.bstride;
+        self.fkinds.clear();
+        self.fkinds.extend(self.brows.iter().map(|r| r.kind));
         // only the lower triangle is ever read (assembly, factor, solves): zero just that
-        self.bmat.resize(n * n, 0.0);
-        for p in 0..n {
-            self.bmat[p * n..=p * n + p].fill(0.0);
+        for p in keep..n {
+            self.bmat[p * ld..=p * ld + p].fill(0.0);
         }
         for e in &mut self.bar_ends {
             e.clear();
@@ -1324,11 +1353,14 @@ impl World {
                 // alpha is 2 or -1, so `(alpha ja).jb` is `alpha (ja.jb)` to the bit
                 let same = (ea.j * 2.0, -lk * ea.ju);
                 let other = (-ea.j, lk * ea.ju);
-                // lower triangle of S0: the ends are in row order
-                let row = &mut self.bmat[ea.row * n..ea.row * n + ea.row + 1];
-                for eb in ends.iter().take_while(|e| e.row <= ea.row) {
-                    let (ja, bu) = if ea.node == eb.node { same } else { other };
-                    row[eb.row] += im * (ja.dot(&eb.j) + bu * eb.ju);
+                // lower triangle of S0 (the rows of the kept factor excepted): the ends are in
+                // row order
+                if ea.row >= keep {
+                    let row = &mut self.bmat[ea.row * ld..ea.row * ld + ea.row + 1];
+                    for eb in ends.iter().take_while(|e| e.row <= ea.row) {
+                        let (ja, bu) = if ea.node == eb.node { same } else { other };
+                        row[eb.row] += im * (ja.dot(&eb.j) + bu * eb.ju);
+                    }
                 }
                 for eb in &self.slide_ends[k] {
                     let (ja, bu) = if ea.node == eb.node { same } else { other };
@@ -1336,10 +1368,10 @@ impl World {
                 }
             }
         }
-        for (p, r) in self.brows.iter().enumerate() {
-            self.bmat[p * n + p] += r.inv_k;
+        for (p, r) in self.brows.iter().enumerate().skip(keep) {
+            self.bmat[p * ld + p] += r.inv_k;
         }
-        cholesky_in_place(&mut self.bmat, n, &mut self.bdinv);
+        cholesky_in_place(&mut self.bmat, n, ld, keep, &mut self.bdinv);
         // Q = L^-1 Y and P = L^-1 E (e_q's forward solve starts at row q)
         self.pmat.clear();
         self.pmat.resize(m * n, 0.0);
@@ -1348,13 +1380,14 @@ impl World {
                 &self.bmat,
                 &self.bdinv,
                 n,
+                ld,
                 &mut self.ymat[c * n..(c + 1) * n],
                 0,
             );
             let q = self.ycols[c];
             let col = &mut self.pmat[c * n..(c + 1) * n];
             col[q] = 1.0;
-            forward_solve(&self.bmat, &self.bdinv, n, col, q);
+            forward_solve(&self.bmat, &self.bdinv, n, ld, col, q);
         }
         self.factor_capacitance();
     }
@@ -1427,7 +1460,8 @@ impl World {
             };
             self.bres.push(r.inv_k * (r.a - lam) - r.jv(&self.v));
         }
-        forward_solve(&self.bmat, &self.bdinv, n, &mut self.bres, 0);
+        let ld = self.bstride;
+        forward_solve(&self.bmat, &self.bdinv, n, ld, &mut self.bres, 0);
         let m = self.ycols.len();
         if m > 0 {
             // Woodbury: y -= Q C^-1 P^T y
@@ -1449,7 +1483,7 @@ impl World {
                 }
             }
         }
-        backward_solve(&self.bmat, &self.bdinv, n, &mut self.bres);
+        backward_solve(&self.bmat, &self.bdinv, n, ld, &mut self.bres);
         for p in 0..n {
             let (kind, d) = (self.brows[p].kind, self.bres[p]);
             self.brows[p].apply(&mut self.v, d);
@@ -1538,7 +1572,7 @@ impl World {
     /// is privileged by its order, so mirror-symmetric motions stay symmetric.
     fn solve_rows(&mut self) {
         self.collect_block();
-        self.factor_block();
+        self.factor_block(false);
         let nf = self.frows.len();
         self.solve_block();
         let mut guard = 0;
@@ -1594,7 +1628,7 @@ impl World {
             }
             if refactor {
                 self.collect_block();
-                self.factor_block();
+                self.factor_block(true);
             } else {
                 for c in 0..self.stopped.len() {
                     self.drop_sliding_row(self.stopped[c]);
@@ -1805,20 +1839,28 @@ impl World {
 }
 
 /// In-place Cholesky `S = L L^T` of the dense symmetric positive-definite `n x n` matrix `a`
-/// (row-major, only the lower triangle is read); the lower triangle receives `L` and `dinv` the
-/// reciprocals of its diagonal. A non-positive pivot (impossible for `S`, kept as a guard) is
-/// replaced by a tiny positive one.
-fn cholesky_in_place(a: &mut [f64], n: usize, dinv: &mut Vec<f64>) {
-    dinv.clear();
+/// (row-major with row stride `ld`, only the lower triangle is read); the lower triangle
+/// receives `L` and `dinv` the reciprocals of its diagonal. The first `keep` rows (and
+/// `dinv[..keep]`) already hold their factor and are left alone: entry `(i, j)` of `L` depends
+/// only on rows `i` and `j`, so the rest is computed to the same bits as a full factorization. A
+/// non-positive pivot (impossible for `S`, kept as a guard) is replaced by a tiny positive one.
+fn cholesky_in_place(a: &mut [f64], n: usize, ld: usize, keep: usize, dinv: &mut Vec<f64>) {
+    dinv.truncate(keep);
     for j in 0..n {
-        let (_, rest) = a.split_at_mut(j * n);
-        let (row_j, below) = rest.split_at_mut(n);
-        let d = row_j[j] - dot(&row_j[..j], &row_j[..j]);
-        let d = if d > 0.0 { d.sqrt() } else { 1e-150 };
-        row_j[j] = d;
-        let inv = 1.0 / d;
-        dinv.push(inv);
-        for row_i in below.chunks_exact_mut(n) {
+        let (_, rest) = a.split_at_mut(j * ld);
+        let (row_j, below) = rest.split_at_mut(ld);
+        let inv = if j < keep {
+            dinv[j]
+        } else {
+            let d = row_j[j] - dot(&row_j[..j], &row_j[..j]);
+            let d = if d > 0.0 { d.sqrt() } else { 1e-150 };
+            row_j[j] = d;
+            let inv = 1.0 / d;
+            dinv.push(inv);
+            inv
+        };
+        let skip = keep.saturating_sub(j + 1);
+        for row_i in below.chunks_exact_mut(ld).take(n - j - 1).skip(skip) {
             row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) * inv;
         }
     }
@@ -1848,16 +1890,16 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// Solves `L y = b` in place with the factor of [`cholesky_in_place`] (`dinv`: the reciprocals
 /// of its diagonal; a multiplication instead of a division keeps the serial dependency chain
 /// of the substitution short), `b` being zero above row `from`.
-fn forward_solve(l: &[f64], dinv: &[f64], n: usize, b: &mut [f64], from: usize) {
-    for (i, row) in l.chunks_exact(n).enumerate().skip(from) {
+fn forward_solve(l: &[f64], dinv: &[f64], n: usize, ld: usize, b: &mut [f64], from: usize) {
+    for (i, row) in l[..n * ld].chunks_exact(ld).enumerate().skip(from) {
         b[i] = (b[i] - dot(&row[from..i], &b[from..i])) * dinv[i];
     }
 }
 
 /// Solves `L^T x = y` in place with the factor of [`cholesky_in_place`] (column-oriented, so
 /// that `L` is read by rows).
-fn backward_solve(l: &[f64], dinv: &[f64], n: usize, b: &mut [f64]) {
-    for (i, row) in l.chunks_exact(n).enumerate().rev() {
+fn backward_solve(l: &[f64], dinv: &[f64], n: usize, ld: usize, b: &mut [f64]) {
+    for (i, row) in l[..n * ld].chunks_exact(ld).enumerate().rev() {
         let xi = b[i] * dinv[i];
         b[i] = xi;
         for (bk, lik) in b[..i].iter_mut().zip(&row[..i]) {
