@@ -328,6 +328,33 @@ impl BRow {
             inv_k,
         }
     }
+    /// Reuses this row's storage for a new row (its ends and responses are added next).
+    #[inline]
+    fn reset(&mut self, kind: BKind, a: f64, inv_k: f64) {
+        self.kind = kind;
+        self.nends = 0;
+        self.nresp = 0;
+        self.a = a;
+        self.inv_k = inv_k;
+    }
+    /// The next row of a block being collected into `rows[..*len]`: the storage of row `*len`
+    /// is reused if there is one (no copy of the whole row).
+    #[inline]
+    fn next<'a>(
+        rows: &'a mut Vec<BRow>,
+        len: &mut usize,
+        kind: BKind,
+        a: f64,
+        inv_k: f64,
+    ) -> &'a mut BRow {
+        if *len == rows.len() {
+            rows.push(BRow::new(kind, a, inv_k));
+        }
+        let row = &mut rows[*len];
+        row.reset(kind, a, inv_k);
+        *len += 1;
+        row
+    }
     /// Adds the point at parameter `s` of a bar with measured direction `j`, applied direction
     /// `g` and the response to `g`.
     fn point(&mut self, s: f64, j: V3, g: V3, resp: PointResp) {
@@ -1175,7 +1202,9 @@ impl World {
     /// sliding contact's with its Coulomb friction), both components of every sticking ground
     /// friction row.
     fn collect_block(&mut self) {
-        self.brows.clear();
+        // the rows are written into the storage of the previous block's (no row copies)
+        let mut rows = core::mem::take(&mut self.brows);
+        let mut len = 0;
         for (i, r) in self.srows.iter().enumerate() {
             if r.out {
                 continue;
@@ -1186,15 +1215,21 @@ impl World {
                 act: -r.pj.act,
                 ..r.pj
             };
-            self.brows.push(BRow::new(BKind::Str(i), 0.0, 1.0 / r.ch));
-            let row = self.brows.last_mut().expect("just pushed");
+            let row = BRow::next(&mut rows, &mut len, BKind::Str(i), 0.0, 1.0 / r.ch);
             row.node(r.e, r.e, r.pi);
             row.node(-r.e, -r.e, neg);
         }
         for i in 0..self.nrows.len() {
             if !self.nrows[i].out {
-                let row = self.normal_brow(i);
-                self.brows.push(row);
+                let r = &self.nrows[i];
+                let row = BRow::next(
+                    &mut rows,
+                    &mut len,
+                    BKind::Nor(i),
+                    r.hf0,
+                    1.0 / r.hb.max(1e-300),
+                );
+                self.normal_brow(i, row);
             }
         }
         for (i, f) in self.frows.iter().enumerate() {
@@ -1214,17 +1249,18 @@ impl World {
                 } else {
                     (f.t2, f.pa[1])
                 };
-                self.brows
-                    .push(BRow::new(BKind::Fric(i, c), -hke[c], 1.0 / b));
-                let row = self.brows.last_mut().expect("just pushed");
+                let row = BRow::next(&mut rows, &mut len, BKind::Fric(i, c), -hke[c], 1.0 / b);
                 row.node(t, t, p);
             }
         }
+        rows.truncate(len);
+        self.brows = rows;
     }
 
-    /// The block row of contact normal `nrows[i]`: measured along the normal, applied along
-    /// the normal plus the Coulomb friction of a sliding contact (`n + mu f`).
-    fn normal_brow(&self, i: usize) -> BRow {
+    /// Writes into `row` (already reset to `Nor(i)`) the ends of contact normal `nrows[i]`:
+    /// measured along the normal, applied along the normal plus the Coulomb friction of a
+    /// sliding contact (`n + mu f`).
+    fn normal_brow(&self, i: usize, row: &mut BRow) {
         let r = &self.nrows[i];
         // the sliding friction of this contact rides on its normal impulse
         let mut g = r.n;
@@ -1240,7 +1276,6 @@ impl World {
         } else {
             self.point_resp(r.pa.bar, r.pa.s, g)
         };
-        let mut row = BRow::new(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
         if r.node == GROUND {
             row.point(r.pa.s, r.n, g, ra);
         } else {
@@ -1260,7 +1295,6 @@ impl World {
             };
             row.point(pb.s, -r.n, -g, rb);
         }
-        row
     }
 
     /// Assembles and factorizes `S = K^-1 + A` of the block rows, `A = J W G^T`. `W` is block
@@ -1417,7 +1451,11 @@ impl World {
         let Some(p) = self.brows.iter().position(|r| r.kind == BKind::Nor(i)) else {
             return;
         };
-        self.brows[p] = self.normal_brow(i);
+        let mut rows = core::mem::take(&mut self.brows);
+        let r = &self.nrows[i];
+        rows[p].reset(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
+        self.normal_brow(i, &mut rows[p]);
+        self.brows = rows;
         if let Some(c) = self.ycols.iter().position(|&q| q == p) {
             self.ycols.remove(c);
             self.ymat.drain(c * n..(c + 1) * n);
