@@ -114,10 +114,18 @@ pub struct MetricsRecorder {
 const PATH_SAMPLE_US: u64 = 10_000;
 const FACE_HOLD_US: u64 = 100_000;
 
+/// The three lowest nodes (by height, ties by index), sorted by index. One insertion pass that
+/// keeps the three smallest in order: the key is a total order, so they are the first three of
+/// a full sort.
 fn lowest_three(nodes: &[[f64; 3]; NODE_COUNT]) -> [usize; 3] {
-    let mut idx: [usize; NODE_COUNT] = core::array::from_fn(|i| i);
-    idx.sort_by(|&a, &b| nodes[a][2].total_cmp(&nodes[b][2]).then(a.cmp(&b)));
-    let mut f = [idx[0], idx[1], idx[2]];
+    let below = |a: usize, b: usize| nodes[a][2].total_cmp(&nodes[b][2]).then(a.cmp(&b)).is_lt();
+    let mut f = [usize::MAX; 3];
+    for i in 0..NODE_COUNT {
+        if let Some(p) = f.iter().position(|&j| j == usize::MAX || below(i, j)) {
+            f.copy_within(p..2, p + 1);
+            f[p] = i;
+        }
+    }
     f.sort_unstable();
     f
 }
@@ -378,5 +386,24 @@ mod tests {
         assert!((PAPER_CLAIMS.distance_m - 12.0 * core::f64::consts::PI * r).abs() < 1e-3);
         assert!((PAPER_CLAIMS.mean_speed_m_s - PAPER_CLAIMS.distance_m / 60.0).abs() < 1e-4);
         assert!((PAPER_CLAIMS.stroke_per_distance - 1.44 / PAPER_CLAIMS.distance_m).abs() < 1e-3);
+    }
+
+    #[test]
+    fn lowest_three_is_the_first_three_of_a_full_sort() {
+        // heights with ties, signed zeros and a spread, in many permutations
+        let zs = [
+            0.3, -0.0, 0.0, 0.1, 0.1, -1.0, 2.0, 0.1, 0.0, 5.0, -1.0, 0.25,
+        ];
+        for shift in 0..NODE_COUNT {
+            for stride in [1, 5, 7, 11] {
+                let nodes: [[f64; 3]; NODE_COUNT] =
+                    core::array::from_fn(|i| [0.0, 0.0, zs[(shift + stride * i) % NODE_COUNT]]);
+                let mut idx: [usize; NODE_COUNT] = core::array::from_fn(|i| i);
+                idx.sort_by(|&a, &b| nodes[a][2].total_cmp(&nodes[b][2]).then(a.cmp(&b)));
+                let mut want = [idx[0], idx[1], idx[2]];
+                want.sort_unstable();
+                assert_eq!(lowest_three(&nodes), want, "shift {shift} stride {stride}");
+            }
+        }
     }
 }
