@@ -1409,20 +1409,18 @@ impl World {
         // Q = L^-1 Y and P = L^-1 E (e_q's forward solve starts at row q)
         self.pmat.clear();
         self.pmat.resize(m * n, 0.0);
-        for c in 0..m {
-            forward_solve(
-                &self.bmat,
-                &self.bdinv,
-                n,
-                ld,
-                &mut self.ymat[c * n..(c + 1) * n],
-                0,
-            );
-            let q = self.ycols[c];
-            let col = &mut self.pmat[c * n..(c + 1) * n];
-            col[q] = 1.0;
-            forward_solve(&self.bmat, &self.bdinv, n, ld, col, q);
+        for (c, &q) in self.ycols.iter().enumerate() {
+            self.pmat[c * n + q] = 1.0;
         }
+        forward_solve_yp(
+            &self.bmat,
+            &self.bdinv,
+            n,
+            ld,
+            &mut self.ymat,
+            &mut self.pmat,
+            &self.ycols,
+        );
         self.factor_capacitance();
     }
 
@@ -1931,6 +1929,31 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 fn forward_solve(l: &[f64], dinv: &[f64], n: usize, ld: usize, b: &mut [f64], from: usize) {
     for (i, row) in l[..n * ld].chunks_exact(ld).enumerate().skip(from) {
         b[i] = (b[i] - dot(&row[from..i], &b[from..i])) * dinv[i];
+    }
+}
+
+/// The `2 m` forward solves of [`forward_solve`] for the Woodbury columns, `Q = L^-1 Y` (from
+/// row 0) and `P = L^-1 E` (column `c` from row `qs[c]`), `n` per column, interleaved by rows:
+/// each substitution is a serial chain, and independent chains overlap. Every column gets the
+/// same operations in the same order as alone.
+fn forward_solve_yp(
+    l: &[f64],
+    dinv: &[f64],
+    n: usize,
+    ld: usize,
+    y: &mut [f64],
+    p: &mut [f64],
+    qs: &[usize],
+) {
+    for (i, row) in l[..n * ld].chunks_exact(ld).enumerate() {
+        for col in y.chunks_exact_mut(n) {
+            col[i] = (col[i] - dot(&row[..i], &col[..i])) * dinv[i];
+        }
+        for (col, &q) in p.chunks_exact_mut(n).zip(qs) {
+            if i >= q {
+                col[i] = (col[i] - dot(&row[q..i], &col[q..i])) * dinv[i];
+            }
+        }
     }
 }
 
