@@ -821,8 +821,9 @@ impl World {
         (dva, dvb, lam)
     }
 
-    /// The response to a unit impulse along `dir` at parameter `s` of bar `k`.
-    #[inline]
+    /// The response to a unit impulse along `dir` at parameter `s` of bar `k` (inlined into
+    /// its callers: it runs for every row end of every substep).
+    #[inline(always)]
     fn point_resp(&self, k: usize, s: f64, dir: V3) -> PointResp {
         let (ra, rb, act) = self.response(k, dir * (1.0 - s), dir * s);
         PointResp {
