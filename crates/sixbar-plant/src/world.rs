@@ -2080,6 +2080,93 @@ pub fn closest_segments(p1: &V3, q1: &V3, p2: &V3, q2: &V3) -> (f64, f64, V3, V3
 mod tests {
     use super::*;
 
+    /// Deterministic pseudo-random numbers in [-0.5, 0.5).
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+
+    /// Lower triangle of `B B^T + n I` (row-major, row stride `ld`), symmetric positive definite.
+    fn spd(b: &[f64], n: usize, ld: usize) -> Vec<f64> {
+        let mut a = vec![0.0; ld * ld];
+        for i in 0..n {
+            for j in 0..=i {
+                let s: f64 = (0..n).map(|k| b[i * n + k] * b[j * n + k]).sum();
+                a[i * ld + j] = s + if i == j { n as f64 } else { 0.0 };
+            }
+        }
+        a
+    }
+
+    #[test]
+    fn cholesky_keeping_leading_rows_is_bit_identical_to_a_full_factorization() {
+        let (n, ld, keep) = (11, 13, 7);
+        let mut seed = 7;
+        let b0: Vec<f64> = (0..n * n).map(|_| lcg(&mut seed)).collect();
+        let mut factor = spd(&b0, n, ld);
+        let mut dinv = Vec::new();
+        cholesky_in_place(&mut factor, n, ld, 0, &mut dinv);
+        // the rows from `keep` on change (rows before it stay those of the first matrix)
+        let mut b1 = b0.clone();
+        b1[keep * n..].iter_mut().for_each(|x| *x = lcg(&mut seed));
+        let a1 = spd(&b1, n, ld);
+        let mut full = a1.clone();
+        let mut full_dinv = Vec::new();
+        cholesky_in_place(&mut full, n, ld, 0, &mut full_dinv);
+        for i in keep..n {
+            factor[i * ld..=i * ld + i].copy_from_slice(&a1[i * ld..=i * ld + i]);
+        }
+        cholesky_in_place(&mut factor, n, ld, keep, &mut dinv);
+        for i in 0..n {
+            for j in 0..=i {
+                assert_eq!(
+                    factor[i * ld + j].to_bits(),
+                    full[i * ld + j].to_bits(),
+                    "L[{i}][{j}]"
+                );
+            }
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&dinv), bits(&full_dinv));
+        // and it is a factor: L L^T reproduces the matrix
+        for i in 0..n {
+            for j in 0..=i {
+                let s: f64 = (0..=j).map(|k| full[i * ld + k] * full[j * ld + k]).sum();
+                assert!((s - a1[i * ld + j]).abs() < 1e-12, "({i}, {j})");
+            }
+        }
+    }
+
+    #[test]
+    fn woodbury_columns_solved_together_match_single_solves_bit_for_bit() {
+        let (n, ld) = (9, 9);
+        let mut seed = 11;
+        let b: Vec<f64> = (0..n * n).map(|_| lcg(&mut seed)).collect();
+        let mut l = spd(&b, n, ld);
+        let mut dinv = Vec::new();
+        cholesky_in_place(&mut l, n, ld, 0, &mut dinv);
+        let qs = [3, 6];
+        let y0: Vec<f64> = (0..qs.len() * n).map(|_| lcg(&mut seed)).collect();
+        let mut p0 = vec![0.0; qs.len() * n];
+        for (c, &q) in qs.iter().enumerate() {
+            p0[c * n + q] = 1.0;
+        }
+        let (mut y, mut p) = (y0.clone(), p0.clone());
+        forward_solve_yp(&l, &dinv, n, ld, &mut y, &mut p, &qs);
+        for (c, &q) in qs.iter().enumerate() {
+            let mut yc = y0[c * n..(c + 1) * n].to_vec();
+            forward_solve(&l, &dinv, n, ld, &mut yc, 0);
+            let mut pc = p0[c * n..(c + 1) * n].to_vec();
+            forward_solve(&l, &dinv, n, ld, &mut pc, q);
+            for i in 0..n {
+                assert_eq!(y[c * n + i].to_bits(), yc[i].to_bits(), "Q[{i}][{c}]");
+                assert_eq!(p[c * n + i].to_bits(), pc[i].to_bits(), "P[{i}][{c}]");
+            }
+        }
+    }
+
     #[test]
     fn step_is_eq_24() {
         assert_eq!(step(-1.0, 0.0, 2.0, 1.0, 5.0), 2.0);
