@@ -1237,8 +1237,7 @@ impl World {
             if let (None, Some((dir, resp, b))) = (f.stick, f.drag)
                 && !self.nrows[f.normal].out
             {
-                self.brows.push(BRow::new(BKind::Drag(i), 0.0, 1.0 / b));
-                let row = self.brows.last_mut().expect("just pushed");
+                let row = BRow::next(&mut rows, &mut len, BKind::Drag(i), 0.0, 1.0 / b);
                 row.node(dir, dir, resp);
             }
         }
