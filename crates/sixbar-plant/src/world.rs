@@ -1618,46 +1618,53 @@ impl World {
             let mut refactor = changed;
             self.stopped.clear();
             // a sliding contact whose slip the friction reversed comes to rest: a ground contact
-            // sticks, a bar-bar contact loses its friction for this substep
-            for r in 0..nf {
-                let f = &self.frows[r];
-                if f.stick.is_some() || f.switched || f.fdir3 == V3::zeros() {
-                    continue;
-                }
-                let f = *f;
+            // sticks, a bar-bar contact loses its friction for this substep. All are decided on
+            // the same velocities before any impulse is taken back (no row order matters, so
+            // mirror-symmetric contacts decide alike)
+            let reversed: Vec<usize> = (0..nf)
+                .filter(|&r| {
+                    let f = &self.frows[r];
+                    if f.stick.is_some() || f.switched || f.fdir3 == V3::zeros() {
+                        return false;
+                    }
+                    let nrow = &self.nrows[f.normal];
+                    let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                    let vrel = match &f.pb {
+                        None => f.pa[0].vel_vec(&self.v),
+                        Some(pb) => f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v),
+                    };
+                    lam_n > 0.0 && vrel.dot(&f.fdir3) > 0.0
+                })
+                .collect();
+            for r in reversed {
+                let f = self.frows[r];
                 let nrow = &self.nrows[f.normal];
                 let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
                 let node = nrow.node;
-                let vrel = match &f.pb {
-                    None => f.pa[0].vel_vec(&self.v),
-                    Some(pb) => f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v),
-                };
-                if lam_n > 0.0 && vrel.dot(&f.fdir3) > 0.0 {
-                    // take the Coulomb impulse back
-                    let fr = f.fdir3 * (f.mu * lam_n);
-                    let (ra, _) = (self.point_resp(f.pa[0].bar, f.pa[0].s, fr), ());
-                    ra.apply(&mut self.v, -1.0);
-                    if let Some(pb) = &f.pb {
-                        self.point_resp(pb[0].bar, pb[0].s, fr)
-                            .apply(&mut self.v, 1.0);
-                    }
-                    if let Some((_, resp, _)) = f.drag {
-                        resp.apply(&mut self.v, -f.drag_lam);
-                    }
-                    let row = &mut self.frows[r];
-                    row.switched = true;
-                    row.drag_lam = 0.0;
-                    if row.pb.is_none() {
-                        row.stick = Some((Vector2::zeros(), row.b_stick));
-                        row.anchor = Some([self.x[node].x, self.x[node].y]);
-                        row.mu = self.cfg.static_mu;
-                        refactor = true;
-                    } else {
-                        row.mu = 0.0;
-                        self.stopped.push(f.normal);
-                    }
-                    changed = true;
+                // take the Coulomb impulse back
+                let fr = f.fdir3 * (f.mu * lam_n);
+                self.point_resp(f.pa[0].bar, f.pa[0].s, fr)
+                    .apply(&mut self.v, -1.0);
+                if let Some(pb) = &f.pb {
+                    self.point_resp(pb[0].bar, pb[0].s, fr)
+                        .apply(&mut self.v, 1.0);
                 }
+                if let Some((_, resp, _)) = f.drag {
+                    resp.apply(&mut self.v, -f.drag_lam);
+                }
+                let row = &mut self.frows[r];
+                row.switched = true;
+                row.drag_lam = 0.0;
+                if row.pb.is_none() {
+                    row.stick = Some((Vector2::zeros(), row.b_stick));
+                    row.anchor = Some([self.x[node].x, self.x[node].y]);
+                    row.mu = self.cfg.static_mu;
+                    refactor = true;
+                } else {
+                    row.mu = 0.0;
+                    self.stopped.push(f.normal);
+                }
+                changed = true;
             }
             if !changed || guard >= self.cfg.solver_iterations {
                 break;
