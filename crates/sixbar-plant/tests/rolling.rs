@@ -736,7 +736,7 @@ fn explore() {
 /// Convergence in distribution: a single 60 s result is decided by near-ties (a 0.1 % change of
 /// a friction coefficient moves it by 10-20 %, `docs/plant.md`), so the default step is judged
 /// on the mean progress of nine such robots, against a step four times finer (a bias like Table
-/// 4's 25 % at 1 ms would be over 5 standard errors; 3 are allowed). Release, about a
+/// 4's 30 % at 1 ms would be over 5 standard errors; 3 are allowed). Release, about a
 /// minute: `cargo test --release -p sixbar-plant --test rolling -- --ignored --nocapture converges`.
 #[test]
 #[ignore = "long: 18 runs of 60 s"]

@@ -484,7 +484,7 @@ fn table4_60s_convergence_study() {
     // from an edge) that a 0.1 % change of a friction coefficient flips, moving it by up to
     // 11 % (`study -- ensemble DT`, docs/plant.md). What holds: every step ends on the same
     // resting face (COM height), and the steps of 0.5 ms and below agree within that physical
-    // spread; the 1 ms step is the one biased low (about 25 %, documented).
+    // spread; the 1 ms step is the one biased low (about 30 %, documented).
     let dist: Vec<f64> = d.iter().map(disp).collect();
     let fine = &dist[1..];
     let (lo, hi) = fine
