@@ -502,14 +502,18 @@ fn table4_60s_convergence_study() {
 
 // ---- 6. mirror symmetry ----------------------------------------------------------------------
 
-#[test]
-fn mirrored_gait_gives_the_mirrored_trajectory() {
+/// The largest mirror error (m) of the COM over `seconds` of Table 4 against Table 4 with L1 and
+/// L2 swapped, and how far the robot moved sideways (m).
+fn mirror_error(seconds: f64, implicit_friction: bool) -> (f64, f64) {
     // The default rest face (n5, n11, n12) is symmetric about the world plane x = 0, which maps
     // L1 <-> L2 (n1 <-> n3, n2 <-> n4). Table 4 with L1 and L2 swapped must mirror the motion.
     let record = |swap: bool| {
-        let mut p = settled();
+        let mut cfg = PlantConfig::default();
+        cfg.friction.implicit_direction = implicit_friction;
+        let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+        p.settle();
         let mut com = Vec::new();
-        run_table4(&mut p, 8.0, swap, |p| com.push(p.snapshot().com_m));
+        run_table4(&mut p, seconds, swap, |p| com.push(p.snapshot().com_m));
         com
     };
     let a = record(false);
@@ -524,11 +528,25 @@ fn mirrored_gait_gives_the_mirrored_trajectory() {
         );
     }
     let moved = a.iter().map(|c| c[0].abs()).fold(0.0, f64::max);
-    assert!(
-        moved > 5e-3,
-        "the gait moves the robot sideways ({moved} m), so the test is not trivial"
-    );
-    assert!(worst < 1e-4, "mirror error {worst:e} m");
+    (worst, moved)
+}
+
+#[test]
+fn mirrored_gait_gives_the_mirrored_trajectory() {
+    for implicit in [false, true] {
+        let (worst, moved) = mirror_error(8.0, implicit);
+        eprintln!("implicit friction {implicit}: mirror error {worst:e} m, moved {moved} m");
+        assert!(
+            moved > 5e-3,
+            "the gait moves the robot sideways ({moved} m), so the test is not trivial"
+        );
+        // measured: 1.5e-14 m (explicit), 8.6e-8 m (implicit); the row-order dependence of the
+        // stop decisions, fixed in session 3, gave 4e-6 m at 1 s
+        assert!(
+            worst < 1e-6,
+            "implicit friction {implicit}: mirror error {worst:e} m"
+        );
+    }
 }
 
 // ---- 7. bad parameters -----------------------------------------------------------------------
