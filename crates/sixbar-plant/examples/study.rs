@@ -208,7 +208,7 @@ fn main() {
         Some("ensemble") => ensemble(
             num(2, 1e-3),
             [num(3, 1.0), num(4, 1.0), num(5, 1.0)],
-            args.get(6).is_some_and(|a| a == "implicit"),
+            args.iter().any(|a| a == "implicit"),
         ),
         _ => eprintln!(
             "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] | ensemble [DT_S] [K C S] [implicit]"
