@@ -16,7 +16,7 @@
 use sixbar_hal::BankCommand;
 use sixbar_model::{Robot, RobotParams};
 use sixbar_plant::ensemble::{Spread, perturbed_params};
-use sixbar_plant::metrics::MetricsRecorder;
+use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::world::step;
 use sixbar_plant::{ContactParams, Plant, PlantConfig, face_name};
 
@@ -59,8 +59,8 @@ fn settled(dt: f64) -> Plant {
     p
 }
 
-fn faces(dt: f64) {
-    let mut p = settled(dt);
+/// The metrics of 60 s of Table 4 from the settled plant `p`.
+fn table4_60s(p: &mut Plant) -> LocomotionMetrics {
     let mut m = MetricsRecorder::new(p.robot().params());
     m.record(&p.snapshot());
     for i in 0..60_000u64 {
@@ -69,7 +69,11 @@ fn faces(dt: f64) {
         p.advance(1000);
         m.record(&p.snapshot());
     }
-    let r = m.finish();
+    m.finish()
+}
+
+fn faces(dt: f64) {
+    let r = table4_60s(&mut settled(dt));
     let seq: Vec<String> = r.faces_visited.iter().map(face_name).collect();
     println!(
         "dt = {dt} s: D = {:.4} m at {:.1} deg, path {:.3} m, {} tip-overs, peak contact/string/actuator {:.0}/{:.0}/{:.0} N",
@@ -146,15 +150,7 @@ fn ensemble(dt: f64, [k, c, s]: [f64; 3], implicit_direction: bool) {
         let mut p = Plant::new(Robot::new(params).expect("valid perturbed robot"), cfg)
             .expect("valid configuration");
         p.settle();
-        let mut m = MetricsRecorder::new(p.robot().params());
-        m.record(&p.snapshot());
-        for i in 0..60_000u64 {
-            p.apply_command(&table4(i as f64 * 1e-3, false))
-                .expect("in stroke");
-            p.advance(1000);
-            m.record(&p.snapshot());
-        }
-        let r = m.finish();
+        let r = table4_60s(&mut p);
         println!(
             "{name:>12}: D = {:.4} m at {:.1} deg, {} tip-overs, peak contact {:.1} N",
             r.distance_m, r.direction_deg, r.tip_overs, r.peak_contact_force_n

@@ -437,6 +437,8 @@ pub struct World {
     bscratch: Vec<f64>,
     /// Bar-bar contacts (normal rows) that stopped sliding in an active-set pass.
     stopped: Vec<usize>,
+    /// Friction rows whose slip their friction reversed in an active-set pass.
+    reversed: Vec<usize>,
     /// Per bar: the block-row ends on it, and those of sliding contacts' normal rows.
     bar_ends: Vec<Vec<BarEnd>>,
     slide_ends: Vec<Vec<BarEnd>>,
@@ -556,6 +558,7 @@ impl World {
             bsmall: Vec::with_capacity(4),
             bscratch: Vec::with_capacity(4),
             stopped: Vec::with_capacity(16),
+            reversed: Vec::with_capacity(16),
             bar_ends: vec![Vec::with_capacity(32); nb],
             slide_ends: vec![Vec::with_capacity(8); nb],
             com_accel: V3::zeros(),
@@ -1621,22 +1624,22 @@ impl World {
             // sticks, a bar-bar contact loses its friction for this substep. All are decided on
             // the same velocities before any impulse is taken back (no row order matters, so
             // mirror-symmetric contacts decide alike)
-            let reversed: Vec<usize> = (0..nf)
-                .filter(|&r| {
-                    let f = &self.frows[r];
-                    if f.stick.is_some() || f.switched || f.fdir3 == V3::zeros() {
-                        return false;
-                    }
-                    let nrow = &self.nrows[f.normal];
-                    let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
-                    let vrel = match &f.pb {
-                        None => f.pa[0].vel_vec(&self.v),
-                        Some(pb) => f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v),
-                    };
-                    lam_n > 0.0 && vrel.dot(&f.fdir3) > 0.0
-                })
-                .collect();
-            for r in reversed {
+            let mut reversed = core::mem::take(&mut self.reversed);
+            reversed.clear();
+            reversed.extend((0..nf).filter(|&r| {
+                let f = &self.frows[r];
+                if f.stick.is_some() || f.switched || f.fdir3 == V3::zeros() {
+                    return false;
+                }
+                let nrow = &self.nrows[f.normal];
+                let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                let vrel = match &f.pb {
+                    None => f.pa[0].vel_vec(&self.v),
+                    Some(pb) => f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v),
+                };
+                lam_n > 0.0 && vrel.dot(&f.fdir3) > 0.0
+            }));
+            for &r in &reversed {
                 let f = self.frows[r];
                 let nrow = &self.nrows[f.normal];
                 let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
@@ -1666,6 +1669,7 @@ impl World {
                 }
                 changed = true;
             }
+            self.reversed = reversed;
             if !changed || guard >= self.cfg.solver_iterations {
                 break;
             }

@@ -269,11 +269,12 @@ fn bar_on_slope(theta: f64) -> World {
     .unwrap()
 }
 
-/// Tilts the ground of `w` from flat to `theta` over one second (a tilt table), quasi-statically.
-fn tilt(w: &mut World, theta: f64) {
+/// Tilts the ground of `w` from flat to `theta` over one second (a tilt table), quasi-statically,
+/// downhill towards the horizontal unit vector `downhill`.
+fn tilt(w: &mut World, theta: f64, downhill: V3) {
     for i in 0..=1000 {
         let th = step(i as f64 * 1e-3, 0.0, 0.0, 1.0, theta);
-        w.config_mut().gravity_m_s2 = V3::new(G * th.sin(), 0.0, -G * th.cos());
+        w.config_mut().gravity_m_s2 = downhill * (G * th.sin()) - V3::z() * (G * th.cos());
         w.step_period(1e-3, 1);
     }
 }
@@ -285,7 +286,7 @@ fn bar_sticks_below_the_friction_angle() {
         for _ in 0..200 {
             w.step_period(1e-3, 1);
         }
-        tilt(&mut w, f64::to_radians(deg));
+        tilt(&mut w, f64::to_radians(deg), V3::x());
         let x0 = w.com().x;
         for _ in 0..2000 {
             w.step_period(1e-3, 1);
@@ -300,7 +301,7 @@ fn bar_slides_above_the_friction_angle_with_dynamic_friction() {
     for deg in [43.0, 50.0, 60.0] {
         let th = f64::to_radians(deg);
         let mut w = bar_on_slope(0.0);
-        tilt(&mut w, th);
+        tilt(&mut w, th, V3::x());
         // past the transition velocity (10 mm/s) the dynamic coefficient applies
         for _ in 0..300 {
             w.step_period(1e-3, 1);
@@ -370,7 +371,7 @@ fn sideways_creep(implicit_direction: bool, theta: f64, rate: f64) -> f64 {
     for _ in 0..200 {
         w.step_period(1e-3, 1);
     }
-    tilt_sideways(&mut w, theta);
+    tilt(&mut w, theta, V3::y());
     w.set_target(0, 0.26);
     // past the start of the extension, then average the sideways speed over 2 s
     for _ in 0..500 {
@@ -381,14 +382,6 @@ fn sideways_creep(implicit_direction: bool, theta: f64, rate: f64) -> f64 {
         w.step_period(1e-3, 1);
     }
     (w.com().y - y0) / (w.time_s() - t0)
-}
-
-fn tilt_sideways(w: &mut World, theta: f64) {
-    for i in 0..=1000 {
-        let th = step(i as f64 * 1e-3, 0.0, 0.0, 1.0, theta);
-        w.config_mut().gravity_m_s2 = V3::new(0.0, G * th.sin(), -G * th.cos());
-        w.step_period(1e-3, 1);
-    }
 }
 
 #[test]
