@@ -11,7 +11,10 @@
 //!   distance (how well-conditioned the 60 s displacement is, and what a step converges to in
 //!   distribution); optionally with the ground stiffness, the ground damping and the stiction
 //!   deformation scaled by K, C and S (how much the result depends on the contact model), and
-//!   with `implicit` the friction direction of `FrictionParams::implicit_direction`.
+//!   with `implicit` the friction direction of `FrictionParams::implicit_direction`;
+//! * `... -- feet DT_S [SECONDS] [implicit]` : Table 4 at `DT` and `DT/8` side by side, the
+//!   ground contacts' stick/slip state every 50 ms and, per node, how often it switched and how
+//!   far it slid (the stick-slip chatter of a coarse step, `docs/plant.md`).
 
 use sixbar_hal::BankCommand;
 use sixbar_model::{Robot, RobotParams};
@@ -47,14 +50,16 @@ fn table4(t: f64, swap_l1_l2: bool) -> BankCommand {
 }
 
 fn settled(dt: f64) -> Plant {
-    let mut p = Plant::new(
-        Robot::paper(),
-        PlantConfig {
-            dt_s: dt,
-            ..Default::default()
-        },
-    )
-    .expect("valid step");
+    settled_with(dt, false)
+}
+
+fn settled_with(dt: f64, implicit_direction: bool) -> Plant {
+    let mut cfg = PlantConfig {
+        dt_s: dt,
+        ..Default::default()
+    };
+    cfg.friction.implicit_direction = implicit_direction;
+    let mut p = Plant::new(Robot::paper(), cfg).expect("valid step");
     p.settle();
     p
 }
@@ -206,8 +211,91 @@ fn main() {
             [num(3, 1.0), num(4, 1.0), num(5, 1.0)],
             args.iter().any(|a| a == "implicit"),
         ),
-        _ => eprintln!(
-            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] | ensemble [DT_S] [K C S] [implicit]"
+        Some("feet") => feet(
+            num(2, 1e-3),
+            num(3, 1.0),
+            args.iter().any(|a| a == "implicit"),
         ),
+        _ => eprintln!(
+            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] | ensemble [DT_S] [K C S] [implicit] | feet [DT_S] [SECONDS] [implicit]"
+        ),
+    }
+}
+
+/// Per node: stick/slip switches seen at the control-period samples and the distance slid.
+#[derive(Clone, Copy, Default)]
+struct FootLog {
+    sticking: Option<bool>,
+    switches: u32,
+    slid_m: f64,
+    last_xy: Option<[f64; 2]>,
+}
+
+fn feet(dt: f64, seconds: f64, implicit_direction: bool) {
+    let mut runs = [
+        (
+            settled_with(dt, implicit_direction),
+            [FootLog::default(); 12],
+        ),
+        (
+            settled_with(dt / 8.0, implicit_direction),
+            [FootLog::default(); 12],
+        ),
+    ];
+    println!(
+        "A: dt = {dt} s, B: dt = {} s; S sticking, s sliding (slip speed mm/s)",
+        dt / 8.0
+    );
+    for i in 0..(seconds * 1000.0) as u64 {
+        let cmd = table4(i as f64 * 1e-3, false);
+        for (tag, (p, log)) in ["A", "B"].iter().zip(runs.iter_mut()) {
+            p.apply_command(&cmd).expect("in stroke");
+            p.advance(1000);
+            let s = p.snapshot();
+            let mut line = format!(
+                "t = {:.2} s {tag}: COM x {:+.5} m",
+                (i + 1) as f64 * 1e-3,
+                s.com_m[0]
+            );
+            for (n, f) in log.iter_mut().enumerate() {
+                let xy = [s.nodes_m[n][0], s.nodes_m[n][1]];
+                if s.ground_contact & (1 << n) == 0 {
+                    *f = FootLog {
+                        last_xy: None,
+                        sticking: None,
+                        ..*f
+                    };
+                    continue;
+                }
+                let sticking = p.world().node_contacts()[n].anchor.is_some();
+                if f.sticking.is_some_and(|was| was != sticking) {
+                    f.switches += 1;
+                }
+                if let Some(prev) = f.last_xy {
+                    f.slid_m += (xy[0] - prev[0]).hypot(xy[1] - prev[1]);
+                }
+                f.sticking = Some(sticking);
+                f.last_xy = Some(xy);
+                let v = s.velocities_m_s[n];
+                line += &format!(
+                    " n{}{}({:.1})",
+                    n + 1,
+                    if sticking { 'S' } else { 's' },
+                    1e3 * v[0].hypot(v[1])
+                );
+            }
+            if (i + 1) % 50 == 0 {
+                println!("{line}");
+            }
+        }
+    }
+    for (tag, (_, log)) in ["A", "B"].iter().zip(runs.iter()) {
+        let mut line = format!("{tag}: switches/slid (mm)");
+        for (n, f) in log.iter().enumerate() {
+            if f.switches > 0 || f.slid_m > 0.0 {
+                line += &format!(" n{} {}/{:.2}", n + 1, f.switches, 1e3 * f.slid_m);
+            }
+        }
+        println!("{line}");
     }
 }
