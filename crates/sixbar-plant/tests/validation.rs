@@ -493,6 +493,54 @@ fn table4_60s_convergence_study() {
     }
 }
 
+/// The issue's criterion on the distribution: with the implicit friction direction, the mean
+/// 60 s Table 4 distance of nine robots that differ by 0.1-0.2 % in friction or bar mass
+/// (`sixbar_plant::ensemble`) changes by under 1 % from 0.125 ms to 62.5 us. (Single runs do not
+/// meet it, and the default 1 ms step is biased low; `docs/plant.md`, "Convergence and
+/// sensitivity".) Release, about a minute on two cores: `cargo test --release -p sixbar-plant
+/// --test validation -- --ignored --nocapture ensemble_mean`.
+#[test]
+#[ignore = "long: 18 runs of 60 s at fine steps; run with --release -- --ignored"]
+fn table4_ensemble_mean_converges_with_implicit_friction() {
+    use sixbar_plant::ensemble::{Spread, perturbed_params};
+    let distance = |params: RobotParams, dt_s: f64| {
+        let mut cfg = PlantConfig {
+            dt_s,
+            ..Default::default()
+        };
+        cfg.friction.implicit_direction = true;
+        let mut p = Plant::new(Robot::new(params).unwrap(), cfg).unwrap();
+        p.settle();
+        let start = p.snapshot().com_m;
+        run_table4(&mut p, 60.0, false, |_| {});
+        let end = p.snapshot().com_m;
+        (end[0] - start[0]).hypot(end[1] - start[1])
+    };
+    let ensemble = |dt_s: f64| {
+        let robots = perturbed_params(&RobotParams::default());
+        let d: Vec<f64> = std::thread::scope(|s| {
+            let handles: Vec<_> = robots
+                .iter()
+                .map(|&(_, params)| s.spawn(move || distance(params, dt_s)))
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        Spread::of(&d).expect("finite distances")
+    };
+    let (coarse, fine) = (ensemble(1.25e-4), ensemble(6.25e-5));
+    let change = (coarse.mean - fine.mean).abs() / fine.mean;
+    println!(
+        "0.125 ms: D (m) {coarse}\n62.5 us:  D (m) {fine}\nmean changes by {:.2} %",
+        100.0 * change
+    );
+    assert!(fine.mean > 0.1, "the robot moves: {fine}");
+    assert!(
+        change < 0.01,
+        "halving 0.125 ms changes the mean 60 s distance by {:.2} %",
+        100.0 * change
+    );
+}
+
 // ---- 6. mirror symmetry ----------------------------------------------------------------------
 
 /// The largest mirror error (m) of the COM over `seconds` of Table 4 against Table 4 with L1 and
