@@ -4,8 +4,9 @@
 //!   sequence of resting faces for one physics step;
 //! * `... -- mirror SECONDS` : Table 4 against its mirror image (L1 <-> L2), COM error per second;
 //! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM;
-//! * `... -- halving DT_S SECONDS` : Table 4 at `DT` and `DT/2` side by side, the COM gap and the
-//!   resting face of each every half second (where and how fast two steps part);
+//! * `... -- halving DT_S SECONDS [RATIO] [implicit]` : Table 4 at `DT` and `DT/RATIO` (default
+//!   2) side by side, the COM gap and the resting face of each every half second (where and how
+//!   fast two steps part);
 //! * `... -- ensemble DT_S [K C S]` : 60 s of Table 4 for nine robots whose friction
 //!   coefficients or bar mass differ from the paper's by 0.1-0.2 %: mean, spread and range of the
 //!   distance (how well-conditioned the 60 s displacement is, and what a step converges to in
@@ -168,8 +169,11 @@ fn ensemble(dt: f64, [k, c, s]: [f64; 3], implicit_direction: bool) {
     );
 }
 
-fn halving(dt: f64, seconds: f64) {
-    let (mut a, mut b) = (settled(dt), settled(dt / 2.0));
+fn halving(dt: f64, seconds: f64, ratio: f64, implicit_direction: bool) {
+    let (mut a, mut b) = (
+        settled_with(dt, implicit_direction),
+        settled_with(dt / ratio, implicit_direction),
+    );
     let (mut ma, mut mb) = (
         MetricsRecorder::new(a.robot().params()),
         MetricsRecorder::new(b.robot().params()),
@@ -205,7 +209,12 @@ fn main() {
         Some("faces") => faces(num(2, 1e-3)),
         Some("mirror") => mirror(num(2, 30.0)),
         Some("translate") => translate(num(2, 0.5)),
-        Some("halving") => halving(num(2, 1e-3), num(3, 60.0)),
+        Some("halving") => halving(
+            num(2, 1e-3),
+            num(3, 60.0),
+            num(4, 2.0),
+            args.iter().any(|a| a == "implicit"),
+        ),
         Some("ensemble") => ensemble(
             num(2, 1e-3),
             [num(3, 1.0), num(4, 1.0), num(5, 1.0)],
@@ -217,7 +226,7 @@ fn main() {
             args.iter().any(|a| a == "implicit"),
         ),
         _ => eprintln!(
-            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] | ensemble [DT_S] [K C S] [implicit] | feet [DT_S] [SECONDS] [implicit]"
+            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] [RATIO] [implicit] | ensemble [DT_S] [K C S] [implicit] | feet [DT_S] [SECONDS] [implicit]"
         ),
     }
 }
