@@ -18,7 +18,7 @@
 //!   far it slid (the stick-slip chatter of a coarse step, `docs/plant.md`).
 
 use sixbar_hal::BankCommand;
-use sixbar_model::{Robot, RobotParams};
+use sixbar_model::{NODE_COUNT, Robot, RobotParams};
 use sixbar_plant::ensemble::{Spread, perturbed_params};
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::world::step;
@@ -244,11 +244,11 @@ fn feet(dt: f64, seconds: f64, implicit_direction: bool) {
     let mut runs = [
         (
             settled_with(dt, implicit_direction),
-            [FootLog::default(); 12],
+            [FootLog::default(); NODE_COUNT],
         ),
         (
             settled_with(dt / 8.0, implicit_direction),
-            [FootLog::default(); 12],
+            [FootLog::default(); NODE_COUNT],
         ),
     ];
     println!(

@@ -234,6 +234,18 @@ struct NormalRow {
     out: bool,
 }
 
+impl NormalRow {
+    /// The block row's `a` and `K^-1` (`hb` guarded against zero damping).
+    fn block_terms(&self) -> (f64, f64) {
+        (self.hf0, 1.0 / self.hb.max(1e-300))
+    }
+
+    /// The normal impulse of this substep: zero once the contact left the block.
+    fn impulse(&self) -> f64 {
+        if self.out { 0.0 } else { self.lam.max(0.0) }
+    }
+}
+
 #[derive(Clone, Copy, Debug)]
 struct FrictionRow {
     normal: usize,
@@ -1225,14 +1237,8 @@ impl World {
         }
         for i in 0..self.nrows.len() {
             if !self.nrows[i].out {
-                let r = &self.nrows[i];
-                let row = BRow::next(
-                    &mut rows,
-                    &mut len,
-                    BKind::Nor(i),
-                    r.hf0,
-                    1.0 / r.hb.max(1e-300),
-                );
+                let (a, inv_k) = self.nrows[i].block_terms();
+                let row = BRow::next(&mut rows, &mut len, BKind::Nor(i), a, inv_k);
                 self.normal_brow(i, row);
             }
         }
@@ -1453,8 +1459,8 @@ impl World {
             return;
         };
         let mut rows = core::mem::take(&mut self.brows);
-        let r = &self.nrows[i];
-        rows[p].reset(BKind::Nor(i), r.hf0, 1.0 / r.hb.max(1e-300));
+        let (a, inv_k) = self.nrows[i].block_terms();
+        rows[p].reset(BKind::Nor(i), a, inv_k);
         self.normal_brow(i, &mut rows[p]);
         self.brows = rows;
         if let Some(c) = self.ycols.iter().position(|&q| q == p) {
@@ -1489,16 +1495,14 @@ impl World {
         if n == 0 {
             return;
         }
-        self.bres.clear();
-        for r in &self.brows {
-            let lam = match r.kind {
-                BKind::Str(i) => self.srows[i].lam,
-                BKind::Nor(i) => self.nrows[i].lam,
-                BKind::Fric(i, c) => self.frows[i].lam[c],
-                BKind::Drag(i) => self.frows[i].drag_lam,
-            };
-            self.bres.push(r.inv_k * (r.a - lam) - r.jv(&self.v));
-        }
+        let mut bres = core::mem::take(&mut self.bres);
+        bres.clear();
+        bres.extend(
+            self.brows
+                .iter()
+                .map(|r| r.inv_k * (r.a - self.block_lam(r.kind)) - r.jv(&self.v)),
+        );
+        self.bres = bres;
         let ld = self.bstride;
         forward_solve(&self.bmat, &self.bdinv, n, ld, &mut self.bres, 0);
         let m = self.ycols.len();
@@ -1632,7 +1636,7 @@ impl World {
                     return false;
                 }
                 let nrow = &self.nrows[f.normal];
-                let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                let lam_n = nrow.impulse();
                 let vrel = match &f.pb {
                     None => f.pa[0].vel_vec(&self.v),
                     Some(pb) => f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v),
@@ -1642,7 +1646,7 @@ impl World {
             for &r in &reversed {
                 let f = self.frows[r];
                 let nrow = &self.nrows[f.normal];
-                let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                let lam_n = nrow.impulse();
                 let node = nrow.node;
                 // take the Coulomb impulse back
                 let fr = f.fdir3 * (f.mu * lam_n);
@@ -1690,7 +1694,7 @@ impl World {
             let f = self.frows[i];
             if f.stick.is_none() {
                 let nrow = self.nrows[f.normal];
-                let lam_n = if nrow.out { 0.0 } else { nrow.lam.max(0.0) };
+                let lam_n = nrow.impulse();
                 let mut fr = f.fdir3 * (f.mu * lam_n);
                 if let Some((across, _, _)) = f.drag {
                     fr += across * f.drag_lam;

@@ -479,11 +479,11 @@ fn table4_60s_convergence_study() {
     // resting face (COM height), and the steps of 0.5 ms and below agree within that physical
     // spread; the 1 ms step is the one biased low (about 30 %, documented).
     let dist: Vec<f64> = d.iter().map(disp).collect();
-    let fine = &dist[1..];
-    let (lo, hi) = fine
-        .iter()
-        .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
-    assert!(hi / lo < 1.15, "steps <= 0.5 ms disagree: {dist:?}");
+    let fine = sixbar_plant::ensemble::Spread::of(&dist[1..]).expect("finite distances");
+    assert!(
+        fine.max / fine.min < 1.15,
+        "steps <= 0.5 ms disagree: {dist:?}"
+    );
     for c in &d[1..] {
         assert!(
             (c[2] - d[0][2]).abs() < 1e-3,
