@@ -20,11 +20,16 @@ fn operator_commands_drive_the_state_machine() {
     let mut plant_args = vec!["plant".to_string(), "--clock".into(), "realtime".into()];
     plant_args.extend(s.ipc_args());
     let mut plant = Proc::spawn(&s, "plant", &sixbar(), &plant_args);
+    // a generous sensor timeout: this test is about operator commands, and a scheduling stall
+    // of the real-time plant on a loaded 2-core machine (38 ms once in CI) must not fault the
+    // controller between them; the timeout itself is tested in `faults.rs`
     let mut fw_args = vec![
         "--clock".to_string(),
         "realtime".into(),
         "--no-autostart".into(),
         "--json".into(),
+        "--sensor-timeout-ms".into(),
+        "1000".into(),
     ];
     fw_args.extend(s.ipc_args());
     let mut fw = Proc::spawn(&s, "firmware", &firmware(), &fw_args);
