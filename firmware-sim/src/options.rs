@@ -315,11 +315,21 @@ pub struct PlantModelArgs {
     /// Hull face put on the ground first, as the paper's 1-based node numbers, e.g. `5,11,12`.
     #[arg(long, value_name = "I,J,K", value_parser = parse_face)]
     pub rest_face: Option<[usize; 3]>,
-    /// Turn a sliding contact's friction with its slip inside the physics step (implicit
-    /// direction, `FrictionParams::implicit_direction`): ten times less sensitive 60 s results;
-    /// off, the model the measured figures were made with (docs/plant.md).
-    #[arg(long)]
-    pub implicit_friction: bool,
+    /// Direction of a sliding contact's friction within the physics step: `implicit` (turns
+    /// with the slip, `FrictionParams::implicit_direction`, the default) or `explicit` (the slip
+    /// direction at the start of the step, the default until session 4; docs/plant.md).
+    #[arg(long, value_enum, default_value_t = FrictionDirection::Implicit)]
+    pub friction_direction: FrictionDirection,
+}
+
+/// `--friction-direction`: how a sliding contact's Coulomb force is directed within a step.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FrictionDirection {
+    /// Turns with the slip within the step (a damper across the slip in the direct solve).
+    #[default]
+    Implicit,
+    /// Keeps the slip direction of the start of the step.
+    Explicit,
 }
 
 impl PlantModelArgs {
@@ -339,7 +349,7 @@ impl PlantModelArgs {
             rest_face: self.rest_face,
             control_period_us,
             friction: FrictionParams {
-                implicit_direction: self.implicit_friction,
+                implicit_direction: self.friction_direction == FrictionDirection::Implicit,
                 ..d.friction
             },
             ..d
@@ -371,8 +381,8 @@ impl PlantModelArgs {
                 format!("{},{},{}", i + 1, j + 1, k + 1),
             ]);
         }
-        if self.implicit_friction {
-            a.push("--implicit-friction".to_string());
+        if self.friction_direction == FrictionDirection::Explicit {
+            a.extend(["--friction-direction".to_string(), "explicit".to_string()]);
         }
         a
     }

@@ -20,7 +20,8 @@
 //!    those that do not go mostly backwards (progress along the heading above -0.6 of their
 //!    length); among them the one that ends closest to the commanded line (the line through the
 //!    start point along the heading) wins, each metre of progress given up against the most
-//!    forward tip counting as half a metre of deviation. The robot rolls on a square lattice
+//!    forward tip counting as half a metre of deviation and each metre that a tip goes back as
+//!    one more (it has to be covered again). The robot rolls on a square lattice
 //!    (every rhombus-to-rhombus tip is across its bar, and the bar of the next rhombus lies
 //!    along the tip): along the lattice diagonals every tip is forward; other headings are
 //!    followed by mixing tips, some of them sideways or slightly back. For a point, the tip that
@@ -545,8 +546,9 @@ impl<'t> RollingGait<'t> {
                 let lateral = -unit[1] * after[0] + unit[0] * after[1];
                 Some(if progress > -0.6 * len {
                     // feasible: not a tip mostly backwards; the distance from the line after
-                    // it, plus half the progress given up against the most forward tip
-                    lateral.abs() + 0.5 * (best_progress - progress)
+                    // it, plus half the progress given up against the most forward tip, plus
+                    // the distance it goes back (which the robot has to cover again)
+                    lateral.abs() + 0.5 * (best_progress - progress) + (-progress).max(0.0)
                 } else {
                     10.0 + lateral.abs() - progress
                 })

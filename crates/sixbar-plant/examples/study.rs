@@ -4,7 +4,7 @@
 //!   sequence of resting faces for one physics step;
 //! * `... -- mirror SECONDS` : Table 4 against its mirror image (L1 <-> L2), COM error per second;
 //! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM;
-//! * `... -- halving DT_S SECONDS [RATIO] [implicit]` : Table 4 at `DT` and `DT/RATIO` (default
+//! * `... -- halving DT_S SECONDS [RATIO] [explicit]` : Table 4 at `DT` and `DT/RATIO` (default
 //!   2) side by side, the COM gap and the resting face of each every half second (where and how
 //!   fast two steps part);
 //! * `... -- ensemble DT_S [K C S]` : 60 s of Table 4 for nine robots whose friction
@@ -12,8 +12,9 @@
 //!   distance (how well-conditioned the 60 s displacement is, and what a step converges to in
 //!   distribution); optionally with the ground stiffness, the ground damping and the stiction
 //!   deformation scaled by K, C and S (how much the result depends on the contact model), and
-//!   with `implicit` the friction direction of `FrictionParams::implicit_direction`;
-//! * `... -- feet DT_S [SECONDS] [implicit]` : Table 4 at `DT` and `DT/8` side by side, the
+//!   with `explicit` the explicit friction direction (`FrictionParams::implicit_direction` off;
+//!   every mode uses the plant's default, the implicit direction, otherwise);
+//! * `... -- feet DT_S [SECONDS] [explicit]` : Table 4 at `DT` and `DT/8` side by side, the
 //!   ground contacts' stick/slip state every 50 ms and, per node, how often it switched and how
 //!   far it slid (the stick-slip chatter of a coarse step, `docs/plant.md`).
 
@@ -51,7 +52,7 @@ fn table4(t: f64, swap_l1_l2: bool) -> BankCommand {
 }
 
 fn settled(dt: f64) -> Plant {
-    settled_with(dt, false)
+    settled_with(dt, PlantConfig::default().friction.implicit_direction)
 }
 
 fn settled_with(dt: f64, implicit_direction: bool) -> Plant {
@@ -213,20 +214,20 @@ fn main() {
             num(2, 1e-3),
             num(3, 60.0),
             num(4, 2.0),
-            args.iter().any(|a| a == "implicit"),
+            !args.iter().any(|a| a == "explicit"),
         ),
         Some("ensemble") => ensemble(
             num(2, 1e-3),
             [num(3, 1.0), num(4, 1.0), num(5, 1.0)],
-            args.iter().any(|a| a == "implicit"),
+            !args.iter().any(|a| a == "explicit"),
         ),
         Some("feet") => feet(
             num(2, 1e-3),
             num(3, 1.0),
-            args.iter().any(|a| a == "implicit"),
+            !args.iter().any(|a| a == "explicit"),
         ),
         _ => eprintln!(
-            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] [RATIO] [implicit] | ensemble [DT_S] [K C S] [implicit] | feet [DT_S] [SECONDS] [implicit]"
+            "usage: study faces [DT_S] | mirror [SECONDS] | translate [DX_M] | halving [DT_S] [SECONDS] [RATIO] [explicit] | ensemble [DT_S] [K C S] [explicit] | feet [DT_S] [SECONDS] [explicit]"
         ),
     }
 }

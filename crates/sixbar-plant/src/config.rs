@@ -104,10 +104,11 @@ pub struct FrictionParams {
     /// Friction coefficient between two bars (not in the paper; 0.3, tube on tube).
     pub bar_bar_mu: f64,
     /// Turn a sliding ground contact's Coulomb force with its slip within the step (implicit
-    /// direction: across the slip it is a damper `mu N / |v|` in the direct solve). Off by
-    /// default: the explicit direction of the start of the step is what the measured figures
-    /// and the rolling gait's tests were made with; on, 60 s results are about ten times less
-    /// sensitive to 0.1 % parameter changes (`docs/plant.md`, "Convergence and sensitivity").
+    /// direction: across the slip it is a damper `mu N / |v|` in the direct solve). On by
+    /// default: it gets the sideways creep of a sliding bar right at 1 ms and makes 60 s
+    /// results about ten times less sensitive to 0.1 % parameter changes; off, the friction
+    /// keeps the slip direction of the start of the step (the default until session 4;
+    /// `docs/plant.md`, "Convergence and sensitivity").
     pub implicit_direction: bool,
 }
 
@@ -118,7 +119,7 @@ impl Default for FrictionParams {
             transition_velocity_m_s: 1e-2,
             stiction_deformation_m: 5e-5,
             bar_bar_mu: 0.3,
-            implicit_direction: false,
+            implicit_direction: true,
         }
     }
 }

@@ -751,10 +751,11 @@ fn serve_realtime(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sixbar_firmware::options::FrictionDirection;
     use sixbar_plant::{PreloadPose, StringLaw};
 
     /// Parses `sixbar plant ARGS` the way the CLI does.
-    fn parse(args: &[String]) -> Args {
+    fn try_parse(args: &[String]) -> Result<Args, clap::Error> {
         #[derive(clap::Parser)]
         struct Cli {
             #[command(flatten)]
@@ -763,8 +764,11 @@ mod tests {
         <Cli as clap::Parser>::try_parse_from(
             std::iter::once("plant".to_string()).chain(args.iter().cloned()),
         )
-        .unwrap()
-        .a
+        .map(|c| c.a)
+    }
+
+    fn parse(args: &[String]) -> Args {
+        try_parse(args).unwrap()
     }
 
     #[test]
@@ -775,7 +779,7 @@ mod tests {
             string_law: StringLaw::TensionOnly,
             preload_pose: Some(PreloadPose::Table2),
             rest_face: Some([4, 10, 11]),
-            implicit_friction: true,
+            friction_direction: FrictionDirection::Explicit,
         };
         let a = o.to_args();
         assert_eq!(
@@ -791,16 +795,27 @@ mod tests {
                 "table2",
                 "--rest-face",
                 "5,11,12",
-                "--implicit-friction"
+                "--friction-direction",
+                "explicit"
             ]
         );
         assert_eq!(parse(&a).plant, o);
-        assert!(o.config(1000).friction.implicit_direction);
+        assert!(!o.config(1000).friction.implicit_direction);
         let d = parse(&[]);
         assert_eq!(
             (d.plant.string_law, d.plant.rest_face, d.clock, d.period_us),
             (StringLaw::Bidirectional, None, PlantClock::Lockstep, 1000)
         );
+        // the default friction direction is implicit, and a child gets no flag for it
+        assert!(d.plant.config(1000).friction.implicit_direction);
+        assert!(
+            !d.plant
+                .to_args()
+                .iter()
+                .any(|a| a == "--friction-direction")
+        );
+        let bad = ["--friction-direction".to_string(), "sideways".to_string()];
+        assert!(try_parse(&bad).is_err());
     }
 
     #[test]
