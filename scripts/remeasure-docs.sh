@@ -4,11 +4,11 @@
 # docs updated from one place. Not part of CI (a few minutes in release).
 #
 #   scripts/remeasure-docs.sh [OUT_DIR]            # default target/remeasure
-#   PLANT_ARGS='--implicit-friction' scripts/remeasure-docs.sh target/remeasure-implicit
+#   PLANT_ARGS='--dt 1e-3' scripts/remeasure-docs.sh target/remeasure-1ms
 #   LONG=1 scripts/remeasure-docs.sh               # also the ensembles and convergence studies
 #
 # PLANT_ARGS is appended to every `sixbar simulate` run (plant options such as `--dt` or
-# `--implicit-friction`); the cargo tests and the study example always use the plant's defaults.
+# `--friction-direction explicit`); the cargo tests and the study example always use the plant's defaults.
 # Every command's output is kept in OUT_DIR/<name>.out (stderr in .err); a failed command is
 # reported and the others still run. What each figure feeds:
 #   gaits.md     side-by-side table (t4, t4_45, rolling45, fastest45), sensitivity paragraph
@@ -58,7 +58,7 @@ for mu in 0.9009 0.8991; do
 done
 
 # plant.md, Table 4 at other steps (single runs through the controller)
-for dt in 5e-4 2.5e-4 1.25e-4; do
+for dt in 1e-3 5e-4 2.5e-4 6.25e-5; do
     sim "t4_dt$dt" --duration 60 --dt "$dt"
 done
 
@@ -77,7 +77,8 @@ run default_run cargo run -q --release --locked -p sixbar-record --example defau
 
 if [ -n "${LONG:-}" ]; then
     run study_ensemble_1ms "$STUDY" ensemble 1e-3
-    run study_ensemble_implicit_1ms "$STUDY" ensemble 1e-3 1 1 1 implicit
+    run study_ensemble_explicit_1ms "$STUDY" ensemble 1e-3 1 1 1 explicit
+    run study_ensemble "$STUDY" ensemble 1.25e-4
     run rolling_converges cargo test -q --release --locked -p sixbar-plant --test rolling -- \
         --ignored --nocapture converges
     run table4_ensemble_mean cargo test -q --release --locked -p sixbar-plant --test validation \

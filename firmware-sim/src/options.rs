@@ -300,7 +300,8 @@ pub struct PlantModelArgs {
     /// Robot parameters from a TOML file (fields of `RobotParams`; missing ones: the paper's).
     #[arg(long, value_name = "FILE")]
     pub robot: Option<PathBuf>,
-    /// Physics step (seconds); must divide the control period.
+    /// Physics step (seconds); must divide the control period. Default 1.25e-4 (converged;
+    /// 1e-3 runs eight times faster with a biased result, see docs/plant.md).
     #[arg(long, value_name = "SECONDS")]
     pub dt: Option<f64>,
     /// String law: `bidirectional` (ADAMS spring-damper, the paper's model) or `tension-only`

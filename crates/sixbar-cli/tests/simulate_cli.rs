@@ -202,7 +202,8 @@ fn bad_options_are_refused_with_clear_errors() {
 #[test]
 fn bench_reports_steps_per_second_and_the_real_time_factor() {
     let v = json(&sixbar(&["--duration", "1", "--bench", "--json"]));
-    assert_eq!(v["physics_steps"], 1000);
+    // the default step is 0.125 ms: eight physics steps per 1 ms control period
+    assert_eq!(v["physics_steps"], 8000);
     assert!(v["steps_per_s"].as_f64().unwrap() > 0.0);
     assert!(v["real_time_factor"].as_f64().unwrap() > 0.0);
 }

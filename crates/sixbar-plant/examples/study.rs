@@ -97,7 +97,7 @@ fn faces(dt: f64) {
 
 fn mirror(seconds: f64) {
     let run = |swap: bool| {
-        let mut p = settled(1e-3);
+        let mut p = settled(PlantConfig::default().dt_s);
         let mut com = Vec::new();
         for i in 0..(seconds * 1000.0) as u64 {
             p.apply_command(&table4(i as f64 * 1e-3, swap))
@@ -123,7 +123,7 @@ fn mirror(seconds: f64) {
 }
 
 fn translate(dx: f64) {
-    let mut p = settled(1e-3);
+    let mut p = settled(PlantConfig::default().dt_s);
     p.translate_horizontally(dx, 0.0);
     for i in 0..60_000u64 {
         p.apply_command(&table4(i as f64 * 1e-3, false))
@@ -206,23 +206,25 @@ fn halving(dt: f64, seconds: f64, ratio: f64, implicit_direction: bool) {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let num = |i: usize, default: f64| args.get(i).and_then(|s| s.parse().ok()).unwrap_or(default);
+    // every mode's step defaults to the plant's (0.125 ms)
+    let dt0 = PlantConfig::default().dt_s;
     match args.get(1).map(String::as_str) {
-        Some("faces") => faces(num(2, 1e-3)),
+        Some("faces") => faces(num(2, dt0)),
         Some("mirror") => mirror(num(2, 30.0)),
         Some("translate") => translate(num(2, 0.5)),
         Some("halving") => halving(
-            num(2, 1e-3),
+            num(2, dt0),
             num(3, 60.0),
             num(4, 2.0),
             !args.iter().any(|a| a == "explicit"),
         ),
         Some("ensemble") => ensemble(
-            num(2, 1e-3),
+            num(2, dt0),
             [num(3, 1.0), num(4, 1.0), num(5, 1.0)],
             !args.iter().any(|a| a == "explicit"),
         ),
         Some("feet") => feet(
-            num(2, 1e-3),
+            num(2, dt0),
             num(3, 1.0),
             !args.iter().any(|a| a == "explicit"),
         ),

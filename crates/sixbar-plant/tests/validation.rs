@@ -64,12 +64,13 @@ fn free_fall_com_follows_half_g_t_squared() {
         ground: None,
         ..Default::default()
     };
+    // the physics step: the COM is sampled every 1 ms control period, after 1 ms / h substeps
+    let h = cfg.dt_s;
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     let c0 = p.snapshot().com_m;
-    let h = 1e-3;
     for n in 1..=500u64 {
         p.advance(1000);
-        let t = n as f64 * h;
+        let t = n as f64 * 1e-3;
         let c = p.snapshot().com_m;
         // symplectic Euler: z_n = z_0 - g h^2 n (n + 1) / 2 exactly, i.e. g t^2 / 2 + g h t / 2
         let exact = 0.5 * G * t * t;
@@ -493,22 +494,19 @@ fn table4_60s_convergence_study() {
     }
 }
 
-/// The issue's criterion on the distribution: with the implicit friction direction, the mean
-/// 60 s Table 4 distance of nine robots that differ by 0.1-0.2 % in friction or bar mass
-/// (`sixbar_plant::ensemble`) changes by under 1 % from 0.125 ms to 62.5 us. (Single runs do not
-/// meet it, and the default 1 ms step is biased low; `docs/plant.md`, "Convergence and
-/// sensitivity".) Release, about a minute on two cores: `cargo test --release -p sixbar-plant
-/// --test validation -- --ignored --nocapture ensemble_mean`.
+/// The issue's criterion, on the distribution: at the default step (0.125 ms, implicit friction
+/// direction) the mean 60 s Table 4 distance of nine robots that differ by 0.1-0.2 % in friction
+/// or bar mass (`sixbar_plant::ensemble`) changes by under 1 % when the step is halved. Single
+/// runs do not meet it at any step (the gait's near-ties, above), and the 1 ms step is biased
+/// low (`docs/plant.md`, "Convergence and sensitivity"). About a minute on two cores.
 #[test]
-#[ignore = "long: 18 runs of 60 s at fine steps; run with --release -- --ignored"]
-fn table4_ensemble_mean_converges_with_implicit_friction() {
+fn table4_ensemble_mean_converges_at_the_default_step() {
     use sixbar_plant::ensemble::{Spread, perturbed_params};
     let distance = |params: RobotParams, dt_s: f64| {
-        let mut cfg = PlantConfig {
+        let cfg = PlantConfig {
             dt_s,
             ..Default::default()
         };
-        cfg.friction.implicit_direction = true;
         let mut p = Plant::new(Robot::new(params).unwrap(), cfg).unwrap();
         p.settle();
         let start = p.snapshot().com_m;
@@ -527,16 +525,19 @@ fn table4_ensemble_mean_converges_with_implicit_friction() {
         });
         Spread::of(&d).expect("finite distances")
     };
-    let (coarse, fine) = (ensemble(1.25e-4), ensemble(6.25e-5));
+    let dt = PlantConfig::default().dt_s;
+    assert!(PlantConfig::default().friction.implicit_direction);
+    let (coarse, fine) = (ensemble(dt), ensemble(dt / 2.0));
     let change = (coarse.mean - fine.mean).abs() / fine.mean;
     println!(
-        "0.125 ms: D (m) {coarse}\n62.5 us:  D (m) {fine}\nmean changes by {:.2} %",
+        "{dt} s: D (m) {coarse}\n{} s: D (m) {fine}\nmean changes by {:.2} %",
+        dt / 2.0,
         100.0 * change
     );
     assert!(fine.mean > 0.1, "the robot moves: {fine}");
     assert!(
         change < 0.01,
-        "halving 0.125 ms changes the mean 60 s distance by {:.2} %",
+        "halving {dt} s changes the mean 60 s distance by {:.2} %",
         100.0 * change
     );
 }
@@ -545,11 +546,14 @@ fn table4_ensemble_mean_converges_with_implicit_friction() {
 
 /// The largest mirror error (m) of the COM over `seconds` of Table 4 against Table 4 with L1 and
 /// L2 swapped, and how far the robot moved sideways (m).
-fn mirror_error(seconds: f64, implicit_friction: bool) -> (f64, f64) {
+fn mirror_error(seconds: f64, implicit_friction: bool, dt_s: f64) -> (f64, f64) {
     // The default rest face (n5, n11, n12) is symmetric about the world plane x = 0, which maps
     // L1 <-> L2 (n1 <-> n3, n2 <-> n4). Table 4 with L1 and L2 swapped must mirror the motion.
     let record = |swap: bool| {
-        let mut cfg = PlantConfig::default();
+        let mut cfg = PlantConfig {
+            dt_s,
+            ..Default::default()
+        };
         cfg.friction.implicit_direction = implicit_friction;
         let mut p = Plant::new(Robot::paper(), cfg).unwrap();
         p.settle();
@@ -574,14 +578,17 @@ fn mirror_error(seconds: f64, implicit_friction: bool) -> (f64, f64) {
 
 #[test]
 fn mirrored_gait_gives_the_mirrored_trajectory() {
-    for implicit in [false, true] {
-        let (worst, moved) = mirror_error(8.0, implicit);
+    // the default (implicit direction, 0.125 ms) and the explicit direction at 1 ms. The explicit
+    // direction at 0.125 ms parts from its mirror image by 5 cm within 8 s: its 1e-14 m rounding
+    // asymmetry grows at a symmetric, unstable moment of the gait (`docs/plant.md`, "Symmetry")
+    for (implicit, dt) in [(true, PlantConfig::default().dt_s), (false, 1e-3)] {
+        let (worst, moved) = mirror_error(8.0, implicit, dt);
         eprintln!("implicit friction {implicit}: mirror error {worst:e} m, moved {moved} m");
         assert!(
             moved > 5e-3,
             "the gait moves the robot sideways ({moved} m), so the test is not trivial"
         );
-        // measured: 1.5e-14 m (explicit), 8.6e-8 m (implicit); the row-order dependence of the
+        // measured: 1.5e-14 m (explicit, 1 ms), 1.6e-11 m (default); the row-order dependence of the
         // stop decisions, fixed in session 3, gave 4e-6 m at 1 s
         assert!(
             worst < 1e-6,
