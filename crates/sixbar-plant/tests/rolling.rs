@@ -735,11 +735,12 @@ fn explore() {
 
 /// Convergence in distribution: a single 60 s result is decided by near-ties (a 0.1 % change of
 /// a friction coefficient moves it by 10-20 %, `docs/plant.md`), so the default step is judged
-/// on the mean progress of nine such robots, against a step four times finer (a bias like Table
-/// 4's 30 % at 1 ms would be over 5 standard errors; 3 are allowed). Release, about a
-/// minute: `cargo test --release -p sixbar-plant --test rolling -- --ignored --nocapture converges`.
+/// on the mean progress of nine such robots, against a step half as fine (the default, 0.125 ms)
+/// and against the coarse 1 ms step (a bias like Table 4's 24 % at 1 ms would be over 5 standard
+/// errors; 3 are allowed). Release, about a minute: `cargo test --release -p sixbar-plant --test
+/// rolling -- --ignored --nocapture converges`.
 #[test]
-#[ignore = "long: 18 runs of 60 s"]
+#[ignore = "long: 27 runs of 60 s"]
 fn rolling_progress_converges_in_distribution_with_the_step() {
     use sixbar_plant::ensemble::{Spread, perturbed_params};
     let ensemble = |dt_s: f64| {
@@ -763,12 +764,20 @@ fn rolling_progress_converges_in_distribution_with_the_step() {
             .collect();
         Spread::of(&along).expect("finite")
     };
-    let (coarse, fine) = (ensemble(PlantConfig::default().dt_s), ensemble(0.25e-3));
-    println!("default step: along (m) {coarse}\n0.25 ms:      along (m) {fine}");
-    assert!(coarse.mean > 0.5 && fine.mean > 0.5, "the robot rolls");
-    let sep = coarse.separation(&fine);
-    assert!(
-        sep < 3.0,
-        "the default step's mean progress is {sep:.1} standard errors from the 0.25 ms one"
+    let dt = PlantConfig::default().dt_s;
+    let (coarse, default, fine) = (ensemble(1e-3), ensemble(dt), ensemble(dt / 2.0));
+    println!(
+        "1 ms: along (m) {coarse}\ndefault step: along (m) {default}\nhalf of it: along (m) {fine}"
     );
+    assert!(
+        coarse.mean > 0.5 && default.mean > 0.5 && fine.mean > 0.5,
+        "the robot rolls"
+    );
+    for (name, other) in [("half the default", fine), ("1 ms", coarse)] {
+        let sep = default.separation(&other);
+        assert!(
+            sep < 3.0,
+            "the default step's mean progress is {sep:.1} standard errors from the {name} step's"
+        );
+    }
 }
