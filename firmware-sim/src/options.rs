@@ -301,7 +301,8 @@ pub struct PlantModelArgs {
     #[arg(long, value_name = "FILE")]
     pub robot: Option<PathBuf>,
     /// Physics step (seconds); must divide the control period. Default 1.25e-4 (converged;
-    /// 1e-3 runs eight times faster with a biased result, see docs/plant.md).
+    /// 1e-3 runs eight times faster with a biased result, see docs/plant.md), or the largest
+    /// step below it that divides the control period (1e-4 at 200 us).
     #[arg(long, value_name = "SECONDS")]
     pub dt: Option<f64>,
     /// String law: `bidirectional` (ADAMS spring-damper, the paper's model) or `tension-only`
@@ -333,6 +334,22 @@ pub enum FrictionDirection {
     Explicit,
 }
 
+/// The physics step without `--dt`: the plant's default (0.125 ms), or for a control period it
+/// does not divide, the largest step below it that does (0.1 ms at 200 us).
+pub fn default_dt_s(control_period_us: u64) -> f64 {
+    let d = PlantConfig::default();
+    let at = |dt_s| PlantConfig {
+        dt_s,
+        control_period_us,
+        ..d
+    };
+    if at(d.dt_s).validate().is_ok() {
+        return d.dt_s;
+    }
+    let period_us = control_period_us as f64;
+    period_us / (period_us / 1e6 / d.dt_s).ceil().max(1.0) / 1e6
+}
+
 impl PlantModelArgs {
     /// The robot of `--robot` (or the paper's), validated.
     pub fn load_robot(&self) -> anyhow::Result<Robot> {
@@ -344,7 +361,9 @@ impl PlantModelArgs {
     pub fn config(&self, control_period_us: u64) -> PlantConfig {
         let d = PlantConfig::default();
         PlantConfig {
-            dt_s: self.dt.unwrap_or(d.dt_s),
+            dt_s: self
+                .dt
+                .unwrap_or_else(|| default_dt_s(control_period_us)),
             string_law: self.string_law,
             preload_pose: self.preload_pose,
             rest_face: self.rest_face,
@@ -748,6 +767,26 @@ mod tests {
         assert!(err(&["--max-rate", "nan"]).contains("--max-rate"));
         assert!(err(&["--profile", "cubic"]).contains("cubic"));
         assert!(err(&["--gait", "/nonexistent/table.txt"]).contains("/nonexistent/table.txt"));
+    }
+
+    #[test]
+    fn the_default_step_divides_every_control_period() {
+        let d = PlantConfig::default().dt_s;
+        assert_eq!(default_dt_s(1000), d);
+        assert_eq!(default_dt_s(2000), d);
+        assert_eq!(default_dt_s(200), 1e-4);
+        assert_eq!(default_dt_s(100), 1e-4);
+        for period_us in [1, 50, 125, 200, 333, 1000, 1001, 5000, 20_000] {
+            let a = PlantModelArgs::default();
+            let cfg = a.plant_config(period_us).expect("a valid default step");
+            assert!(cfg.dt_s <= d, "{period_us} us: {}", cfg.dt_s);
+        }
+        // an explicit step is taken as given, and refused if it does not divide
+        let a = PlantModelArgs {
+            dt: Some(1.25e-4),
+            ..Default::default()
+        };
+        assert!(a.plant_config(200).is_err());
     }
 
     #[test]

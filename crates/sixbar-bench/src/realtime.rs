@@ -163,11 +163,6 @@ fn wait_exit(
     }
 }
 
-/// The plant's time step: its default 1 ms when it divides the period, else the period itself.
-fn plant_dt_s(period_us: u32) -> Option<f64> {
-    (!period_us.is_multiple_of(1000)).then(|| f64::from(period_us) / 1e6)
-}
-
 /// Runs the plant and the firmware in real time for `config.duration_s` and collects their
 /// reports.
 pub fn run(config: &RealtimeConfig) -> Result<RealtimeResult, BenchError> {
@@ -214,9 +209,6 @@ fn run_in(config: &RealtimeConfig, instance: &str) -> Result<RealtimeResult, Ben
         .arg("--report")
         .arg(&report_path)
         .stdout(Stdio::null());
-    if let Some(dt) = plant_dt_s(config.period_us) {
-        plant_cmd.arg("--dt").arg(dt.to_string());
-    }
     let mut fw_cmd = Command::new(&config.sixbar_exe);
     fw_cmd.arg("firmware");
     common(&mut fw_cmd);
@@ -350,8 +342,6 @@ mod tests {
         assert_eq!(rate_name(333), "333us");
         assert_eq!(rate_name(2000), "2000us");
         assert_eq!(rate_name(0), "0us");
-        assert_eq!(plant_dt_s(1000), None);
-        assert_eq!(plant_dt_s(200), Some(2e-4));
     }
 
     fn p(samples: u64, base: f64) -> Value {

@@ -464,8 +464,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // simulate's setup validates the options and the recording window the same way
     let setup = simulate_setup(&args.plant, args.duration.unwrap_or(60.0), args.every, None)?;
     let record_us = args.duration.map(|_| setup.duration_us);
+    // the step for this period: `--dt`, or the default one that divides it
     let config = PlantConfig {
         control_period_us: args.period_us,
+        dt_s: args.plant.config(args.period_us).dt_s,
         ..setup.plant
     };
     let mut plant = Plant::new(setup.robot.clone(), config)?;
