@@ -361,9 +361,7 @@ impl PlantModelArgs {
     pub fn config(&self, control_period_us: u64) -> PlantConfig {
         let d = PlantConfig::default();
         PlantConfig {
-            dt_s: self
-                .dt
-                .unwrap_or_else(|| default_dt_s(control_period_us)),
+            dt_s: self.dt.unwrap_or_else(|| default_dt_s(control_period_us)),
             string_law: self.string_law,
             preload_pose: self.preload_pose,
             rest_face: self.rest_face,

@@ -5,8 +5,8 @@
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use sixbar_hal::BankCommand;
-use sixbar_plant::world::step;
 use sixbar_model::Robot;
+use sixbar_plant::world::step;
 use sixbar_plant::{Plant, PlantConfig};
 
 /// The settled robot 1 s into Table 4's first window (L1 and L6 extending, three ground
