@@ -1061,6 +1061,31 @@ mod tests {
     }
 
     #[test]
+    fn a_tip_that_goes_back_pays_for_the_distance_twice() {
+        // heading +x, the robot 0.1 m to the left of the line: tip A goes 2 cm back and ends on
+        // the line, tip B goes 0.1 m forward and ends 7 cm off it
+        let g = RollingGait::new(
+            table(),
+            RollingConfig::default(),
+            Goal::heading_deg(0.0).unwrap(),
+        )
+        .unwrap();
+        let p = [0.0, 0.1];
+        let (a, b) = ([-0.02, -0.1], [0.1, -0.03]);
+        let best = 0.1;
+        let cost_a = g.tip_cost(p, a, best).unwrap();
+        let cost_b = g.tip_cost(p, b, best).unwrap();
+        // A: on the line, 0.12 m of progress given up (half counts), 0.02 m back (counts again)
+        assert!((cost_a - (0.0 + 0.06 + 0.02)).abs() < 1e-12, "{cost_a}");
+        assert!((cost_b - 0.07).abs() < 1e-12, "{cost_b}");
+        // without the backward term A (0.06) would win over B (0.07)
+        assert!(cost_b < cost_a);
+        // a tip mostly backwards is not feasible: it costs more than any feasible one
+        let c = g.tip_cost(p, [-0.1, -0.02], best).unwrap();
+        assert!(c > 10.0, "{c}");
+    }
+
+    #[test]
     fn a_missed_tip_is_detected_penalised_and_replanned() {
         let goal = Goal::heading_deg(90.0).unwrap();
         let cfg = RollingConfig {
