@@ -125,8 +125,9 @@ pub struct Args {
     /// How long to wait for the plant at start-up (milliseconds).
     #[arg(long, default_value_t = 10_000, value_name = "MS")]
     connect_timeout_ms: u64,
-    /// Wait for answers in a WaitSet (`event`) or by busy polling (`busy-poll`).
-    #[arg(long, default_value = "event")]
+    /// Wait for answers by polling for 200 us and then sleeping in a WaitSet (`hybrid`), in a
+    /// WaitSet only (`event`) or by busy polling (`busy-poll`).
+    #[arg(long, default_value = "hybrid")]
     wait: WaitMode,
     /// Real time: busy-wait the last microseconds before each deadline instead of sleeping.
     #[arg(long, default_value_t = 0, value_name = "US")]

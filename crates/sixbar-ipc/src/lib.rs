@@ -2,7 +2,8 @@
 //!
 //! One publish-subscribe service per direction, each paired with an event service of the same
 //! name so that a waiting side can block in a [`WaitSet`](iceoryx2::prelude::WaitSet) instead
-//! of spinning (or spin on purpose, [`WaitMode::BusyPoll`], for latency work):
+//! of spinning (or spin on purpose, [`WaitMode::BusyPoll`], for latency work, or briefly first,
+//! [`WaitMode::Hybrid`], what the processes do by default):
 //!
 //! | service name | payload | publisher -> subscribers |
 //! | --- | --- | --- |
@@ -34,7 +35,7 @@ mod wait;
 pub use config::{ConfigError, DEFAULT_PREFIX, InstanceName, IpcConfig, PREFIX_ENV};
 pub use endpoint::{Endpoint, Qos, Rx, Tx, Wire, count_nodes};
 pub use plant_ports::PlantPorts;
-pub use wait::{WaitMode, Waiter, new_waitset};
+pub use wait::{HYBRID_SPIN, WaitMode, Waiter, new_waitset};
 
 pub use iceoryx2;
 pub use sixbar_msgs::{ActuatorCommandFrame, OperatorFrame, SensorFrame, TelemetryFrame};

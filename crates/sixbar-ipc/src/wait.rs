@@ -1,4 +1,4 @@
-//! Waiting for the next frame: block in a WaitSet, or spin.
+//! Waiting for the next frame: block in a WaitSet, spin, or spin briefly and then block.
 
 use crate::{IpcError, Rx, Service, Wire};
 use iceoryx2::port::listener::Listener;
@@ -16,7 +16,15 @@ pub enum WaitMode {
     Event,
     /// Poll the subscriber in a tight loop (lowest latency, burns a core).
     BusyPoll,
+    /// Poll the listener for up to [`HYBRID_SPIN`], then sleep in the WaitSet as `Event` does:
+    /// a peer that answers within that time is seen without a sleep and a wake-up (about
+    /// 130 us per round trip on the project's VM), one that does not costs no CPU after it.
+    Hybrid,
 }
+
+/// How long [`WaitMode::Hybrid`] polls before it sleeps: longer than the plant's step at the
+/// default 0.125 ms physics step (about 60-90 us per 1 ms period), short against the period.
+pub const HYBRID_SPIN: Duration = Duration::from_micros(200);
 
 impl std::str::FromStr for WaitMode {
     type Err = String;
@@ -24,7 +32,10 @@ impl std::str::FromStr for WaitMode {
         match s {
             "event" | "waitset" => Ok(Self::Event),
             "busy-poll" | "busy" => Ok(Self::BusyPoll),
-            _ => Err(format!("unknown wait mode {s:?} (event, busy-poll)")),
+            "hybrid" => Ok(Self::Hybrid),
+            _ => Err(format!(
+                "unknown wait mode {s:?} (event, busy-poll, hybrid)"
+            )),
         }
     }
 }
@@ -50,7 +61,8 @@ pub struct Waiter<'a> {
 }
 
 impl<'a> Waiter<'a> {
-    /// A waiter on `rx`. In [`WaitMode::Event`] the listener is attached to `waitset`.
+    /// A waiter on `rx`. In [`WaitMode::Event`] and [`WaitMode::Hybrid`] the listener is
+    /// attached to `waitset`.
     pub fn new<T: Wire>(
         rx: &'a Rx<T>,
         waitset: &'a WaitSet<Service>,
@@ -58,7 +70,7 @@ impl<'a> Waiter<'a> {
     ) -> Result<Self, IpcError> {
         let listener = rx.listener();
         let waitset = match mode {
-            WaitMode::Event => {
+            WaitMode::Event | WaitMode::Hybrid => {
                 let guard = waitset
                     .attach_notification(listener)
                     .map_err(|e| IpcError::iox("attaching a listener to the WaitSet", e))?;
@@ -79,9 +91,33 @@ impl<'a> Waiter<'a> {
     }
 
     /// Event mode: blocks until a notification arrives or `timeout` passes, then consumes the
-    /// notifications. Busy-poll mode: returns at once (after a spin-loop hint). Either way the
-    /// caller drains its receiver next. A signal (EINTR) also returns early.
+    /// notifications. Hybrid mode: the same after polling the listener for up to
+    /// [`HYBRID_SPIN`] (returning as soon as a notification is there). Busy-poll mode: returns
+    /// at once (after a spin-loop hint). Either way the caller drains its receiver next. A
+    /// signal (EINTR) also returns early.
     pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
+        if self.mode == WaitMode::Hybrid {
+            let start = std::time::Instant::now();
+            let spin = HYBRID_SPIN.min(timeout);
+            loop {
+                let n = self
+                    .listener
+                    .try_wait(|_| {})
+                    .map_err(|e| IpcError::iox("consuming events", e))?;
+                if n > 0 {
+                    return Ok(());
+                }
+                let waited = start.elapsed();
+                if waited >= spin {
+                    return self.block(timeout.saturating_sub(waited));
+                }
+                std::hint::spin_loop();
+            }
+        }
+        self.block(timeout)
+    }
+
+    fn block(&self, timeout: Duration) -> Result<(), IpcError> {
         match &self.waitset {
             None => {
                 std::hint::spin_loop();
@@ -100,5 +136,19 @@ impl<'a> Waiter<'a> {
                 Ok(())
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wait_modes_parse_and_unknown_ones_are_refused() {
+        assert_eq!("event".parse(), Ok(WaitMode::Event));
+        assert_eq!("busy-poll".parse(), Ok(WaitMode::BusyPoll));
+        assert_eq!("hybrid".parse(), Ok(WaitMode::Hybrid));
+        let e = "spin".parse::<WaitMode>().unwrap_err();
+        assert!(e.contains("hybrid"), "{e}");
     }
 }

@@ -32,6 +32,7 @@ fn assert_clean(config: &IpcConfig) {
 /// silent until `stop`), reports admitted sequence numbers.
 fn fake_plant(
     config: IpcConfig,
+    mode: WaitMode,
     answers: usize,
     stop: Arc<AtomicBool>,
     ready: mpsc::Sender<u32>,
@@ -39,7 +40,7 @@ fn fake_plant(
 ) -> thread::JoinHandle<sixbar_msgs::RejectionCounters> {
     thread::spawn(move || {
         let ports = PlantPorts::open(&config).unwrap();
-        let waiter = ports.command_waiter(WaitMode::Event).unwrap();
+        let waiter = ports.command_waiter(mode).unwrap();
         let mut gate = CommandGate::new(CommandLimits::PAPER);
         let mut r = BankReadings::default();
         r.actuators.iter_mut().for_each(|a| a.length_m = 0.18);
@@ -78,15 +79,26 @@ fn fake_plant(
 
 #[test]
 fn lockstep_bank_gets_each_answer_then_times_out() {
-    let cfg = config("lockstep");
+    lockstep_answers_then_timeout("lockstep", WaitMode::Event);
+}
+
+#[test]
+fn hybrid_wait_gets_each_answer_then_times_out() {
+    // polls the listener first, then sleeps in the WaitSet: the same answers and the same timeout
+    lockstep_answers_then_timeout("hybrid", WaitMode::Hybrid);
+}
+
+fn lockstep_answers_then_timeout(name: &str, mode: WaitMode) {
+    let cfg = config(name);
     let stop = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready) = mpsc::channel();
     let (adm_tx, admitted) = mpsc::channel();
-    let plant = fake_plant(cfg.clone(), 3, stop.clone(), ready_tx, adm_tx);
+    let plant = fake_plant(cfg.clone(), mode, 3, stop.clone(), ready_tx, adm_tx);
     let plant_session = ready.recv().unwrap();
     {
         let ports = FirmwarePorts::open(&cfg).unwrap();
         let opts = BankOptions {
+            wait: mode,
             answer_timeout: Duration::from_millis(200),
             ..BankOptions::default()
         };
@@ -149,7 +161,14 @@ fn a_restarted_firmware_continues_the_plant_sequence_and_stale_frames_are_reject
     let stop = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready) = mpsc::channel();
     let (adm_tx, admitted) = mpsc::channel();
-    let plant = fake_plant(cfg.clone(), 100, stop.clone(), ready_tx, adm_tx);
+    let plant = fake_plant(
+        cfg.clone(),
+        WaitMode::Event,
+        100,
+        stop.clone(),
+        ready_tx,
+        adm_tx,
+    );
     ready.recv().unwrap();
     let opts = BankOptions {
         answer_timeout: Duration::from_millis(500),
@@ -262,7 +281,14 @@ fn busy_poll_and_operator_frames() {
     let stop = Arc::new(AtomicBool::new(false));
     let (ready_tx, ready) = mpsc::channel();
     let (adm_tx, _admitted) = mpsc::channel();
-    let plant = fake_plant(cfg.clone(), 1000, stop.clone(), ready_tx, adm_tx);
+    let plant = fake_plant(
+        cfg.clone(),
+        WaitMode::Event,
+        1000,
+        stop.clone(),
+        ready_tx,
+        adm_tx,
+    );
     ready.recv().unwrap();
     {
         let ports = FirmwarePorts::open(&cfg).unwrap();

@@ -41,8 +41,9 @@ pub struct Args {
     /// Wall-clock pacing (1 kHz on the monotonic clock) instead of lockstep.
     #[arg(long)]
     realtime: bool,
-    /// Waiting side: `event` (WaitSet) or `busy-poll`.
-    #[arg(long, default_value = "event")]
+    /// Waiting side: `hybrid` (poll 200 us, then sleep in the WaitSet), `event` (WaitSet) or
+    /// `busy-poll`.
+    #[arg(long, default_value = "hybrid")]
     wait: String,
     /// Silence of the plant after which the controller faults (milliseconds).
     #[arg(long, default_value_t = 10, value_name = "MS")]

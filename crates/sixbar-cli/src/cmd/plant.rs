@@ -105,8 +105,9 @@ pub struct Args {
     /// Publish a telemetry frame every N control periods.
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub telemetry_every: u64,
-    /// Lockstep: wait for commands in a WaitSet (`event`) or by busy polling (`busy-poll`).
-    #[arg(long, default_value = "event")]
+    /// Lockstep: wait for commands by polling for 200 us and then sleeping in a WaitSet
+    /// (`hybrid`), in a WaitSet only (`event`) or by busy polling (`busy-poll`).
+    #[arg(long, default_value = "hybrid")]
     pub wait: WaitMode,
     /// Real time: busy-wait the last microseconds before each deadline instead of sleeping.
     #[arg(long, default_value_t = 0, value_name = "US")]
