@@ -107,7 +107,7 @@ pub struct FrictionParams {
     /// direction: across the slip it is a damper `mu N / |v|` in the direct solve). On by
     /// default: it gets the sideways creep of a sliding bar right at 1 ms and makes 60 s
     /// results about ten times less sensitive to 0.1 % parameter changes; off, the friction
-    /// keeps the slip direction of the start of the step (the default until session 4;
+    /// keeps the slip direction of the start of the step (the default before session 5;
     /// `docs/plant.md`, "Convergence and sensitivity").
     pub implicit_direction: bool,
 }
