@@ -319,7 +319,7 @@ pub struct PlantModelArgs {
     pub rest_face: Option<[usize; 3]>,
     /// Direction of a sliding contact's friction within the physics step: `implicit` (turns
     /// with the slip, `FrictionParams::implicit_direction`, the default) or `explicit` (the slip
-    /// direction at the start of the step, the default until session 4; docs/plant.md).
+    /// direction at the start of the step, the default before session 5; docs/plant.md).
     #[arg(long, value_enum, default_value_t = FrictionDirection::Implicit)]
     pub friction_direction: FrictionDirection,
 }
@@ -334,22 +334,6 @@ pub enum FrictionDirection {
     Explicit,
 }
 
-/// The physics step without `--dt`: the plant's default (0.125 ms), or for a control period it
-/// does not divide, the largest step below it that does (0.1 ms at 200 us).
-pub fn default_dt_s(control_period_us: u64) -> f64 {
-    let d = PlantConfig::default();
-    let at = |dt_s| PlantConfig {
-        dt_s,
-        control_period_us,
-        ..d
-    };
-    if at(d.dt_s).validate().is_ok() {
-        return d.dt_s;
-    }
-    let period_us = control_period_us as f64;
-    period_us / (period_us / 1e6 / d.dt_s).ceil().max(1.0) / 1e6
-}
-
 impl PlantModelArgs {
     /// The robot of `--robot` (or the paper's), validated.
     pub fn load_robot(&self) -> anyhow::Result<Robot> {
@@ -361,7 +345,9 @@ impl PlantModelArgs {
     pub fn config(&self, control_period_us: u64) -> PlantConfig {
         let d = PlantConfig::default();
         PlantConfig {
-            dt_s: self.dt.unwrap_or_else(|| default_dt_s(control_period_us)),
+            dt_s: self
+                .dt
+                .unwrap_or_else(|| PlantConfig::default_dt_s(control_period_us)),
             string_law: self.string_law,
             preload_pose: self.preload_pose,
             rest_face: self.rest_face,
@@ -768,12 +754,9 @@ mod tests {
     }
 
     #[test]
-    fn the_default_step_divides_every_control_period() {
+    fn without_dt_the_plant_config_takes_a_step_that_divides_the_period() {
+        // the rule itself is tested in sixbar-plant (`PlantConfig::default_dt_s`)
         let d = PlantConfig::default().dt_s;
-        assert_eq!(default_dt_s(1000), d);
-        assert_eq!(default_dt_s(2000), d);
-        assert_eq!(default_dt_s(200), 1e-4);
-        assert_eq!(default_dt_s(100), 1e-4);
         for period_us in [1, 50, 125, 200, 333, 1000, 1001, 5000, 20_000] {
             let a = PlantModelArgs::default();
             let cfg = a.plant_config(period_us).expect("a valid default step");

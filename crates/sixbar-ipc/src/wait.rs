@@ -100,11 +100,7 @@ impl<'a> Waiter<'a> {
             let start = std::time::Instant::now();
             let spin = HYBRID_SPIN.min(timeout);
             loop {
-                let n = self
-                    .listener
-                    .try_wait(|_| {})
-                    .map_err(|e| IpcError::iox("consuming events", e))?;
-                if n > 0 {
+                if self.consume()? > 0 {
                     return Ok(());
                 }
                 let waited = start.elapsed();
@@ -130,12 +126,17 @@ impl<'a> Waiter<'a> {
                 if result == WaitSetRunResult::TerminationRequest {
                     return Err(IpcError::Terminated);
                 }
-                self.listener
-                    .try_wait(|_| {})
-                    .map_err(|e| IpcError::iox("consuming events", e))?;
+                self.consume()?;
                 Ok(())
             }
         }
+    }
+
+    /// Consumes the pending notifications without blocking; how many there were.
+    fn consume(&self) -> Result<u64, IpcError> {
+        self.listener
+            .try_wait(|_| {})
+            .map_err(|e| IpcError::iox("consuming events", e))
     }
 }
 

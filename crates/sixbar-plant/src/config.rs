@@ -259,6 +259,28 @@ impl PlantConfig {
         (period_s / self.dt_s).round() as u32
     }
 
+    /// The physics step for a control period when none is given: the default 0.125 ms, or,
+    /// for a period it does not divide into whole substeps, the largest step below it that does
+    /// (0.1 ms at 200 us).
+    pub fn default_dt_s(control_period_us: u64) -> f64 {
+        let cfg = Self {
+            control_period_us,
+            ..Self::default()
+        };
+        if cfg.step_divides_period() {
+            return cfg.dt_s;
+        }
+        let period_us = control_period_us as f64;
+        period_us / (period_us / 1e6 / cfg.dt_s).ceil().max(1.0) / 1e6
+    }
+
+    /// Whether `dt_s` divides the control period into a whole number (at least one) of substeps.
+    fn step_divides_period(&self) -> bool {
+        let period_s = self.control_period_us as f64 * 1e-6;
+        let n = (period_s / self.dt_s).round();
+        n >= 1.0 && (n * self.dt_s - period_s).abs() <= 1e-9 * period_s
+    }
+
     /// Checks every field; `Plant::new` refuses an invalid configuration with the reason.
     pub fn validate(&self) -> Result<(), PlantError> {
         positive("dt_s", self.dt_s)?;
@@ -269,9 +291,8 @@ impl PlantConfig {
                 reason: "must be > 0",
             });
         }
-        let period_s = self.control_period_us as f64 * 1e-6;
-        let n = (period_s / self.dt_s).round();
-        if n < 1.0 || (n * self.dt_s - period_s).abs() > 1e-9 * period_s {
+        let n = (self.control_period_us as f64 * 1e-6 / self.dt_s).round();
+        if !self.step_divides_period() {
             return Err(PlantError::Config {
                 field: "dt_s",
                 value: self.dt_s,
@@ -358,5 +379,29 @@ impl PlantConfig {
             });
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_step_divides_every_control_period() {
+        let d = PlantConfig::default().dt_s;
+        assert_eq!(PlantConfig::default_dt_s(1000), d);
+        assert_eq!(PlantConfig::default_dt_s(2000), d);
+        assert_eq!(PlantConfig::default_dt_s(200), 1e-4);
+        assert_eq!(PlantConfig::default_dt_s(100), 1e-4);
+        for control_period_us in [1, 50, 125, 200, 333, 1000, 1001, 5000, 20_000] {
+            let dt_s = PlantConfig::default_dt_s(control_period_us);
+            let cfg = PlantConfig {
+                dt_s,
+                control_period_us,
+                ..Default::default()
+            };
+            cfg.validate().expect("a valid default step");
+            assert!(dt_s <= d, "{control_period_us} us: {dt_s}");
+        }
     }
 }

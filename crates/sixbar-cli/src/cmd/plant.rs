@@ -36,7 +36,7 @@ use sixbar_msgs::{
 };
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::trajectory::TrajectoryWriter;
-use sixbar_plant::{Plant, PlantConfig, Snapshot, run_lockstep};
+use sixbar_plant::{Plant, Snapshot, run_lockstep};
 use std::cell::RefCell;
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -465,12 +465,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // simulate's setup validates the options and the recording window the same way
     let setup = simulate_setup(&args.plant, args.duration.unwrap_or(60.0), args.every, None)?;
     let record_us = args.duration.map(|_| setup.duration_us);
-    // the step for this period: `--dt`, or the default one that divides it
-    let config = PlantConfig {
-        control_period_us: args.period_us,
-        dt_s: args.plant.config(args.period_us).dt_s,
-        ..setup.plant
-    };
+    // the plant model at this period (the step: `--dt`, or the default one that divides it)
+    let config = args.plant.plant_config(args.period_us)?;
     let mut plant = Plant::new(setup.robot.clone(), config)?;
     let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
     let ports = PlantPorts::open(&ipc).context("opening the plant's iceoryx2 ports")?;
