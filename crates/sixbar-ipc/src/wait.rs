@@ -18,7 +18,7 @@ pub enum WaitMode {
     BusyPoll,
     /// Poll the listener for up to [`HYBRID_SPIN`], then sleep in the WaitSet as `Event` does:
     /// a peer that answers within that time is seen without a sleep and a wake-up (about
-    /// 130 us per round trip on the project's VM), one that does not costs no CPU after it.
+    /// 130-200 us per round trip on the project's VM), one that does not costs no CPU after it.
     Hybrid,
 }
 
