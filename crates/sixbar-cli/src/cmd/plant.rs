@@ -56,14 +56,15 @@ pub enum PlantClock {
 
 /// `sixbar simulate`'s setup (robot, plant configuration, controller, gait) for the plant
 /// model `model` (the flags `sixbar simulate` has too, so that `sixbar demo` and `sixbar
-/// simulate` simulate the same plant), a gait of `duration_s` and CSV rows every `every_s`.
+/// simulate` simulate the same plant) at a control period of `period_us`, a gait of
+/// `duration_s` and CSV rows every `every_s`.
 fn simulate_setup(
     model: &PlantModelArgs,
+    period_us: u64,
     duration_s: f64,
     every_s: f64,
-    gait: Option<PathBuf>,
 ) -> anyhow::Result<Setup> {
-    Setup::from_args(&simulate::Args {
+    let args = simulate::Args {
         duration: duration_s,
         out: None,
         every: every_s,
@@ -71,14 +72,9 @@ fn simulate_setup(
         model: model.clone(),
         bench: false,
         record: None,
-        gait: sixbar_firmware::options::GaitOptions {
-            base: sixbar_firmware::options::GaitArgs {
-                gait,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-    })
+        gait: Default::default(),
+    };
+    Setup::at_period(&args, period_us)
 }
 
 /// Arguments of `sixbar plant`.
@@ -462,12 +458,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.period_us == 0 {
         bail!("--period-us must be > 0");
     }
-    // simulate's setup validates the options and the recording window the same way
-    let setup = simulate_setup(&args.plant, args.duration.unwrap_or(60.0), args.every, None)?;
+    // simulate's setup validates the options and the recording window the same way, with the
+    // plant model at this period (the step: `--dt`, or the default one that divides it)
+    let setup = simulate_setup(
+        &args.plant,
+        args.period_us,
+        args.duration.unwrap_or(60.0),
+        args.every,
+    )?;
     let record_us = args.duration.map(|_| setup.duration_us);
-    // the plant model at this period (the step: `--dt`, or the default one that divides it)
-    let config = args.plant.plant_config(args.period_us)?;
-    let mut plant = Plant::new(setup.robot.clone(), config)?;
+    let mut plant = Plant::new(setup.robot.clone(), setup.plant)?;
     let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
     let ports = PlantPorts::open(&ipc).context("opening the plant's iceoryx2 ports")?;
     let trajectory = match &args.out {
@@ -768,6 +768,25 @@ mod tests {
 
     fn parse(args: &[String]) -> Args {
         try_parse(args).unwrap()
+    }
+
+    #[test]
+    fn a_step_is_checked_against_the_plants_own_control_period() {
+        let model = PlantModelArgs {
+            dt: Some(3e-4),
+            ..Default::default()
+        };
+        // 0.3 ms divides a 300 us period but not simulate's 1 ms one
+        let setup = simulate_setup(&model, 300, 1.0, 0.01).expect("0.3 ms divides 300 us");
+        assert_eq!(setup.plant.control_period_us, 300);
+        assert_eq!(setup.plant.dt_s, 3e-4);
+        let Err(err) = simulate_setup(&model, 1000, 1.0, 0.01) else {
+            panic!("0.3 ms does not divide 1 ms");
+        };
+        assert!(format!("{err:#}").contains("dt_s"), "{err:#}");
+        // without --dt: the default step, or the largest below it that divides the period
+        let setup = simulate_setup(&PlantModelArgs::default(), 200, 1.0, 0.01).unwrap();
+        assert_eq!(setup.plant.dt_s, 1e-4);
     }
 
     #[test]

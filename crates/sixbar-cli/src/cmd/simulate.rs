@@ -90,6 +90,12 @@ pub struct Setup {
 impl Setup {
     /// Builds the setup from `simulate`'s arguments (also used by `sixbar demo`).
     pub fn from_args(args: &Args) -> anyhow::Result<Self> {
+        Self::at_period(args, PlantConfig::default().control_period_us)
+    }
+
+    /// [`Setup::from_args`] for a control period of `control_period_us` (the plant's step is
+    /// then `--dt`, checked against this period, or the default step that divides it).
+    pub fn at_period(args: &Args, control_period_us: u64) -> anyhow::Result<Self> {
         let robot = args.model.load_robot()?;
         let duration_us = micros("duration", args.duration)?;
         let every_us = micros("every", args.every)?;
@@ -98,9 +104,7 @@ impl Setup {
                 "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)"
             );
         }
-        let plant = args
-            .model
-            .plant_config(PlantConfig::default().control_period_us)?;
+        let plant = args.model.plant_config(control_period_us)?;
         let stroke = Stroke::of(robot.params());
         let gait = args.gait.build(stroke)?;
         let controller = controller_config(stroke, plant.control_period_us, gait.max_rate_m_per_s);
