@@ -2,7 +2,8 @@
 //!
 //! * `cargo run --release -p sixbar-plant --example study -- faces DT_S` : metrics and the
 //!   sequence of resting faces for one physics step;
-//! * `... -- mirror SECONDS` : Table 4 against its mirror image (L1 <-> L2), COM error per second;
+//! * `... -- mirror SECONDS` : Table 4 against its mirror image (L1 <-> L2), COM error per
+//!   second, beside the error of a twin run that differs only by rounding (translated 1 nm);
 //! * `... -- translate DX_M` : the same run translated by DX (pure rounding change), final COM;
 //! * `... -- halving DT_S SECONDS [RATIO] [explicit]` : Table 4 at `DT` and `DT/RATIO` (default
 //!   2) side by side, the COM gap and the resting face of each every half second (where and how
@@ -96,8 +97,11 @@ fn faces(dt: f64) {
 }
 
 fn mirror(seconds: f64) {
-    let run = |swap: bool| {
+    // the twin: the same run translated by 1e-9 m in x, which changes nothing but the rounding
+    const TWIN_DX_M: f64 = 1e-9;
+    let run = |swap: bool, dx: f64| {
         let mut p = settled(PlantConfig::default().dt_s);
+        p.translate_horizontally(dx, 0.0);
         let mut com = Vec::new();
         for i in 0..(seconds * 1000.0) as u64 {
             p.apply_command(&table4(i as f64 * 1e-3, swap))
@@ -109,11 +113,14 @@ fn mirror(seconds: f64) {
         }
         com
     };
-    let (a, b) = (run(false), run(true));
-    for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+    let (a, b, c) = (run(false, 0.0), run(true, 0.0), run(false, TWIN_DX_M));
+    for (i, ((x, y), z)) in a.iter().zip(&b).zip(&c).enumerate() {
         let err = ((x[0] + y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt();
+        let twin =
+            ((x[0] - (z[0] - TWIN_DX_M)).powi(2) + (x[1] - z[1]).powi(2) + (x[2] - z[2]).powi(2))
+                .sqrt();
         println!(
-            "t = {:>3} s: COM {:+.6} {:+.6} {:.6}, mirror error {err:.2e} m",
+            "t = {:>3} s: COM {:+.6} {:+.6} {:.6}, mirror error {err:.2e} m, rounding twin {twin:.2e} m",
             i + 1,
             x[0],
             x[1],

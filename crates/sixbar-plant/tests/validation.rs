@@ -544,34 +544,49 @@ fn table4_ensemble_mean_converges_at_the_default_step() {
 
 // ---- 6. mirror symmetry ----------------------------------------------------------------------
 
+/// The COM (m) every control period over `seconds` of Table 4, with L1 and L2 swapped if
+/// `swap`, the settled robot translated by `dx_m` along x first.
+fn table4_com(
+    seconds: f64,
+    swap: bool,
+    dx_m: f64,
+    implicit_friction: bool,
+    dt_s: f64,
+) -> Vec<[f64; 3]> {
+    let mut cfg = PlantConfig {
+        dt_s,
+        ..Default::default()
+    };
+    cfg.friction.implicit_direction = implicit_friction;
+    let mut p = Plant::new(Robot::paper(), cfg).unwrap();
+    p.settle();
+    p.translate_horizontally(dx_m, 0.0);
+    let mut com = Vec::new();
+    run_table4(&mut p, seconds, swap, |p| com.push(p.snapshot().com_m));
+    com
+}
+
+/// The mirror error (m) of each COM of `a` against the mirror image (x -> -x) of `b`'s.
+fn mirror_errors(a: &[[f64; 3]], b: &[[f64; 3]]) -> Vec<f64> {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| {
+            (x[0] + y[0])
+                .abs()
+                .max((x[1] - y[1]).abs())
+                .max((x[2] - y[2]).abs())
+        })
+        .collect()
+}
+
 /// The largest mirror error (m) of the COM over `seconds` of Table 4 against Table 4 with L1 and
 /// L2 swapped, and how far the robot moved sideways (m).
 fn mirror_error(seconds: f64, implicit_friction: bool, dt_s: f64) -> (f64, f64) {
     // The default rest face (n5, n11, n12) is symmetric about the world plane x = 0, which maps
     // L1 <-> L2 (n1 <-> n3, n2 <-> n4). Table 4 with L1 and L2 swapped must mirror the motion.
-    let record = |swap: bool| {
-        let mut cfg = PlantConfig {
-            dt_s,
-            ..Default::default()
-        };
-        cfg.friction.implicit_direction = implicit_friction;
-        let mut p = Plant::new(Robot::paper(), cfg).unwrap();
-        p.settle();
-        let mut com = Vec::new();
-        run_table4(&mut p, seconds, swap, |p| com.push(p.snapshot().com_m));
-        com
-    };
-    let a = record(false);
-    let b = record(true);
-    let mut worst: f64 = 0.0;
-    for (x, y) in a.iter().zip(&b) {
-        worst = worst.max(
-            (x[0] + y[0])
-                .abs()
-                .max((x[1] - y[1]).abs())
-                .max((x[2] - y[2]).abs()),
-        );
-    }
+    let a = table4_com(seconds, false, 0.0, implicit_friction, dt_s);
+    let b = table4_com(seconds, true, 0.0, implicit_friction, dt_s);
+    let worst = mirror_errors(&a, &b).into_iter().fold(0.0, f64::max);
     let moved = a.iter().map(|c| c[0].abs()).fold(0.0, f64::max);
     (worst, moved)
 }
@@ -595,6 +610,60 @@ fn mirrored_gait_gives_the_mirrored_trajectory() {
             "implicit friction {implicit}: mirror error {worst:e} m"
         );
     }
+}
+
+#[test]
+fn the_mirror_error_grows_no_faster_than_a_rounding_change() {
+    // Past 8 s the default's mirror error grows to 1 mm (by 17 s). A twin run that differs only
+    // in rounding (the settled robot translated by 1 nm, physically the same run) parts from the
+    // original as fast: the growth is the gait's sensitivity to rounding, not an asymmetry of
+    // the solver, which would show as a mirror error far above the twin's (the session-3 row
+    // order dependence: 4e-6 m at 1 s against a twin's 4e-14 m).
+    const DX_M: f64 = 1e-9;
+    let dt = PlantConfig::default().dt_s;
+    let a = table4_com(20.0, false, 0.0, true, dt);
+    let mirror = mirror_errors(&a, &table4_com(20.0, true, 0.0, true, dt));
+    let twin: Vec<f64> = table4_com(20.0, false, DX_M, true, dt)
+        .iter()
+        .zip(&a)
+        .map(|(z, x)| {
+            (z[0] - DX_M - x[0])
+                .abs()
+                .max((z[1] - x[1]).abs())
+                .max((z[2] - x[2]).abs())
+        })
+        .collect();
+    // the largest of either over each second (after the initial state), compared second by
+    // second (a single period can catch one of the two at a crossing)
+    let max = |c: &[f64]| c.iter().fold(0.0, |a: f64, b| a.max(*b));
+    let mut worst_ratio: f64 = 0.0;
+    for (s, (m, t)) in mirror[1..]
+        .chunks(1000)
+        .zip(twin[1..].chunks(1000))
+        .enumerate()
+    {
+        let (m, t) = (max(m), max(t));
+        eprintln!(
+            "{:>2} s: mirror error {m:.2e} m, rounding twin {t:.2e} m",
+            s + 1
+        );
+        worst_ratio = worst_ratio.max(m / t.max(1e-13));
+    }
+    eprintln!("largest ratio: {worst_ratio:.2}");
+    let (m_end, t_end) = (mirror[mirror.len() - 1], twin[twin.len() - 1]);
+    assert!(
+        t_end > 1e-4,
+        "the twin parts by {t_end:e} m: the gait amplifies rounding"
+    );
+    assert!(
+        m_end > 1e-4,
+        "the mirror error reaches {m_end:e} m, as measured"
+    );
+    // measured: at most 0.88 (at 12 s; 0.85 mm against 3.1 mm at 20 s)
+    assert!(
+        worst_ratio < 3.0,
+        "the mirror error grows up to {worst_ratio:.1} times the rounding twin's: an asymmetry"
+    );
 }
 
 // ---- 7. bad parameters -----------------------------------------------------------------------
