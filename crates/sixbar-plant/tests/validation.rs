@@ -843,17 +843,6 @@ fn servo_tracks_with_one_period_lag_and_respects_its_speed_limit() {
 }
 
 #[test]
-fn bar_lengths_hold_over_a_gait_window() {
-    let mut p = settled();
-    let mut worst: f64 = 0.0;
-    run_table4(&mut p, 10.0, false, |p| {
-        worst = worst.max(p.snapshot().bar_length_error_m)
-    });
-    assert!(worst < 1e-12, "bar length error {worst:e} m");
-}
-
-#[test]
-#[ignore = "60 s of Table 4; run with --release -- --ignored"]
 fn bar_lengths_hold_over_60_s() {
     let mut p = settled();
     let mut worst: f64 = 0.0;
