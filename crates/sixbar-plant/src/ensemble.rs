@@ -40,7 +40,7 @@ pub fn perturbed_params(p: &RobotParams) -> [(&'static str, RobotParams); 9] {
 }
 
 /// Mean, spread and range of a sample.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct Spread {
     /// Number of values.
     pub n: usize,

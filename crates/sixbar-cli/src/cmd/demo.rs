@@ -130,6 +130,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--bench measures the in-process loop: use `sixbar simulate --bench` (and `sixbar bench`)"
         );
     }
+    if args.sim.ensemble {
+        bail!("--ensemble runs nine robots in one process: use `sixbar simulate --ensemble`");
+    }
     if let Some(p) = &args.sim.record {
         check_writable(p)?;
     }

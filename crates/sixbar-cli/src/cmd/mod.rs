@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod ctl;
 pub mod demo;
+pub mod ensemble;
 pub mod export;
 pub mod gait;
 pub mod model;

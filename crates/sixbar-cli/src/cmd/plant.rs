@@ -71,6 +71,7 @@ fn simulate_setup(
         json: false,
         model: model.clone(),
         bench: false,
+        ensemble: false,
         record: None,
         gait: Default::default(),
     };

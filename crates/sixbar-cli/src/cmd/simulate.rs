@@ -50,6 +50,11 @@ pub struct Args {
     /// Measure physics steps per second and the real-time factor of the run (one core).
     #[arg(long)]
     pub bench: bool,
+    /// Run the gait for the given robot and eight that differ from it by 0.1-0.2 % in friction
+    /// or bar mass, on all cores, and report each run and the spread of the metrics: a single
+    /// run is decided by near-ties (docs/plant.md, "Convergence and sensitivity").
+    #[arg(long, conflicts_with_all = ["out", "record", "bench"])]
+    pub ensemble: bool,
     /// Record the run to a log for `sixbar replay`, `export` and `report` (docs/recording.md).
     #[arg(long, value_name = "PATH")]
     pub record: Option<PathBuf>,
@@ -61,6 +66,7 @@ pub struct Args {
 }
 
 /// Everything a run needs, built and validated from the arguments.
+#[derive(Clone)]
 pub struct Setup {
     /// The robot.
     pub robot: Robot,
@@ -638,6 +644,16 @@ pub fn print_metrics(m: &LocomotionMetrics, p: &PaperClaims) {
 /// Runs `sixbar simulate`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let setup = Setup::from_args(&args)?;
+    if args.ensemble {
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let e = super::ensemble::run_ensemble(&setup, threads)?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&e)?);
+        } else {
+            super::ensemble::print(&e, &setup);
+        }
+        return Ok(());
+    }
     let o = simulate(
         &setup,
         if args.bench {

@@ -1,0 +1,241 @@
+//! `sixbar simulate --ensemble`: the run for nine robots that cannot be told apart, and the
+//! spread of its metrics.
+//!
+//! A 60 s result of this robot is decided by near-ties (which foot slips first, whether the
+//! robot rocks back from an edge), so a 0.1 % change of a friction coefficient moves it by
+//! several percent (`docs/plant.md`, "Convergence and sensitivity"). The ensemble
+//! ([`perturbed_params`]: the given robot and eight within 0.2 % in friction or bar mass) gives
+//! the number that is well conditioned, the mean, with its spread. Each member is the same
+//! deterministic lockstep run as `sixbar simulate`; the members run on all cores.
+
+use super::simulate::{Outcome, Setup, simulate};
+use anyhow::{Context, anyhow};
+use serde::Serialize;
+use sixbar_model::Robot;
+use sixbar_plant::ensemble::{Spread, perturbed_params};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// One member of the ensemble.
+#[derive(Serialize)]
+pub struct Member {
+    /// How the robot differs from the given one (`as given`, `mu_s x 0.998`, ...).
+    pub robot: &'static str,
+    /// Its run.
+    #[serde(flatten)]
+    pub outcome: Outcome,
+}
+
+/// The spread of the headline metrics over the members.
+#[derive(Serialize)]
+pub struct Spreads {
+    /// Net COM displacement (m).
+    pub distance_m: Spread,
+    /// Path length of the COM (m).
+    pub path_length_m: Spread,
+    /// Stroke per distance.
+    pub stroke_per_distance: Spread,
+    /// Tip-overs.
+    pub tip_overs: Spread,
+    /// Largest lateral drift from the straight path (m).
+    pub lateral_drift_max_m: Spread,
+    /// Direction of the mean net displacement (deg from +x).
+    pub mean_direction_deg: f64,
+    /// Length of the mean net displacement (m): below the mean distance when the members part
+    /// in direction.
+    pub mean_displacement_m: f64,
+}
+
+/// The ensemble's runs and spreads.
+#[derive(Serialize)]
+pub struct Ensemble {
+    /// The members, the given robot first.
+    pub members: Vec<Member>,
+    /// Spreads of the metrics.
+    pub spread: Spreads,
+}
+
+/// Runs `setup`'s gait for the nine robots of [`perturbed_params`] of `setup.robot`, on up to
+/// `threads` threads (each run is the one `sixbar simulate` makes, deterministic, so the result
+/// does not depend on the thread count).
+pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
+    let robots = perturbed_params(setup.robot.params());
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<anyhow::Result<Outcome>>>> =
+        Mutex::new(robots.iter().map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.clamp(1, robots.len()) {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some((name, params)) = robots.get(i) else {
+                        break;
+                    };
+                    let outcome = Robot::new(*params)
+                        .map_err(|e| anyhow!("{e}"))
+                        .and_then(|robot| {
+                            let member = Setup {
+                                robot,
+                                ..setup.clone()
+                            };
+                            simulate(&member, None, None)
+                        })
+                        .with_context(|| format!("ensemble member `{name}`"));
+                    results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(outcome);
+                }
+            });
+        }
+    });
+    let mut members = Vec::with_capacity(robots.len());
+    for ((name, _), r) in robots
+        .iter()
+        .zip(results.into_inner().unwrap_or_else(|e| e.into_inner()))
+    {
+        let outcome = r.ok_or_else(|| anyhow!("ensemble member `{name}` did not run"))??;
+        members.push(Member {
+            robot: name,
+            outcome,
+        });
+    }
+    let spread = spreads(&members)?;
+    Ok(Ensemble { members, spread })
+}
+
+fn spreads(members: &[Member]) -> anyhow::Result<Spreads> {
+    let of = |what: &str, f: fn(&Member) -> f64| {
+        let v: Vec<f64> = members.iter().map(f).collect();
+        Spread::of(&v).ok_or_else(|| anyhow!("the ensemble's {what} is not finite: {v:?}"))
+    };
+    let n = members.len() as f64;
+    let (sx, sy) = members.iter().fold((0.0, 0.0), |(x, y), m| {
+        let d = m.outcome.metrics.net_displacement_m;
+        (x + d[0], y + d[1])
+    });
+    let (mx, my) = (sx / n, sy / n);
+    Ok(Spreads {
+        distance_m: of("distance", |m| m.outcome.metrics.distance_m)?,
+        path_length_m: of("path length", |m| m.outcome.metrics.path_length_m)?,
+        stroke_per_distance: of("stroke per distance", |m| {
+            m.outcome.metrics.stroke_per_distance
+        })?,
+        tip_overs: of("tip-over count", |m| f64::from(m.outcome.metrics.tip_overs))?,
+        lateral_drift_max_m: of("largest drift", |m| m.outcome.metrics.lateral_drift_max_m)?,
+        mean_direction_deg: my.atan2(mx).to_degrees(),
+        mean_displacement_m: mx.hypot(my),
+    })
+}
+
+/// Prints the ensemble as a table.
+pub fn print(e: &Ensemble, setup: &Setup) {
+    let first = &e.members[0].outcome;
+    println!(
+        "sixbar simulate --ensemble: {} ({}), {:.1} s of gait, physics step {} ms, string law {}",
+        first.gait,
+        setup.profile.name().to_uppercase(),
+        first.metrics.duration_s,
+        setup.plant.dt_s * 1e3,
+        setup.plant.string_law,
+    );
+    println!(
+        "  {} robots: the given one and {} within 0.2 % of it in friction or bar mass",
+        e.members.len(),
+        e.members.len() - 1
+    );
+    println!();
+    println!(
+        "  {:<14} {:>10} {:>9} {:>8} {:>7} {:>5} {:>9}",
+        "robot", "distance m", "dir deg", "path m", "SPD", "tips", "drift m"
+    );
+    for m in &e.members {
+        let x = &m.outcome.metrics;
+        println!(
+            "  {:<14} {:>10.4} {:>9.1} {:>8.3} {:>7.2} {:>5} {:>9.4}",
+            m.robot,
+            x.distance_m,
+            x.direction_deg,
+            x.path_length_m,
+            x.stroke_per_distance,
+            x.tip_overs,
+            x.lateral_drift_max_m
+        );
+    }
+    let s = &e.spread;
+    println!();
+    println!("  distance (m):    {}", s.distance_m);
+    println!("  path length (m): {}", s.path_length_m);
+    println!("  SPD:             {}", s.stroke_per_distance);
+    println!("  tip-overs:       {}", s.tip_overs);
+    println!("  drift (m):       {}", s.lateral_drift_max_m);
+    println!(
+        "  mean displacement: {:.4} m towards {:.1} deg",
+        s.mean_displacement_m, s.mean_direction_deg
+    );
+    println!();
+    println!(
+        "The members differ by less than any measurement could tell; the mean and its standard error"
+    );
+    println!(
+        "are the result to quote, a single run is one draw (docs/plant.md, \"Convergence and sensitivity\")."
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cmd::simulate::Args;
+
+    fn args(a: &[&str]) -> Result<Args, clap::Error> {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            a: Args,
+        }
+        <Cli as clap::Parser>::try_parse_from(std::iter::once("simulate").chain(a.iter().copied()))
+            .map(|c| c.a)
+    }
+
+    #[test]
+    fn the_ensemble_is_nine_simulate_runs_whatever_the_thread_count() {
+        let setup =
+            Setup::from_args(&args(&["--duration", "1.5", "--dt", "1e-3"]).unwrap()).unwrap();
+        let one = run_ensemble(&setup, 1).unwrap();
+        let two = run_ensemble(&setup, 2).unwrap();
+        assert_eq!(one.members.len(), 9);
+        let single = simulate(&setup, None, None).unwrap();
+        // the given robot is the plain run, bit for bit
+        assert_eq!(one.members[0].robot, "as given");
+        assert_eq!(one.members[0].outcome.metrics, single.metrics);
+        for (a, b) in one.members.iter().zip(&two.members) {
+            assert_eq!(a.robot, b.robot);
+            assert_eq!(a.outcome.metrics, b.outcome.metrics, "{}", a.robot);
+        }
+        // the perturbations reach the runs, and the spread is of them
+        let d: Vec<f64> = one
+            .members
+            .iter()
+            .map(|m| m.outcome.metrics.distance_m)
+            .collect();
+        assert!(d.iter().any(|x| *x != d[0]), "the members differ: {d:?}");
+        let s = one.spread.distance_m;
+        assert_eq!(s.n, 9);
+        assert!(s.min <= s.mean && s.mean <= s.max && s.min < s.max);
+        assert_eq!(s, Spread::of(&d).unwrap());
+        assert!(one.spread.mean_displacement_m <= s.mean + 1e-15);
+    }
+
+    #[test]
+    fn the_ensemble_writes_no_trajectory_or_recording() {
+        for bad in [
+            &["--ensemble", "--out", "x.csv"][..],
+            &["--ensemble", "--record", "x.log"],
+            &["--ensemble", "--bench"],
+        ] {
+            let e = args(bad).expect_err("refused");
+            assert_eq!(
+                e.kind(),
+                clap::error::ErrorKind::ArgumentConflict,
+                "{bad:?}"
+            );
+        }
+    }
+}
