@@ -11,7 +11,9 @@ use sixbar_model::RobotParams;
 
 /// The paper's robot `p` and eight that differ from it by 0.1-0.2 % in one parameter each:
 /// static friction (x 0.998, 0.999, 1.001, 1.002), dynamic friction and bar mass (x 0.999,
-/// 1.001). All nine are valid if `p` is.
+/// 1.001). All nine are valid if `p` is, unless `p` is within 0.2 % of a bound (its dynamic
+/// friction within 0.2 % of its static one, for example), which `RobotParams::validate` then
+/// reports for that member.
 pub fn perturbed_params(p: &RobotParams) -> [(&'static str, RobotParams); 9] {
     let p = *p;
     let mu_s = |f: f64| RobotParams {

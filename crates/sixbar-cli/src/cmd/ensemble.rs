@@ -59,7 +59,15 @@ pub struct Ensemble {
 /// `threads` threads (each run is the one `sixbar simulate` makes, deterministic, so the result
 /// does not depend on the thread count).
 pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
-    let robots = perturbed_params(setup.robot.params());
+    // every member is checked before any runs
+    let robots = perturbed_params(setup.robot.params())
+        .into_iter()
+        .map(|(name, params)| {
+            Robot::new(params)
+                .map(|robot| (name, robot))
+                .map_err(|e| anyhow!("ensemble member `{name}`: {e}"))
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let next = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<anyhow::Result<Outcome>>>> =
         Mutex::new(robots.iter().map(|_| None).collect());
@@ -68,18 +76,14 @@ pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
             scope.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some((name, params)) = robots.get(i) else {
+                    let Some((name, robot)) = robots.get(i) else {
                         break;
                     };
-                    let outcome = Robot::new(*params)
-                        .map_err(|e| anyhow!("{e}"))
-                        .and_then(|robot| {
-                            let member = Setup {
-                                robot,
-                                ..setup.clone()
-                            };
-                            simulate(&member, None, None)
-                        })
+                    let member = Setup {
+                        robot: robot.clone(),
+                        ..setup.clone()
+                    };
+                    let outcome = simulate(&member, None, None)
                         .with_context(|| format!("ensemble member `{name}`"));
                     results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(outcome);
                 }
@@ -221,6 +225,23 @@ mod tests {
         assert!(s.min <= s.mean && s.mean <= s.max && s.min < s.max);
         assert_eq!(s, Spread::of(&d).unwrap());
         assert!(one.spread.mean_displacement_m <= s.mean + 1e-15);
+    }
+
+    #[test]
+    fn a_member_outside_the_bounds_is_refused_before_any_run() {
+        let mut setup = Setup::from_args(&args(&["--duration", "60"]).unwrap()).unwrap();
+        let p = sixbar_model::RobotParams {
+            static_friction: 0.7,
+            dynamic_friction: 0.7,
+            ..Default::default()
+        };
+        setup.robot = Robot::new(p).unwrap();
+        let t0 = std::time::Instant::now();
+        let Err(e) = run_ensemble(&setup, 2) else {
+            panic!("mu_s x 0.998 is below mu_d");
+        };
+        assert!(format!("{e:#}").contains("`mu_s x 0.998`"), "{e:#}");
+        assert!(t0.elapsed().as_secs_f64() < 1.0, "no 60 s run was started");
     }
 
     #[test]
