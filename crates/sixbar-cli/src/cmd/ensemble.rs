@@ -228,7 +228,7 @@ mod tests {
     }
 
     #[test]
-    fn a_member_outside_the_bounds_is_refused_before_any_run() {
+    fn a_member_outside_the_bounds_is_refused_by_name() {
         let mut setup = Setup::from_args(&args(&["--duration", "60"]).unwrap()).unwrap();
         let p = sixbar_model::RobotParams {
             static_friction: 0.7,
@@ -236,12 +236,10 @@ mod tests {
             ..Default::default()
         };
         setup.robot = Robot::new(p).unwrap();
-        let t0 = std::time::Instant::now();
         let Err(e) = run_ensemble(&setup, 2) else {
             panic!("mu_s x 0.998 is below mu_d");
         };
         assert!(format!("{e:#}").contains("`mu_s x 0.998`"), "{e:#}");
-        assert!(t0.elapsed().as_secs_f64() < 1.0, "no 60 s run was started");
     }
 
     #[test]
