@@ -41,6 +41,7 @@ fn ensemble_reports_nine_runs_and_their_spread() {
     assert!((d["mean"].as_f64().unwrap() - mean).abs() < 1e-15, "{d}");
     assert_eq!(d["n"], 9);
     for k in [
+        "along_heading_m",
         "path_length_m",
         "stroke_per_distance",
         "tip_overs",

@@ -31,6 +31,8 @@ pub struct Member {
 pub struct Spreads {
     /// Net COM displacement (m).
     pub distance_m: Spread,
+    /// Progress along the reference heading (`--heading`; else the run's own net direction) (m).
+    pub along_heading_m: Spread,
     /// Path length of the COM (m).
     pub path_length_m: Spread,
     /// Stroke per distance.
@@ -118,6 +120,7 @@ fn spreads(members: &[Member]) -> anyhow::Result<Spreads> {
     let (mx, my) = (sx / n, sy / n);
     Ok(Spreads {
         distance_m: of("distance", |m| m.outcome.metrics.distance_m)?,
+        along_heading_m: of("progress", |m| m.outcome.metrics.along_heading_m)?,
         path_length_m: of("path length", |m| m.outcome.metrics.path_length_m)?,
         stroke_per_distance: of("stroke per distance", |m| {
             m.outcome.metrics.stroke_per_distance
@@ -165,11 +168,15 @@ pub fn print(e: &Ensemble, setup: &Setup) {
     }
     let s = &e.spread;
     println!();
-    println!("  distance (m):    {}", s.distance_m);
-    println!("  path length (m): {}", s.path_length_m);
-    println!("  SPD:             {}", s.stroke_per_distance);
-    println!("  tip-overs:       {}", s.tip_overs);
-    println!("  drift (m):       {}", s.lateral_drift_max_m);
+    let row = |name: &str, v: &Spread| println!("  {name:<18} {v}");
+    row("distance (m):", &s.distance_m);
+    if setup.heading_rad.is_some() {
+        row("along heading (m):", &s.along_heading_m);
+    }
+    row("path length (m):", &s.path_length_m);
+    row("SPD:", &s.stroke_per_distance);
+    row("tip-overs:", &s.tip_overs);
+    row("drift (m):", &s.lateral_drift_max_m);
     println!(
         "  mean displacement: {:.4} m towards {:.1} deg",
         s.mean_displacement_m, s.mean_direction_deg
