@@ -101,16 +101,14 @@ impl Spread {
 
 impl core::fmt::Display for Spread {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "mean {:.4}, sd {:.4}", self.mean, self.sd)?;
+        if self.mean != 0.0 {
+            write!(f, " ({:.1} %)", 100.0 * self.sd / self.mean.abs())?;
+        }
         write!(
             f,
-            "mean {:.4}, sd {:.4} ({:.1} %), standard error {:.4}, range {:.4}..{:.4} (n = {})",
-            self.mean,
-            self.sd,
-            100.0 * self.sd / self.mean.abs(),
-            self.standard_error,
-            self.min,
-            self.max,
-            self.n
+            ", standard error {:.4}, range {:.4}..{:.4} (n = {})",
+            self.standard_error, self.min, self.max, self.n
         )
     }
 }

@@ -13,6 +13,7 @@ use anyhow::{Context, anyhow};
 use serde::Serialize;
 use sixbar_model::Robot;
 use sixbar_plant::ensemble::{Spread, perturbed_params};
+use sixbar_plant::metrics::LocomotionMetrics;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -26,21 +27,22 @@ pub struct Member {
     pub outcome: Outcome,
 }
 
-/// The spread of the headline metrics over the members.
+/// The spread of the headline metrics over the members (`None`: a member's value is not
+/// finite, e.g. the stroke per distance of a robot that did not move).
 #[derive(Serialize)]
 pub struct Spreads {
     /// Net COM displacement (m).
-    pub distance_m: Spread,
+    pub distance_m: Option<Spread>,
     /// Progress along the reference heading (`--heading`; else the run's own net direction) (m).
-    pub along_heading_m: Spread,
+    pub along_heading_m: Option<Spread>,
     /// Path length of the COM (m).
-    pub path_length_m: Spread,
+    pub path_length_m: Option<Spread>,
     /// Stroke per distance.
-    pub stroke_per_distance: Spread,
+    pub stroke_per_distance: Option<Spread>,
     /// Tip-overs.
-    pub tip_overs: Spread,
+    pub tip_overs: Option<Spread>,
     /// Largest lateral drift from the straight path (m).
-    pub lateral_drift_max_m: Spread,
+    pub lateral_drift_max_m: Option<Spread>,
     /// Direction of the mean net displacement (deg from +x).
     pub mean_direction_deg: f64,
     /// Length of the mean net displacement (m): below the mean distance when the members part
@@ -103,33 +105,31 @@ pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
             outcome,
         });
     }
-    let spread = spreads(&members)?;
+    let metrics: Vec<_> = members.iter().map(|m| &m.outcome.metrics).collect();
+    let spread = spreads(&metrics);
     Ok(Ensemble { members, spread })
 }
 
-fn spreads(members: &[Member]) -> anyhow::Result<Spreads> {
-    let of = |what: &str, f: fn(&Member) -> f64| {
-        let v: Vec<f64> = members.iter().map(f).collect();
-        Spread::of(&v).ok_or_else(|| anyhow!("the ensemble's {what} is not finite: {v:?}"))
-    };
-    let n = members.len() as f64;
-    let (sx, sy) = members.iter().fold((0.0, 0.0), |(x, y), m| {
-        let d = m.outcome.metrics.net_displacement_m;
+/// The spreads of the members' metrics `ms`.
+fn spreads(ms: &[&LocomotionMetrics]) -> Spreads {
+    let of =
+        |f: fn(&LocomotionMetrics) -> f64| Spread::of(&ms.iter().map(|m| f(m)).collect::<Vec<_>>());
+    let n = ms.len() as f64;
+    let (sx, sy) = ms.iter().fold((0.0, 0.0), |(x, y), m| {
+        let d = m.net_displacement_m;
         (x + d[0], y + d[1])
     });
     let (mx, my) = (sx / n, sy / n);
-    Ok(Spreads {
-        distance_m: of("distance", |m| m.outcome.metrics.distance_m)?,
-        along_heading_m: of("progress", |m| m.outcome.metrics.along_heading_m)?,
-        path_length_m: of("path length", |m| m.outcome.metrics.path_length_m)?,
-        stroke_per_distance: of("stroke per distance", |m| {
-            m.outcome.metrics.stroke_per_distance
-        })?,
-        tip_overs: of("tip-over count", |m| f64::from(m.outcome.metrics.tip_overs))?,
-        lateral_drift_max_m: of("largest drift", |m| m.outcome.metrics.lateral_drift_max_m)?,
+    Spreads {
+        distance_m: of(|m| m.distance_m),
+        along_heading_m: of(|m| m.along_heading_m),
+        path_length_m: of(|m| m.path_length_m),
+        stroke_per_distance: of(|m| m.stroke_per_distance),
+        tip_overs: of(|m| f64::from(m.tip_overs)),
+        lateral_drift_max_m: of(|m| m.lateral_drift_max_m),
         mean_direction_deg: my.atan2(mx).to_degrees(),
         mean_displacement_m: mx.hypot(my),
-    })
+    }
 }
 
 /// Prints the ensemble as a table.
@@ -168,7 +168,10 @@ pub fn print(e: &Ensemble, setup: &Setup) {
     }
     let s = &e.spread;
     println!();
-    let row = |name: &str, v: &Spread| println!("  {name:<18} {v}");
+    let row = |name: &str, v: &Option<Spread>| match v {
+        Some(v) => println!("  {name:<18} {v}"),
+        None => println!("  {name:<18} not finite for every member (one did not move?)"),
+    };
     row("distance (m):", &s.distance_m);
     if setup.heading_rad.is_some() {
         row("along heading (m):", &s.along_heading_m);
@@ -227,11 +230,32 @@ mod tests {
             .map(|m| m.outcome.metrics.distance_m)
             .collect();
         assert!(d.iter().any(|x| *x != d[0]), "the members differ: {d:?}");
-        let s = one.spread.distance_m;
+        let s = one.spread.distance_m.expect("finite distances");
         assert_eq!(s.n, 9);
         assert!(s.min <= s.mean && s.mean <= s.max && s.min < s.max);
         assert_eq!(s, Spread::of(&d).unwrap());
         assert!(one.spread.mean_displacement_m <= s.mean + 1e-15);
+    }
+
+    #[test]
+    fn a_metric_that_is_not_finite_for_one_member_has_no_spread_and_the_others_keep_theirs() {
+        let setup =
+            Setup::from_args(&args(&["--duration", "0.5", "--dt", "1e-3"]).unwrap()).unwrap();
+        let m = simulate(&setup, None, None).unwrap().metrics;
+        // a member that did not move: zero distance, infinite stroke per distance
+        let still = LocomotionMetrics {
+            distance_m: 0.0,
+            net_displacement_m: [0.0; 2],
+            stroke_per_distance: f64::INFINITY,
+            ..m.clone()
+        };
+        let s = spreads(&[&m, &m, &still]);
+        assert!(s.stroke_per_distance.is_none());
+        let d = s.distance_m.expect("finite distances");
+        assert_eq!((d.n, d.min, d.max), (3, 0.0, m.distance_m));
+        assert!(s.path_length_m.is_some() && s.tip_overs.is_some());
+        let json = serde_json::to_value(&s).unwrap();
+        assert!(json["stroke_per_distance"].is_null(), "{json}");
     }
 
     #[test]
