@@ -719,11 +719,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 sim_s / phys_s
             );
             println!(
-                "  limit: the dense implicit solve of each step (string damping, contacts and friction in one"
+                "  limit: the dense implicit solve of each step (24 string-damping rows, contacts and friction in"
             );
             println!(
-                "  ~33-row Cholesky factorization, sliding friction by Woodbury); one core, deterministic, no threads."
+                "  one ~33-row Cholesky factorization, sliding friction by Woodbury); one core, deterministic, no"
             );
+            println!("  threads (docs/benchmarks.md: what limits it, and MuJoCo on the same model).");
         }
         return Ok(());
     }
