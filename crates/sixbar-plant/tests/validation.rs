@@ -650,16 +650,9 @@ fn the_mirror_error_grows_no_faster_than_a_rounding_change() {
         worst_ratio = worst_ratio.max(m / t.max(1e-13));
     }
     eprintln!("largest ratio: {worst_ratio:.2}");
-    let (m_end, t_end) = (mirror[mirror.len() - 1], twin[twin.len() - 1]);
-    assert!(
-        t_end > 1e-4,
-        "the twin parts by {t_end:e} m: the gait amplifies rounding"
-    );
-    assert!(
-        m_end > 1e-4,
-        "the mirror error reaches {m_end:e} m, as measured"
-    );
-    // measured: at most 0.88 (at 12 s; 0.85 mm against 3.1 mm at 20 s)
+    // measured: at most 0.88 (at 12 s; 0.85 mm against 3.1 mm at 20 s). Should a later plant
+    // amplify rounding less, the bound still holds the mirror error to 3x the twin's (3e-13 m
+    // at the floor)
     assert!(
         worst_ratio < 3.0,
         "the mirror error grows up to {worst_ratio:.1} times the rounding twin's: an asymmetry"

@@ -724,7 +724,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!(
                 "  one ~33-row Cholesky factorization, sliding friction by Woodbury); one core, deterministic, no"
             );
-            println!("  threads (docs/benchmarks.md: what limits it, and MuJoCo on the same model).");
+            println!(
+                "  threads (docs/benchmarks.md: what limits it, and MuJoCo on the same model)."
+            );
         }
         return Ok(());
     }
