@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """MuJoCo baseline: the six-bar robot in a general-purpose engine, for a speed comparison.
 
-Not part of the build or CI; a one-off measuring aid (see the report in docs/benchmarks.md if
-one was written). Dependencies (any Linux, Python >= 3.9):
+Not part of the build or CI; a one-off measuring aid (the figures and the commands that made them
+are in docs/benchmarks.md, "A general-purpose engine on the same model"). Dependencies (any Linux, Python >= 3.9):
 
     python3 -m venv /tmp/mujoco-baseline/venv
     /tmp/mujoco-baseline/venv/bin/pip install mujoco numpy

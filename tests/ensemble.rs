@@ -40,8 +40,13 @@ fn ensemble_reports_nine_runs_and_their_spread() {
     let mean = distances.iter().sum::<f64>() / 9.0;
     assert!((d["mean"].as_f64().unwrap() - mean).abs() < 1e-15, "{d}");
     assert_eq!(d["n"], 9);
+    // without --heading there is no heading to make progress along
+    assert!(
+        e["spread"].get("along_heading_m").is_none(),
+        "{}",
+        e["spread"]
+    );
     for k in [
-        "along_heading_m",
         "path_length_m",
         "stroke_per_distance",
         "tip_overs",

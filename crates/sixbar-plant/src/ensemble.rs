@@ -11,18 +11,26 @@ use sixbar_model::RobotParams;
 
 /// The paper's robot `p` and eight that differ from it by 0.1-0.2 % in one parameter each:
 /// static friction (x 0.998, 0.999, 1.001, 1.002), dynamic friction and bar mass (x 0.999,
-/// 1.001). All nine are valid if `p` is, unless `p` is within 0.2 % of a bound (its dynamic
-/// friction within 0.2 % of its static one, for example), which `RobotParams::validate` then
-/// reports for that member.
+/// 1.001). All nine are valid if `p` is: where the two friction coefficients are within 0.2 %
+/// of each other (`mu_s = mu_d`, one Coulomb coefficient), the other one moves with the
+/// perturbed one as far as `mu_d <= mu_s` needs.
 pub fn perturbed_params(p: &RobotParams) -> [(&'static str, RobotParams); 9] {
     let p = *p;
-    let mu_s = |f: f64| RobotParams {
-        static_friction: p.static_friction * f,
-        ..p
+    let mu_s = |f: f64| {
+        let static_friction = p.static_friction * f;
+        RobotParams {
+            static_friction,
+            dynamic_friction: p.dynamic_friction.min(static_friction),
+            ..p
+        }
     };
-    let mu_d = |f: f64| RobotParams {
-        dynamic_friction: p.dynamic_friction * f,
-        ..p
+    let mu_d = |f: f64| {
+        let dynamic_friction = p.dynamic_friction * f;
+        RobotParams {
+            dynamic_friction,
+            static_friction: p.static_friction.max(dynamic_friction),
+            ..p
+        }
     };
     let mass = |f: f64| RobotParams {
         bar_mass_kg: p.bar_mass_kg * f,
@@ -140,6 +148,27 @@ mod tests {
             .fold(0.0, f64::max);
             assert!((0.0009..=0.0021).contains(&rel), "{name}: {rel}");
         }
+    }
+
+    #[test]
+    fn one_coulomb_coefficient_gives_nine_valid_distinct_robots() {
+        let p = RobotParams {
+            static_friction: 0.7,
+            dynamic_friction: 0.7,
+            ..Default::default()
+        };
+        let set = perturbed_params(&p);
+        for (i, (name, q)) in set.iter().enumerate() {
+            q.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert!(
+                set[..i].iter().all(|(_, r)| r != q),
+                "{name} repeats a member"
+            );
+        }
+        // lowering mu_s takes mu_d along; raising it leaves mu_d alone
+        let low = set[1].1;
+        assert_eq!(low.static_friction, low.dynamic_friction);
+        assert_eq!(set[3].1.dynamic_friction, 0.7);
     }
 
     #[test]

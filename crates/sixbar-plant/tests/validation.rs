@@ -633,29 +633,41 @@ fn the_mirror_error_grows_no_faster_than_a_rounding_change() {
                 .max((z[2] - x[2]).abs())
         })
         .collect();
-    // the largest of either over each second (after the initial state), compared second by
-    // second (a single period can catch one of the two at a crossing)
+    // the largest of either over each second (after the initial state). Up to 10 s both are at
+    // the rounding floor and are compared second by second; after that both are chaotic
+    // divergences (which of the two is larger at a given second is itself a draw), so only
+    // their largest values over the rest of the run are compared
     let max = |c: &[f64]| c.iter().fold(0.0, |a: f64, b| a.max(*b));
-    let mut worst_ratio: f64 = 0.0;
-    for (s, (m, t)) in mirror[1..]
+    let per_second: Vec<(f64, f64)> = mirror[1..]
         .chunks(1000)
         .zip(twin[1..].chunks(1000))
-        .enumerate()
-    {
-        let (m, t) = (max(m), max(t));
+        .map(|(m, t)| (max(m), max(t)))
+        .collect();
+    for (s, (m, t)) in per_second.iter().enumerate() {
         eprintln!(
             "{:>2} s: mirror error {m:.2e} m, rounding twin {t:.2e} m",
             s + 1
         );
-        worst_ratio = worst_ratio.max(m / t.max(1e-13));
     }
-    eprintln!("largest ratio: {worst_ratio:.2}");
-    // measured: at most 0.88 (at 12 s; 0.85 mm against 3.1 mm at 20 s). Should a later plant
-    // amplify rounding less, the bound still holds the mirror error to 3x the twin's (3e-13 m
-    // at the floor)
+    let floor = per_second[..10]
+        .iter()
+        .map(|(m, t)| m / t.max(1e-13))
+        .fold(0.0, f64::max);
+    let late = |f: fn(&(f64, f64)) -> f64| per_second[10..].iter().map(f).fold(0.0, f64::max);
+    let (late_mirror, late_twin) = (late(|p| p.0), late(|p| p.1));
+    eprintln!(
+        "up to 10 s: largest ratio {floor:.2}; 10-20 s: largest mirror error {late_mirror:.2e} m, twin {late_twin:.2e} m"
+    );
+    // measured: ratio at most 0.88 (at 5-6 s, 9e-14 against 1e-13 m); 10-20 s 0.85 mm against
+    // 3.1 mm. A solver asymmetry fails the first (session 3's row-order dependence gave 4e-6 m at
+    // 1 s); should a later plant amplify rounding less, the bounds still hold
     assert!(
-        worst_ratio < 3.0,
-        "the mirror error grows up to {worst_ratio:.1} times the rounding twin's: an asymmetry"
+        floor < 3.0,
+        "up to 10 s the mirror error reaches {floor:.1} times the rounding twin's: an asymmetry"
+    );
+    assert!(
+        late_mirror < 3.0 * late_twin.max(1e-13),
+        "after 10 s the mirror error ({late_mirror:e} m) outgrows the rounding twin's ({late_twin:e} m)"
     );
 }
 

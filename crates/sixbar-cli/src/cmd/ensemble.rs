@@ -33,7 +33,8 @@ pub struct Member {
 pub struct Spreads {
     /// Net COM displacement (m).
     pub distance_m: Option<Spread>,
-    /// Progress along the reference heading (`--heading`; else the run's own net direction) (m).
+    /// Progress along the reference heading (m); `None` without `--heading`.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub along_heading_m: Option<Spread>,
     /// Path length of the COM (m).
     pub path_length_m: Option<Spread>,
@@ -106,12 +107,12 @@ pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
         });
     }
     let metrics: Vec<_> = members.iter().map(|m| &m.outcome.metrics).collect();
-    let spread = spreads(&metrics);
+    let spread = spreads(&metrics, setup.heading_rad.is_some());
     Ok(Ensemble { members, spread })
 }
 
-/// The spreads of the members' metrics `ms`.
-fn spreads(ms: &[&LocomotionMetrics]) -> Spreads {
+/// The spreads of the members' metrics `ms` (progress along the heading if `heading`).
+fn spreads(ms: &[&LocomotionMetrics], heading: bool) -> Spreads {
     let of =
         |f: fn(&LocomotionMetrics) -> f64| Spread::of(&ms.iter().map(|m| f(m)).collect::<Vec<_>>());
     let n = ms.len() as f64;
@@ -122,7 +123,7 @@ fn spreads(ms: &[&LocomotionMetrics]) -> Spreads {
     let (mx, my) = (sx / n, sy / n);
     Spreads {
         distance_m: of(|m| m.distance_m),
-        along_heading_m: of(|m| m.along_heading_m),
+        along_heading_m: of(|m| m.along_heading_m).filter(|_| heading),
         path_length_m: of(|m| m.path_length_m),
         stroke_per_distance: of(|m| m.stroke_per_distance),
         tip_overs: of(|m| f64::from(m.tip_overs)),
@@ -149,17 +150,34 @@ pub fn print(e: &Ensemble, setup: &Setup) {
         e.members.len() - 1
     );
     println!();
+    // progress along the heading, for runs with one
+    let heading = setup.heading_rad.is_some();
+    let along = |v: String| {
+        if heading {
+            format!(" {v:>9}")
+        } else {
+            String::new()
+        }
+    };
     println!(
-        "  {:<14} {:>10} {:>9} {:>8} {:>7} {:>5} {:>9}",
-        "robot", "distance m", "dir deg", "path m", "SPD", "tips", "drift m"
+        "  {:<14} {:>10} {:>9}{} {:>8} {:>7} {:>5} {:>9}",
+        "robot",
+        "distance m",
+        "dir deg",
+        along("along m".into()),
+        "path m",
+        "SPD",
+        "tips",
+        "drift m"
     );
     for m in &e.members {
         let x = &m.outcome.metrics;
         println!(
-            "  {:<14} {:>10.4} {:>9.1} {:>8.3} {:>7.2} {:>5} {:>9.4}",
+            "  {:<14} {:>10.4} {:>9.1}{} {:>8.3} {:>7.2} {:>5} {:>9.4}",
             m.robot,
             x.distance_m,
             x.direction_deg,
+            along(format!("{:.4}", x.along_heading_m)),
             x.path_length_m,
             x.stroke_per_distance,
             x.tip_overs,
@@ -173,7 +191,7 @@ pub fn print(e: &Ensemble, setup: &Setup) {
         None => println!("  {name:<18} not finite for every member (one did not move?)"),
     };
     row("distance (m):", &s.distance_m);
-    if setup.heading_rad.is_some() {
+    if s.along_heading_m.is_some() {
         row("along heading (m):", &s.along_heading_m);
     }
     row("path length (m):", &s.path_length_m);
@@ -249,7 +267,8 @@ mod tests {
             stroke_per_distance: f64::INFINITY,
             ..m.clone()
         };
-        let s = spreads(&[&m, &m, &still]);
+        let s = spreads(&[&m, &m, &still], false);
+        assert!(s.along_heading_m.is_none());
         assert!(s.stroke_per_distance.is_none());
         let d = s.distance_m.expect("finite distances");
         assert_eq!((d.n, d.min, d.max), (3, 0.0, m.distance_m));
@@ -259,18 +278,17 @@ mod tests {
     }
 
     #[test]
-    fn a_member_outside_the_bounds_is_refused_by_name() {
-        let mut setup = Setup::from_args(&args(&["--duration", "60"]).unwrap()).unwrap();
+    fn a_robot_with_one_friction_coefficient_runs_as_an_ensemble() {
+        let mut setup =
+            Setup::from_args(&args(&["--duration", "0.2", "--dt", "1e-3"]).unwrap()).unwrap();
         let p = sixbar_model::RobotParams {
             static_friction: 0.7,
             dynamic_friction: 0.7,
             ..Default::default()
         };
         setup.robot = Robot::new(p).unwrap();
-        let Err(e) = run_ensemble(&setup, 2) else {
-            panic!("mu_s x 0.998 is below mu_d");
-        };
-        assert!(format!("{e:#}").contains("`mu_s x 0.998`"), "{e:#}");
+        let e = run_ensemble(&setup, 2).unwrap();
+        assert_eq!(e.members.len(), 9);
     }
 
     #[test]
