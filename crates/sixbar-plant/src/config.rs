@@ -255,8 +255,13 @@ impl ContactParams {
 impl PlantConfig {
     /// Number of physics substeps per control period.
     pub fn substeps(&self) -> u32 {
-        let period_s = self.control_period_us as f64 * 1e-6;
-        (period_s / self.dt_s).round() as u32
+        self.rounded_substeps() as u32
+    }
+
+    /// The control period over the step, rounded to a whole number (not cast, so that
+    /// [`PlantConfig::validate`] can bound it).
+    fn rounded_substeps(&self) -> f64 {
+        (self.control_period_us as f64 * 1e-6 / self.dt_s).round()
     }
 
     /// The physics step for a control period when none is given: the default 0.125 ms, or,
@@ -277,7 +282,7 @@ impl PlantConfig {
     /// Whether `dt_s` divides the control period into a whole number (at least one) of substeps.
     fn step_divides_period(&self) -> bool {
         let period_s = self.control_period_us as f64 * 1e-6;
-        let n = (period_s / self.dt_s).round();
+        let n = self.rounded_substeps();
         n >= 1.0 && (n * self.dt_s - period_s).abs() <= 1e-9 * period_s
     }
 
@@ -291,7 +296,6 @@ impl PlantConfig {
                 reason: "must be > 0",
             });
         }
-        let n = (self.control_period_us as f64 * 1e-6 / self.dt_s).round();
         if !self.step_divides_period() {
             return Err(PlantError::Config {
                 field: "dt_s",
@@ -299,7 +303,7 @@ impl PlantConfig {
                 reason: "must divide the control period into a whole number of substeps",
             });
         }
-        if n > 1e6 {
+        if self.rounded_substeps() > 1e6 {
             return Err(PlantError::Config {
                 field: "dt_s",
                 value: self.dt_s,
