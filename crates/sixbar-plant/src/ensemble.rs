@@ -16,21 +16,19 @@ use sixbar_model::RobotParams;
 /// perturbed one as far as `mu_d <= mu_s` needs.
 pub fn perturbed_params(p: &RobotParams) -> [(&'static str, RobotParams); 9] {
     let p = *p;
+    let friction = |static_friction: f64, dynamic_friction: f64| RobotParams {
+        static_friction,
+        dynamic_friction,
+        ..p
+    };
+    // the perturbed coefficient as scaled, the other one only as far as `mu_d <= mu_s` needs
     let mu_s = |f: f64| {
-        let static_friction = p.static_friction * f;
-        RobotParams {
-            static_friction,
-            dynamic_friction: p.dynamic_friction.min(static_friction),
-            ..p
-        }
+        let s = p.static_friction * f;
+        friction(s, p.dynamic_friction.min(s))
     };
     let mu_d = |f: f64| {
-        let dynamic_friction = p.dynamic_friction * f;
-        RobotParams {
-            dynamic_friction,
-            static_friction: p.static_friction.max(dynamic_friction),
-            ..p
-        }
+        let d = p.dynamic_friction * f;
+        friction(p.static_friction.max(d), d)
     };
     let mass = |f: f64| RobotParams {
         bar_mass_kg: p.bar_mass_kg * f,

@@ -14,7 +14,6 @@ use serde::Serialize;
 use sixbar_model::Robot;
 use sixbar_plant::ensemble::{Spread, perturbed_params};
 use sixbar_plant::metrics::LocomotionMetrics;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One member of the ensemble.
@@ -73,37 +72,40 @@ pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
                 .map_err(|e| anyhow!("ensemble member `{name}`: {e}"))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
+    // the members go to the threads as they free up; each thread returns what it ran
     let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<anyhow::Result<Outcome>>>> =
-        Mutex::new(robots.iter().map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.clamp(1, robots.len()) {
-            scope.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some((name, robot)) = robots.get(i) else {
-                        break;
-                    };
-                    let member = Setup {
-                        robot: robot.clone(),
-                        ..setup.clone()
-                    };
-                    let outcome = simulate(&member, None, None)
-                        .with_context(|| format!("ensemble member `{name}`"));
-                    results.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(outcome);
-                }
-            });
-        }
+    let mut outcomes: Vec<(usize, anyhow::Result<Outcome>)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..threads.clamp(1, robots.len()))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut ran = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some((name, robot)) = robots.get(i) else {
+                            return ran;
+                        };
+                        let member = Setup {
+                            robot: robot.clone(),
+                            ..setup.clone()
+                        };
+                        let outcome = simulate(&member, None, None)
+                            .with_context(|| format!("ensemble member `{name}`"));
+                        ran.push((i, outcome));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+            .collect()
     });
+    outcomes.sort_by_key(|(i, _)| *i);
     let mut members = Vec::with_capacity(robots.len());
-    for ((name, _), r) in robots
-        .iter()
-        .zip(results.into_inner().unwrap_or_else(|e| e.into_inner()))
-    {
-        let outcome = r.ok_or_else(|| anyhow!("ensemble member `{name}` did not run"))??;
+    for ((name, _), (_, outcome)) in robots.iter().zip(outcomes) {
         members.push(Member {
             robot: name,
-            outcome,
+            outcome: outcome?,
         });
     }
     let metrics: Vec<_> = members.iter().map(|m| &m.outcome.metrics).collect();
