@@ -734,10 +734,10 @@ fn explore() {
 }
 
 /// Convergence in distribution: a single 60 s result is decided by near-ties (a 0.1 % change of
-/// a friction coefficient moves it by 10-20 %, `docs/plant.md`), so the default step is judged
-/// on the mean progress of nine such robots, against a step half as fine (the default, 0.125 ms)
-/// and against the coarse 1 ms step (a bias like Table 4's 24 % at 1 ms would be over 5 standard
-/// errors; 3 are allowed). Release, about a minute: `cargo test --release -p sixbar-plant --test
+/// a friction coefficient moves it by 10-20 %, `docs/plant.md`), so the default step (0.125 ms)
+/// is judged on the mean progress of nine such robots, against half of it (62.5 us) and against
+/// the coarse 1 ms step (a bias like Table 4's 24 % at 1 ms would be over 5 standard errors; 3
+/// are allowed). Release, about a minute: `cargo test --release -p sixbar-plant --test
 /// rolling -- --ignored --nocapture converges`.
 #[test]
 #[ignore = "long: 27 runs of 60 s"]
