@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Re-runs the plant measurements behind the figures in docs/ and prints them in the docs' own
 # form, so that a change of the plant (or of its defaults) can be re-measured in one go and the
-# docs updated from one place. Not part of CI (a few minutes in release).
+# docs updated from one place. Not part of CI (about 15 minutes in release on 2 cores).
 #
 #   scripts/remeasure-docs.sh [OUT_DIR]            # default target/remeasure
 #   PLANT_ARGS='--dt 1e-3' scripts/remeasure-docs.sh target/remeasure-1ms
@@ -81,8 +81,9 @@ if [ -n "${LONG:-}" ]; then
     run study_ensemble "$STUDY" ensemble 1.25e-4
     run rolling_converges cargo test -q --release --locked -p sixbar-plant --test rolling -- \
         --ignored --nocapture converges
+    # in the normal suite (not ignored), so no --ignored here
     run table4_ensemble_mean cargo test -q --release --locked -p sixbar-plant --test validation \
-        -- --ignored --nocapture ensemble_mean
+        -- --nocapture ensemble_mean
 fi
 
 # the simulate runs in the form of gaits.md's tables

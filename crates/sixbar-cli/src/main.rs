@@ -24,6 +24,13 @@ enum Command {
     /// Run the plant process: the simulator behind iceoryx2 services.
     Plant(cmd::plant::Args),
     /// The SIL demo: start plant and firmware processes over iceoryx2 and run the gait.
+    ///
+    /// It takes `sixbar simulate`'s run options except `--bench` and `--ensemble`, which
+    /// measure or repeat the in-process loop (refused here, hidden from this help).
+    #[command(
+        mut_arg("bench", |a| a.hide(true)),
+        mut_arg("ensemble", |a| a.hide(true))
+    )]
     Demo(cmd::demo::Args),
     /// Send an operator command to a running instance.
     Ctl(cmd::ctl::Args),

@@ -107,6 +107,8 @@ struct Setup {
     heading_deg: Option<f64>,
     /// Physics step (s).
     dt_s: f64,
+    /// The explicit friction direction (the default before session 5) instead of the implicit.
+    explicit_direction: bool,
 }
 
 impl Default for Setup {
@@ -121,17 +123,19 @@ impl Default for Setup {
             noise: None,
             heading_deg: Some(45.0),
             dt_s: PlantConfig::default().dt_s,
+            explicit_direction: false,
         }
     }
 }
 
 fn run(s: &Setup) -> Run {
-    let cfg = PlantConfig {
+    let mut cfg = PlantConfig {
         string_law: s.law,
         rest_face: s.face,
         dt_s: s.dt_s,
         ..Default::default()
     };
+    cfg.friction.implicit_direction = !s.explicit_direction;
     let mut plant = Plant::new(Robot::new(s.params).unwrap(), cfg).unwrap();
     plant.settle();
     let gait = RollingGait::new(table_for(s.law), s.rolling, s.goal).unwrap();
@@ -688,6 +692,10 @@ fn robustness_sweep(law: StringLaw, prefix: &str) {
     }
 }
 
+/// One rolling run set by environment variables, printing every action: `HEADING` (deg, 45),
+/// `SECS` (60), `WIN` (window, us), `LAW=t` (tension-only), `DT` (physics step, s; the plant's
+/// default), `EXPLICIT=1` (explicit friction direction), `FULL=1` (full strokes), `OVERLAP=1`,
+/// `ORATE` (rad/s), `FACE=i,j,k` (1-based), `NOISE=flip,tilt_rad,rate_rad_s`.
 #[test]
 #[ignore = "exploration; run with --release -- --ignored --nocapture"]
 fn explore() {
@@ -705,7 +713,10 @@ fn explore() {
         heading_deg: Some(h),
         seconds: secs,
         law,
-        dt_s: env("DT").and_then(|s| s.parse().ok()).unwrap_or(1e-3),
+        dt_s: env("DT")
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(PlantConfig::default().dt_s),
+        explicit_direction: env("EXPLICIT").is_some(),
         rolling: RollingConfig {
             window_us: win,
             early_retract: env("FULL").is_none(),

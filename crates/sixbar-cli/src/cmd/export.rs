@@ -14,7 +14,7 @@ pub struct Args {
     #[arg(value_name = "RUN.log")]
     log: PathBuf,
     /// Directory for the tables (created if missing): header.json, commands.csv, sensors.csv,
-    /// telemetry.csv, operators.csv, sensor_faults.csv.
+    /// telemetry.csv, operators.csv, sensor_faults.csv, command_faults.csv.
     #[arg(long, value_name = "DIR")]
     csv: PathBuf,
     /// Skip damaged frames and export everything readable after them (default: stop at the
