@@ -751,8 +751,13 @@ fn run_lockstep<G: Gait>(
         fw.handle(t0_us, OperatorCommand::Start, "autostart");
     }
     let mut now = t0_us;
-    for k in 0.. {
-        let t = t0_us + k * period;
+    for k in 0u64.. {
+        let Some(t) = k.checked_mul(period).and_then(|d| t0_us.checked_add(d)) else {
+            bail!(
+                "the lockstep clock overflows after {k} ticks: the plant's first sensor frame \
+                 was stamped {t0_us} us"
+            );
+        };
         if stop.load(Ordering::Relaxed) || fw.done(t, t0_us, &limit) {
             break;
         }

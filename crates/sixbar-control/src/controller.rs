@@ -107,9 +107,19 @@ pub struct Controller<G: Gait> {
     command_known: bool,
     last_tick_us: Option<u64>,
     readings: Option<BankReadings>,
+    /// The last fresh reading's own time stamp and the controller time it came in at: a
+    /// reading is fresh when stamped later, and plausible when its clock has not run further
+    /// ahead of the controller's than [`READING_CLOCK_LEAD_US`]. `None` after `Reset`.
+    reading_clock: Option<(u64, u64)>,
     last_fresh_at_us: Option<u64>,
     state_since_us: u64,
 }
+
+/// How far the readings' clock may run ahead of the controller's, beyond the sensor timeout
+/// (1 s). Both clocks advance one period per period (lockstep: simulated time, real time: the
+/// monotonic clocks of the two processes), so a reading that jumps further is damaged or comes
+/// from a foreign clock; taking it would make every later reading look stale.
+pub const READING_CLOCK_LEAD_US: u64 = 1_000_000;
 
 const fn transient(kind: ErrorKind) -> bool {
     matches!(kind, ErrorKind::Timeout | ErrorKind::Communication)
@@ -179,6 +189,7 @@ impl<G: Gait> Controller<G> {
             command_known: false,
             last_tick_us: None,
             readings: None,
+            reading_clock: None,
             last_fresh_at_us: None,
             state_since_us: 0,
         })
@@ -255,7 +266,11 @@ impl<G: Gait> Controller<G> {
         let next = match (self.mode, cmd) {
             (Mode::Fault(_), C::EmergencyStop) => return Ok(()),
             (_, C::EmergencyStop) => Mode::Fault(FaultReason::EmergencyStop),
-            (Mode::Fault(_), C::Reset) => Mode::Idle,
+            (Mode::Fault(_), C::Reset) => {
+                // a reading clock that jumped (the fault's likely cause) is taken afresh
+                self.reading_clock = None;
+                Mode::Idle
+            }
             (Mode::Fault(_), _) => return refuse(R::Faulted),
             (_, C::Reset) => return refuse(R::NotFaulted),
 
@@ -364,14 +379,31 @@ impl<G: Gait> Controller<G> {
             }
             Ok(r) => r,
         };
-        if self.readings.is_some_and(|last| r.time_us <= last.time_us) {
-            return false;
+        if let Some((last_us, at_us)) = self.reading_clock {
+            if r.time_us <= last_us {
+                return false;
+            }
+            let limit_us = last_us
+                .saturating_add(now_us.saturating_sub(at_us))
+                .saturating_add(self.config.sensor_timeout_us)
+                .saturating_add(READING_CLOCK_LEAD_US);
+            if r.time_us > limit_us {
+                self.fault(
+                    now_us,
+                    FaultReason::ReadingClockAhead {
+                        reading_us: r.time_us,
+                        limit_us,
+                    },
+                );
+                return false;
+            }
         }
         if let Some(ch) = non_finite(r) {
             self.fault(now_us, FaultReason::NonFiniteReading(ch));
             return false;
         }
         self.readings = Some(*r);
+        self.reading_clock = Some((r.time_us, now_us));
         self.last_fresh_at_us = Some(now_us);
         if faulted {
             return true;

@@ -690,6 +690,55 @@ fn sensor_timeout_after_stale_or_missing_readings() {
     );
 }
 
+/// One damaged reading stamped at the end of the clock would make every later reading look
+/// stale (a sensor timeout that no reset clears). It faults at once with its own reason, is not
+/// taken, and `Reset` takes the readings' clock afresh.
+#[test]
+fn a_reading_from_the_future_faults_and_reset_recovers() {
+    let cfg = ControllerConfig::default();
+    let mut ctrl = Controller::new(cfg, TimetableGait::paper()).unwrap();
+    let l = [0.18; BAR_COUNT];
+    let mut t = 0;
+    for _ in 0..10 {
+        assert!(ctrl.tick(t, Ok(&readings(t, l))).fresh_readings);
+        t += PERIOD;
+    }
+    // a clock that runs ahead by up to the sensor timeout plus the lead is plausible ...
+    let limit = (t - PERIOD) + PERIOD + cfg.sensor_timeout_us + READING_CLOCK_LEAD_US;
+    assert!(ctrl.clone().tick(t, Ok(&readings(limit, l))).fresh_readings);
+    // ... one microsecond more is not
+    let o = ctrl.tick(t, Ok(&readings(limit + 1, l)));
+    assert!(!o.fresh_readings);
+    assert_eq!(
+        o.state,
+        State::Fault(FaultReason::ReadingClockAhead {
+            reading_us: limit + 1,
+            limit_us: limit
+        })
+    );
+    assert_eq!(ctrl.last_readings().unwrap().time_us, t - PERIOD, "not taken");
+    let far = ctrl.tick(t + PERIOD, Ok(&readings(u64::MAX, l)));
+    assert!(!far.fresh_readings);
+    assert!(std::format!("{}", far.state).contains("ahead of the controller's clock"));
+    // good readings go on (fresh, the fault latched); after Reset they run the robot again
+    t += 2 * PERIOD;
+    assert!(ctrl.tick(t, Ok(&readings(t, l))).fresh_readings);
+    ctrl.handle(t, OperatorCommand::Reset).unwrap();
+    // even a reading clock that restarted lower is taken after the reset
+    let t_plant = 5;
+    let o = ctrl.tick(t + PERIOD, Ok(&readings(t_plant, l)));
+    assert!(o.fresh_readings);
+    assert_eq!(o.state, State::Idle);
+    ctrl.handle(t + PERIOD, OperatorCommand::Start).unwrap();
+    let mut now = t + PERIOD;
+    for k in 1..=3 * cfg.sensor_timeout_us / PERIOD {
+        now += PERIOD;
+        let o = ctrl.tick(now, Ok(&readings(t_plant + k * PERIOD, ctrl.last_command_m())));
+        assert!(o.fresh_readings);
+        assert!(!matches!(o.state, State::Fault(_)), "{}", o.state);
+    }
+}
+
 #[test]
 fn clock_going_backwards_faults() {
     let mut rig = running();

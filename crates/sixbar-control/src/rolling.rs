@@ -63,6 +63,9 @@ pub const FAULT_NO_FACE: u16 = 801;
 pub const FAULT_PROFILE: u16 = 802;
 /// [`GaitFault::Code`]: no action of the table moves the robot from the sensed face.
 pub const FAULT_NO_ACTION: u16 = 803;
+/// [`GaitFault::Code`]: the robot rests on a face but no usable IMU orientation (a unit
+/// quaternion) arrived for [`RollingConfig::lost_timeout_us`], so no action can be planned.
+pub const FAULT_NO_ORIENTATION: u16 = 804;
 
 /// Where to go.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -315,6 +318,8 @@ pub struct RollingGait<'t> {
     face: Option<FaceId>,
     face_since_us: u64,
     last_face_us: u64,
+    /// Gait time of the last usable IMU orientation.
+    last_q_us: u64,
     rate_filt: f64,
     q: Option<[f64; 4]>,
     // bookkeeping
@@ -350,6 +355,7 @@ impl<'t> RollingGait<'t> {
             face: None,
             face_since_us: 0,
             last_face_us: 0,
+            last_q_us: 0,
             rate_filt: 0.0,
             q: None,
             plan: None,
@@ -418,6 +424,7 @@ impl<'t> RollingGait<'t> {
         let r = input.readings;
         if let Some(q) = unit_quat(r.imu.orientation_wxyz) {
             self.q = Some(q);
+            self.last_q_us = t;
         }
         let w = r.imu.angular_rate_rad_s.map(f64::from);
         let rate = libm::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
@@ -836,6 +843,9 @@ impl<'t> RollingGait<'t> {
                 {
                     return Err(GaitFault::Code(FAULT_NO_FACE));
                 }
+                if t.saturating_sub(self.last_q_us) > self.cfg.lost_timeout_us {
+                    return Err(GaitFault::Code(FAULT_NO_ORIENTATION));
+                }
                 if ready
                     && let (Some(face), Some(q)) = (self.face, self.q)
                     && !self.plan_next(t, face, q)?
@@ -893,6 +903,7 @@ impl Gait for RollingGait<'_> {
         self.face = None;
         self.face_since_us = 0;
         self.last_face_us = 0;
+        self.last_q_us = 0;
         self.rate_filt = 0.0;
         self.plan = None;
         self.position = [0.0; 2];
@@ -1286,6 +1297,29 @@ mod tests {
         let (k, e) = res.unwrap();
         assert_eq!(e, GaitFault::Code(FAULT_NO_FACE));
         assert!((5000..5100).contains(&k));
+        // contacts name a face but the IMU gives no unit quaternion (zero, finite, so the
+        // controller takes it): a fault after the timeout, not a stall that plans nothing
+        for bad in [[0.0; 4], [f32::NAN; 4], [1e-7, 0.0, 0.0, 0.0]] {
+            let mut g = RollingGait::new(
+                table(),
+                RollingConfig::default(),
+                Goal::heading_deg(0.0).unwrap(),
+            )
+            .unwrap();
+            let mut res = None;
+            for k in 0..7000u64 {
+                let mut r = resting_on(default_face(), k * 1000);
+                r.imu.orientation_wxyz = bad;
+                if let GaitStep::Fault(e) = g.update(&input(r.time_us, &r, &last, &cfg)) {
+                    res = Some((k, e));
+                    break;
+                }
+            }
+            let (k, e) = res.unwrap();
+            assert_eq!(e, GaitFault::Code(FAULT_NO_ORIENTATION), "{bad:?}");
+            assert!((5000..5100).contains(&k), "{bad:?}: {k}");
+            assert_eq!(g.stats().actions, 0);
+        }
         // bad configurations are refused
         let bad = RollingConfig {
             retracted_m: 0.3,

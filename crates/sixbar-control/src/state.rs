@@ -128,6 +128,16 @@ pub enum FaultReason {
     HomingTimeout,
     /// The bars did not reach the retracted length within tolerance after the stop ramp.
     StopTimeout,
+    /// A reading was stamped further ahead of the last fresh one than the controller's clock
+    /// advanced, by more than the sensor timeout plus
+    /// [`READING_CLOCK_LEAD_US`](crate::READING_CLOCK_LEAD_US): a damaged frame or
+    /// a foreign clock. The reading is not taken; `Reset` takes the next reading's clock afresh.
+    ReadingClockAhead {
+        /// The reading's time stamp (microseconds).
+        reading_us: u64,
+        /// The latest plausible stamp (microseconds).
+        limit_us: u64,
+    },
     /// `tick` was called with an earlier time than before.
     ClockWentBackwards {
         /// Time of the previous tick (microseconds).
@@ -164,6 +174,14 @@ impl fmt::Display for FaultReason {
             Self::NonFiniteReading(Channel::Imu) => f.write_str("non-finite IMU reading"),
             Self::HomingTimeout => f.write_str("homing did not reach the retracted length"),
             Self::StopTimeout => f.write_str("stopping did not reach the retracted length"),
+            Self::ReadingClockAhead {
+                reading_us,
+                limit_us,
+            } => write!(
+                f,
+                "reading stamped {reading_us} us, ahead of the controller's clock (at most \
+                 {limit_us} us expected)"
+            ),
             Self::ClockWentBackwards { last_us, now_us } => {
                 write!(f, "clock went backwards from {last_us} us to {now_us} us")
             }

@@ -21,7 +21,7 @@ use iceoryx2::prelude::WaitSet;
 use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, ErrorKind, ErrorType};
 use sixbar_msgs::{
     ActuatorCommandFrame, CommandLimits, CommandMode, ControllerFault, ControllerStateCode,
-    FrameKind, OperatorCode, OperatorFrame, Rejection, SensorFrame,
+    FrameKind, OperatorCode, OperatorFrame, Rejection, SensorFrame, SequenceGuard,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -98,7 +98,8 @@ pub struct BankStats {
     pub timeouts: u64,
     /// Sensor frames that answered an older command (late answers, plant heartbeats).
     pub skipped_frames: u64,
-    /// Sensor frames with a wrong protocol version or kind.
+    /// Sensor frames with a wrong protocol version or kind, or answering a sequence number
+    /// above [`SequenceGuard::MAX_SEQUENCE`].
     pub invalid_frames: u64,
     /// Plant restarts seen (a new session in the frame header).
     pub plant_restarts: u64,
@@ -149,7 +150,10 @@ impl FirmwarePorts {
             out.push(
                 f.header
                     .check(FrameKind::Operator)
-                    .and_then(|()| f.command().ok_or(Rejection::WrongKind { found: f.command })),
+                    .and_then(|()| {
+                        f.command()
+                            .ok_or(Rejection::UnknownOperatorCommand { found: f.command })
+                    }),
             );
         }
         Ok(out)
@@ -216,7 +220,9 @@ impl IpcBank<'_> {
         loop {
             self.drain()?;
             if let Some((f, _)) = self.latest {
-                self.next_sequence = self.next_sequence.max(f.answers_sequence + 1);
+                // drain() admits only answers up to SequenceGuard::MAX_SEQUENCE, so this never
+                // saturates; saturating all the same, a damaged frame must not panic here
+                self.next_sequence = self.next_sequence.max(f.answers_sequence.saturating_add(1));
                 return Ok(f);
             }
             if stop.load(Ordering::Relaxed) {
@@ -297,7 +303,7 @@ impl IpcBank<'_> {
             .with_mode(CommandMode::Hold)
             .with_gait(false);
         self.ports.commands.send(&frame)?;
-        self.next_sequence += 1;
+        self.next_sequence = self.next_sequence.saturating_add(1);
         Ok(true)
     }
 
@@ -347,7 +353,10 @@ impl IpcBank<'_> {
     /// answer to the command in flight.
     fn drain(&mut self) -> Result<(), IpcError> {
         while let Some(f) = self.ports.state.try_recv()? {
-            if f.header.check(FrameKind::Sensor).is_err() {
+            // an answer to a command no sender can have sent is damaged or foreign
+            if f.header.check(FrameKind::Sensor).is_err()
+                || f.answers_sequence > SequenceGuard::MAX_SEQUENCE
+            {
                 self.stats.invalid_frames += 1;
                 continue;
             }
@@ -362,7 +371,7 @@ impl IpcBank<'_> {
                     self.awaiting = None;
                     self.plant_session = Some(f.header.session);
                     if let Some(last) = self.last_stamp_us {
-                        self.time_offset_us = (last + 1).saturating_sub(f.time_us);
+                        self.time_offset_us = last.saturating_add(1).saturating_sub(f.time_us);
                     }
                 }
                 None => self.plant_session = Some(f.header.session),
@@ -447,7 +456,7 @@ impl ActuatorBank for IpcBank<'_> {
         }
         self.ports.commands.send(&frame)?;
         self.awaiting = Some(self.next_sequence);
-        self.next_sequence += 1;
+        self.next_sequence = self.next_sequence.saturating_add(1);
         self.last_command = Some(*command);
         self.stats.commands_sent += 1;
         Ok(())

@@ -6,8 +6,9 @@ use sixbar_msgs::{
 };
 
 /// Checks every incoming [`ActuatorCommandFrame`] in this order: protocol version and kind,
-/// sequence number (strictly newer than the last accepted), mode, finite lengths within the
-/// stroke. A rejected frame changes nothing but the counters.
+/// sequence number (strictly newer than the last accepted and plausible, see
+/// [`SequenceGuard`]), mode, finite lengths within the stroke. A rejected frame changes nothing
+/// but the counters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CommandGate {
     limits: CommandLimits,
@@ -150,6 +151,22 @@ mod tests {
             (1, 1, 1, 1, 4)
         );
         assert_eq!((g.accepted(), g.last_sequence()), (2, 2));
+    }
+
+    #[test]
+    fn a_foreign_frame_with_a_huge_sequence_number_does_not_lock_the_sender_out() {
+        let mut g = CommandGate::new(CommandLimits::PAPER);
+        g.admit(&frame(1, 0.2)).unwrap();
+        for rogue in [u64::MAX, 1 + SequenceGuard::MAX_JUMP + 1] {
+            assert!(matches!(
+                g.admit(&frame(rogue, 0.2)),
+                Err(Rejection::ImplausibleSequence { last: 1, .. })
+            ));
+        }
+        for s in 2..100 {
+            assert_eq!(g.admit(&frame(s, 0.2)).unwrap().sequence, s);
+        }
+        assert_eq!(g.counters().stale_sequence, 2);
     }
 
     #[test]

@@ -275,6 +275,57 @@ fn latest_pacing_detects_silence_and_a_plant_restart() {
     assert_clean(&cfg);
 }
 
+/// Damaged or foreign sensor frames (an answer to a sequence number no firmware sends, a time
+/// stamp at the end of the clock) are refused or saturate; they never panic the bank.
+#[test]
+fn damaged_sensor_frames_neither_panic_nor_poison_the_sequence() {
+    let cfg = config("damaged");
+    let ports = FirmwarePorts::open(&cfg).unwrap();
+    let opts = BankOptions {
+        answer_timeout: Duration::from_millis(50),
+        pacing: Pacing::Latest,
+        ..BankOptions::default()
+    };
+    let mut bank = ports.bank(opts).unwrap();
+    let plant = PlantPorts::open(&cfg).unwrap();
+    let r = |t| BankReadings {
+        time_us: t,
+        ..Default::default()
+    };
+    // answers u64::MAX: counted invalid, connect waits for a sane frame
+    plant
+        .state
+        .send(&SensorFrame::new(plant.session(), 1, u64::MAX, &r(10)))
+        .unwrap();
+    plant
+        .state
+        .send(&SensorFrame::new(plant.session(), 2, 41, &r(20)))
+        .unwrap();
+    let f = bank
+        .connect(Duration::from_secs(2), &AtomicBool::new(false))
+        .unwrap();
+    assert_eq!((f.answers_sequence, bank.stats().invalid_frames), (41, 1));
+    assert_eq!(bank.next_sequence(), 42);
+    // a frame stamped at the end of the clock, then a new plant: the offset saturates
+    plant
+        .state
+        .send(&SensorFrame::new(plant.session(), 3, 41, &r(u64::MAX)))
+        .unwrap();
+    assert_eq!(bank.read().unwrap().time_us, u64::MAX);
+    drop(plant);
+    let plant = PlantPorts::open(&cfg).unwrap();
+    plant
+        .state
+        .send(&SensorFrame::new(plant.session(), 1, 0, &r(1000)))
+        .unwrap();
+    assert_eq!(bank.read().unwrap().time_us, u64::MAX);
+    assert!(bank.take_plant_restart());
+    drop(plant);
+    drop(bank);
+    drop(ports);
+    assert_clean(&cfg);
+}
+
 #[test]
 fn busy_poll_and_operator_frames() {
     let cfg = config("busy");
@@ -318,7 +369,10 @@ fn busy_poll_and_operator_frames() {
         let got = ports.operator_commands().unwrap();
         assert_eq!(got.len(), 2);
         assert_eq!(got[0], Ok(OperatorCode::Pause));
-        assert!(got[1].is_err());
+        assert_eq!(
+            got[1],
+            Err(sixbar_msgs::Rejection::UnknownOperatorCommand { found: 42 })
+        );
     }
     stop.store(true, Ordering::Relaxed);
     plant.join().unwrap();

@@ -44,6 +44,20 @@ pub enum Rejection {
         /// The last sequence number accepted.
         last: u64,
     },
+    /// The sequence number is newer than any sender reaches: above
+    /// [`SequenceGuard::MAX_SEQUENCE`], or more than [`SequenceGuard::MAX_JUMP`] ahead of the
+    /// last accepted one. Accepting it would make every later frame of the real sender stale.
+    ImplausibleSequence {
+        /// The sequence number found.
+        sequence: u64,
+        /// The last sequence number accepted (0: none).
+        last: u64,
+    },
+    /// An operator frame's command byte names no [`OperatorCode`](crate::OperatorCode).
+    UnknownOperatorCommand {
+        /// The command byte found.
+        found: u8,
+    },
 }
 
 impl fmt::Display for Rejection {
@@ -68,6 +82,16 @@ impl fmt::Display for Rejection {
             }
             Self::StaleSequence { sequence, last } => {
                 write!(f, "stale sequence number {sequence} (last accepted {last})")
+            }
+            Self::ImplausibleSequence { sequence, last } => write!(
+                f,
+                "implausible sequence number {sequence} (last accepted {last}; at most {} \
+                 ahead and {} in all)",
+                SequenceGuard::MAX_JUMP,
+                SequenceGuard::MAX_SEQUENCE
+            ),
+            Self::UnknownOperatorCommand { found } => {
+                write!(f, "unknown operator command {found}")
             }
         }
     }
@@ -116,13 +140,26 @@ impl ActuatorCommandFrame {
     }
 }
 
-/// Accepts only strictly increasing sequence numbers.
+/// Accepts only strictly increasing sequence numbers, and refuses implausible ones: a sender
+/// counts one per frame, so a number above [`Self::MAX_SEQUENCE`] or more than
+/// [`Self::MAX_JUMP`] past the last accepted one comes from a damaged or foreign frame, and
+/// accepting it would lock the real sender out for good (all its later frames stale).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct SequenceGuard {
     last: u64,
 }
 
 impl SequenceGuard {
+    /// The largest sequence number accepted (2^63 - 1: 292 000 years of frames at 1 MHz). Also
+    /// leaves room for a sender's `+ 1` on any accepted number.
+    pub const MAX_SEQUENCE: u64 = i64::MAX as u64;
+
+    /// How far past the last accepted number a frame may jump: 2^20, about 17 minutes of
+    /// frames lost at 1 kHz. A firmware that takes over continues from the plant's
+    /// `answers_sequence`, so it jumps by about one; the first frame a guard sees (a restarted
+    /// receiver) may carry any number up to [`Self::MAX_SEQUENCE`].
+    pub const MAX_JUMP: u64 = 1 << 20;
+
     /// A guard that has accepted nothing yet (any sequence number >= 1 passes).
     pub const fn new() -> Self {
         Self { last: 0 }
@@ -135,11 +172,12 @@ impl SequenceGuard {
 
     /// Whether `sequence` would be accepted.
     pub const fn check(&self, sequence: u64) -> Result<(), Rejection> {
-        if sequence <= self.last {
-            Err(Rejection::StaleSequence {
-                sequence,
-                last: self.last,
-            })
+        let last = self.last;
+        if sequence <= last {
+            Err(Rejection::StaleSequence { sequence, last })
+        } else if sequence > Self::MAX_SEQUENCE || (last != 0 && sequence - last > Self::MAX_JUMP)
+        {
+            Err(Rejection::ImplausibleSequence { sequence, last })
         } else {
             Ok(())
         }
@@ -162,13 +200,14 @@ impl SequenceGuard {
 pub struct RejectionCounters {
     /// [`Rejection::UnknownVersion`].
     pub unknown_version: u32,
-    /// [`Rejection::WrongKind`] and [`Rejection::UnknownMode`].
+    /// [`Rejection::WrongKind`], [`Rejection::UnknownMode`] and
+    /// [`Rejection::UnknownOperatorCommand`].
     pub malformed: u32,
     /// [`Rejection::NonFinite`].
     pub non_finite: u32,
     /// [`Rejection::OutOfStroke`].
     pub out_of_stroke: u32,
-    /// [`Rejection::StaleSequence`].
+    /// [`Rejection::StaleSequence`] and [`Rejection::ImplausibleSequence`].
     pub stale_sequence: u32,
     /// Zero.
     pub reserved: u32,
@@ -193,10 +232,14 @@ impl RejectionCounters {
     pub fn record(&mut self, r: &Rejection) {
         let c = match r {
             Rejection::UnknownVersion { .. } => &mut self.unknown_version,
-            Rejection::WrongKind { .. } | Rejection::UnknownMode { .. } => &mut self.malformed,
+            Rejection::WrongKind { .. }
+            | Rejection::UnknownMode { .. }
+            | Rejection::UnknownOperatorCommand { .. } => &mut self.malformed,
             Rejection::NonFinite { .. } => &mut self.non_finite,
             Rejection::OutOfStroke { .. } => &mut self.out_of_stroke,
-            Rejection::StaleSequence { .. } => &mut self.stale_sequence,
+            Rejection::StaleSequence { .. } | Rejection::ImplausibleSequence { .. } => {
+                &mut self.stale_sequence
+            }
         };
         *c = c.saturating_add(1);
     }
@@ -215,6 +258,7 @@ impl RejectionCounters {
 mod tests {
     use super::*;
     use crate::{Header, PROTOCOL_VERSION};
+    extern crate std;
 
     fn frame(lengths: [f32; 6]) -> ActuatorCommandFrame {
         ActuatorCommandFrame::track(
@@ -321,6 +365,35 @@ mod tests {
         );
         g.commit(2);
         assert_eq!(g.last(), 5, "commit never goes backwards");
+    }
+
+    #[test]
+    fn sequence_guard_refuses_implausible_numbers() {
+        let implausible = |sequence, last| Err(Rejection::ImplausibleSequence { sequence, last });
+        // a fresh guard (a restarted receiver) takes any number a sender reaches ...
+        let mut g = SequenceGuard::new();
+        assert_eq!(g.check(u64::MAX), implausible(u64::MAX, 0));
+        assert_eq!(
+            g.check(SequenceGuard::MAX_SEQUENCE + 1),
+            implausible(SequenceGuard::MAX_SEQUENCE + 1, 0)
+        );
+        g.check(SequenceGuard::MAX_SEQUENCE).unwrap();
+        g.check(7_000_000).unwrap();
+        g.commit(7_000_000);
+        // ... then no more than MAX_JUMP ahead, so one foreign frame cannot lock it
+        let top = 7_000_000 + SequenceGuard::MAX_JUMP;
+        g.check(top).unwrap();
+        assert_eq!(g.check(top + 1), implausible(top + 1, 7_000_000));
+        assert_eq!(g.check(u64::MAX), implausible(u64::MAX, 7_000_000));
+        g.check(7_000_001).unwrap();
+        let mut c = RejectionCounters::ZERO;
+        c.record(&Rejection::ImplausibleSequence {
+            sequence: u64::MAX,
+            last: 1,
+        });
+        assert_eq!(c.stale_sequence, 1);
+        let msg = std::format!("{}", g.check(u64::MAX).unwrap_err());
+        assert!(msg.contains("implausible sequence number"), "{msg}");
     }
 
     #[test]

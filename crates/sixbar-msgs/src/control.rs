@@ -29,7 +29,9 @@ pub fn fault_code(state: &State) -> ControllerFault {
         Some(FaultReason::NonFiniteReading(_)) => ControllerFault::NonFiniteReading,
         Some(FaultReason::HomingTimeout | FaultReason::StopTimeout) => ControllerFault::RampTimeout,
         Some(FaultReason::Gait(_)) => ControllerFault::Gait,
-        Some(FaultReason::ClockWentBackwards { .. }) => ControllerFault::Other,
+        Some(FaultReason::ClockWentBackwards { .. } | FaultReason::ReadingClockAhead { .. }) => {
+            ControllerFault::Other
+        }
     }
 }
 
