@@ -172,6 +172,43 @@ pub fn main_with(args: Args) -> ExitCode {
     }
 }
 
+/// Runs a binary's `main` body so that a failed write to stdout ends it cleanly instead of
+/// with a panic: `print!` panics when stdout is gone (`sixbar model | head -1`) or full
+/// (`> /dev/full`). The panic unwinds as usual, so files being written (a recording, a CSV) are
+/// flushed and closed by their destructors, and then, instead of the panic message and exit
+/// code 101: a closed pipe exits quietly with 141 (128 + SIGPIPE, as a shell reports `cat` in
+/// the same place), any other write error prints `error: ...` and exits with `error_code`.
+/// Every other panic is reported and propagated as before.
+pub fn exit_cleanly_on_stdout_failure(
+    error_code: u8,
+    main: impl FnOnce() -> ExitCode + std::panic::UnwindSafe,
+) -> ExitCode {
+    fn stdout_failure(payload: &(dyn std::any::Any + Send)) -> Option<&str> {
+        let msg = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())?;
+        msg.starts_with("failed printing to stdout").then_some(msg)
+    }
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if stdout_failure(info.payload()).is_none() {
+            default_hook(info);
+        }
+    }));
+    match std::panic::catch_unwind(main) {
+        Ok(code) => code,
+        Err(payload) => match stdout_failure(&*payload) {
+            Some(msg) if msg.contains("Broken pipe") => ExitCode::from(141),
+            Some(msg) => {
+                eprintln!("error: {msg}");
+                ExitCode::from(error_code)
+            }
+            None => std::panic::resume_unwind(payload),
+        },
+    }
+}
+
 #[derive(Debug, Default, serde::Serialize)]
 struct OperatorStats {
     applied: u64,

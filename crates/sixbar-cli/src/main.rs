@@ -48,7 +48,10 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    sixbar_firmware::exit_cleanly_on_stdout_failure(2, || run(Cli::parse()))
+}
+
+fn run(cli: Cli) -> ExitCode {
     let result = match cli.command {
         Command::Model(a) => cmd::model::run(a),
         Command::Gait(a) => cmd::gait::run(a),

@@ -1,0 +1,65 @@
+//! Output that cannot be written: stdout closed by its reader (`sixbar model | head -1`) or full
+//! (`> /dev/full`) ends the process with a clear status, never a panic.
+
+use sixbar_e2e::sixbar;
+use std::fs::File;
+use std::process::{Command, Stdio};
+
+/// Runs `exe ARGS` with stdout closed before it writes: (exit code, stderr).
+fn with_closed_stdout(exe: &std::path::Path, args: &[&str]) -> (Option<i32>, String) {
+    let mut child = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Runs `exe ARGS` with stdout on `/dev/full`: (exit code, stderr).
+fn with_full_stdout(exe: &std::path::Path, args: &[&str]) -> (Option<i32>, String) {
+    let out = Command::new(exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(File::create("/dev/full").unwrap())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_closed_stdout_ends_quietly_as_a_broken_pipe() {
+    for args in [&["model"][..], &["gait", "--digest"], &["model", "--json"]] {
+        let (code, err) = with_closed_stdout(&sixbar(), args);
+        assert_eq!(code, Some(141), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_full_stdout_is_an_error_not_a_panic() {
+    let cases: [(&std::path::Path, &[&str], i32); 3] = [
+        (&sixbar(), &["model"], 2),
+        (&sixbar(), &["simulate", "--duration", "0.1", "--dt", "1e-3", "--json"], 2),
+        (&sixbar(), &["gait", "--digest"], 2),
+    ];
+    for (exe, args, want) in cases {
+        let (code, err) = with_full_stdout(exe, args);
+        assert_eq!(code, Some(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(
+            err.contains("error: failed printing to stdout: No space left on device"),
+            "{args:?}: {err}"
+        );
+    }
+}
