@@ -48,6 +48,15 @@ fn plant_killed_and_restarted() {
         p1.output()
     );
 
+    // kill it with a bar well out of its retracted length: the new plant's bars are all
+    // retracted, so homing from the last command instead of the measured lengths would fault
+    assert!(
+        obs.until(Duration::from_secs(15), |o| o
+            .command
+            .is_some_and(|c| c.target_length_m.iter().any(|&l| l > 0.2))),
+        "no bar extended beyond 0.2 m\n{}",
+        fw.output()
+    );
     p1.kill9();
     let killed = Instant::now();
     assert!(
@@ -86,6 +95,11 @@ fn plant_killed_and_restarted() {
     assert!(
         fw.stderr().contains("the plant restarted"),
         "{}",
+        fw.stderr()
+    );
+    assert!(
+        !fw.stderr().contains("tracking error"),
+        "re-homed from the old plant's lengths\n{}",
         fw.stderr()
     );
     drop(obs);

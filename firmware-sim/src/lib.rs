@@ -337,6 +337,9 @@ struct Firmware<'a, G: Gait> {
     operator: OperatorStats,
     recoveries: u64,
     plant_restarts: u64,
+    /// A recovery reset the controller: send Start once a fresh reading of the new plant has
+    /// been taken in Idle, so that homing starts from the lengths the new plant measures.
+    start_when_fresh: bool,
     faults: u64,
     last_state: State,
     ticks: u64,
@@ -434,6 +437,14 @@ impl<G: Gait> Firmware<'_, G> {
             self.digest.push(&out.command);
             self.gait_start_us.get_or_insert(now_us);
         }
+        if self.start_when_fresh {
+            self.start_when_fresh = false;
+            if out.fresh_readings && self.ctrl.state().kind() == StateKind::Idle {
+                self.handle(now_us, OperatorCommand::Start, "recover");
+            } else if self.ctrl.state().kind() == StateKind::Idle {
+                self.start_when_fresh = true;
+            }
+        }
         if bank.take_plant_restart() {
             self.plant_restarts += 1;
             self.log(now_us, format_args!("the plant restarted (new session)"));
@@ -456,6 +467,10 @@ impl<G: Gait> Firmware<'_, G> {
     }
 
     /// Re-homes on a new plant: whatever the controller was doing refers to the old one.
+    /// Idle (it follows the measured lengths, and this tick's reading came from the new plant):
+    /// Start now. Otherwise emergency stop (if not faulted) and reset, and Start at the next
+    /// tick with a fresh reading: the bars of the new plant are not where the old one's were,
+    /// and a homing ramp from the last command would fault on the tracking error.
     fn recover(&mut self, now_us: u64) {
         if self.ctrl.state().kind() == StateKind::Idle {
             self.handle(now_us, OperatorCommand::Start, "recover");
@@ -465,7 +480,7 @@ impl<G: Gait> Firmware<'_, G> {
             self.handle(now_us, OperatorCommand::EmergencyStop, "recover");
         }
         self.handle(now_us, OperatorCommand::Reset, "recover");
-        self.handle(now_us, OperatorCommand::Start, "recover");
+        self.start_when_fresh = true;
         self.recoveries += 1;
     }
 
@@ -639,6 +654,7 @@ fn serve<G: Gait>(
         digest: CommandDigest::new(),
         operator: OperatorStats::default(),
         recoveries: 0,
+        start_when_fresh: false,
         plant_restarts: 0,
         faults: 0,
         ticks: 0,
