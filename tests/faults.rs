@@ -169,3 +169,91 @@ fn firmware_killed_and_restarted() {
     drop(obs);
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }
+
+/// Lockstep: a firmware whose plant is gone, or refuses every command (here: a different
+/// control period), ends with an error after `--lockstep-give-up-s` instead of waiting the
+/// lockstep timeout once per tick for hours; its recording is complete up to there.
+#[test]
+fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
+    let s = Scratch::new("lockstep-give-up");
+    let lockstep_plant = |name: &str, extra: &[&str]| {
+        let mut args = vec!["plant".to_string()];
+        args.extend(s.ipc_args());
+        args.extend(extra.iter().map(|a| a.to_string()));
+        Proc::spawn(&s, name, &sixbar(), &args)
+    };
+    let lockstep_firmware = |name: &str, log: &std::path::Path| {
+        let mut args: Vec<String> = [
+            "--duration",
+            "600",
+            "--lockstep-give-up-s",
+            "1",
+            "--lockstep-timeout-ms",
+            "100",
+            "--record",
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+        args.push(log.display().to_string());
+        args.extend(s.ipc_args());
+        Proc::spawn(&s, name, &firmware(), &args)
+    };
+
+    // a plant at another control period: every command refused, named in the plant's log
+    let mut p = lockstep_plant("plant-500us", &["--period-us", "500"]);
+    let log = s.path("refused.log");
+    let mut fw = lockstep_firmware("fw-refused", &log);
+    let status = fw.wait(Duration::from_secs(60));
+    assert_eq!(status.code(), Some(1), "{}", fw.output());
+    assert!(
+        fw.stderr().contains("the plant answered no command for 1.0 s"),
+        "{}",
+        fw.output()
+    );
+    p.terminate();
+    p.wait(Duration::from_secs(10));
+    assert!(
+        p.stderr()
+            .contains("control period 1000 us, but this receiver runs at 500 us"),
+        "{}",
+        p.output()
+    );
+
+    // a plant killed during the run
+    let mut p = lockstep_plant("plant", &[]);
+    let log = s.path("killed.log");
+    let mut fw = lockstep_firmware("fw-killed", &log);
+    let mut obs = Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(20), |o| o
+            .command
+            .is_some_and(|c| c.controller_state() == ControllerStateCode::Running)),
+        "the gait did not start\n{}",
+        fw.output()
+    );
+    p.kill9();
+    let killed = Instant::now();
+    let status = fw.wait(Duration::from_secs(60));
+    assert_eq!(status.code(), Some(1), "{}", fw.output());
+    assert!(
+        killed.elapsed() < Duration::from_secs(30),
+        "{:?}",
+        killed.elapsed()
+    );
+    assert!(
+        fw.stderr().contains("the plant answered no command"),
+        "{}",
+        fw.output()
+    );
+    drop(obs);
+    // what was recorded up to there replays bit for bit
+    let mut replay = Proc::spawn(
+        &s,
+        "replay",
+        &sixbar(),
+        &["replay".to_string(), log.display().to_string()],
+    );
+    assert!(replay.wait(Duration::from_secs(60)).success(), "{}", replay.output());
+    assert!(replay.stdout().contains("bit-identical"), "{}", replay.output());
+}

@@ -122,6 +122,11 @@ pub struct Args {
     /// (milliseconds of wall time; generous because simulated time does not pass meanwhile).
     #[arg(long, default_value_t = 1000, value_name = "MS")]
     lockstep_timeout_ms: u64,
+    /// Lockstep only: end with an error when no command was answered for this long (seconds of
+    /// wall time): the plant died or hangs, refuses every command (a different stroke or
+    /// control period), or the controller has no command to send (it faulted at once).
+    #[arg(long, default_value_t = 10.0, value_name = "S")]
+    lockstep_give_up_s: f64,
     /// How long to wait for the plant at start-up (milliseconds).
     #[arg(long, default_value_t = 10_000, value_name = "MS")]
     connect_timeout_ms: u64,
@@ -803,6 +808,12 @@ fn run_lockstep<G: Gait>(
     if !fw.args.no_autostart {
         fw.handle(t0_us, OperatorCommand::Start, "autostart");
     }
+    let give_up = fw.args.lockstep_give_up_s;
+    let give_up = Duration::try_from_secs_f64(give_up)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .with_context(|| format!("--lockstep-give-up-s must be > 0 s, got {give_up}"))?;
+    let mut last_answer = Instant::now();
     let mut now = t0_us;
     for k in 0u64.. {
         let Some(t) = k.checked_mul(period).and_then(|d| t0_us.checked_add(d)) else {
@@ -815,7 +826,22 @@ fn run_lockstep<G: Gait>(
             break;
         }
         now = t;
-        fw.step(ports, bank, now)?;
+        if fw.step(ports, bank, now)?.fresh_readings {
+            last_answer = Instant::now();
+        } else if last_answer.elapsed() >= give_up {
+            let stats = bank.stats();
+            bail!(
+                "the plant answered no command for {:.1} s (lockstep, at t = {:.3} s): it died, \
+                 hangs, or refuses the commands (same instance, --period-us and stroke on both \
+                 sides? its log names each refusal); controller state: {}; {} commands sent, \
+                 {} timeouts",
+                give_up.as_secs_f64(),
+                now as f64 * 1e-6,
+                fw.ctrl.state(),
+                stats.commands_sent,
+                stats.timeouts
+            );
+        }
         if limit == Limit::GaitEnd && fw.done(now, t0_us, &limit) {
             break;
         }

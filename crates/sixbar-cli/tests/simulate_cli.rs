@@ -197,6 +197,18 @@ fn bad_options_are_refused_with_clear_errors() {
     let robot = dir.path().join("robot.toml");
     std::fs::write(&robot, "bar_mass_kg = -1.0\n").unwrap();
     assert!(err(&["--robot", robot.to_str().unwrap()]).contains("bar_mass_kg"));
+    // one file for both outputs: refused before the run, nothing written
+    let same = dir.path().join("run.x");
+    let e = err(&[
+        "--duration",
+        "0.1",
+        "--out",
+        same.to_str().unwrap(),
+        "--record",
+        dir.path().join(".").join("run.x").to_str().unwrap(),
+    ]);
+    assert!(e.contains("--out and --record name the same file"), "{e}");
+    assert!(!same.exists());
 }
 
 #[test]
@@ -206,4 +218,18 @@ fn bench_reports_steps_per_second_and_the_real_time_factor() {
     assert_eq!(v["physics_steps"], 8000);
     assert!(v["steps_per_s"].as_f64().unwrap() > 0.0);
     assert!(v["real_time_factor"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn the_plant_checks_its_report_path_before_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("missing-dir").join("plant.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_sixbar"))
+        .args(["plant", "--instance", "report-path-check", "--report"])
+        .arg(&report)
+        .output()
+        .expect("run sixbar plant");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{e}");
+    assert!(e.contains("(for --report)"), "{e}");
 }

@@ -7,11 +7,12 @@ use sixbar_msgs::{
 
 /// Checks every incoming [`ActuatorCommandFrame`] in this order: protocol version and kind,
 /// sequence number (strictly newer than the last accepted and plausible, see
-/// [`SequenceGuard`]), mode, finite lengths within the stroke. A rejected frame changes nothing
-/// but the counters.
+/// [`SequenceGuard`]), the control period (with [`CommandGate::with_period`]), mode, finite
+/// lengths within the stroke. A rejected frame changes nothing but the counters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CommandGate {
     limits: CommandLimits,
+    period_us: Option<u32>,
     sequence: SequenceGuard,
     counters: RejectionCounters,
     accepted: u64,
@@ -34,6 +35,7 @@ impl CommandGate {
     pub const fn new(limits: CommandLimits) -> Self {
         Self {
             limits,
+            period_us: None,
             sequence: SequenceGuard::new(),
             counters: RejectionCounters::ZERO,
             accepted: 0,
@@ -41,12 +43,29 @@ impl CommandGate {
         }
     }
 
+    /// Also refuses frames whose control period is not `period_us` ([`Rejection::PeriodMismatch`]).
+    pub const fn with_period(mut self, period_us: u32) -> Self {
+        self.period_us = Some(period_us);
+        self
+    }
+
     /// Admits or rejects `frame`.
     pub fn admit(&mut self, frame: &ActuatorCommandFrame) -> Result<Admitted, Rejection> {
+        let period = |expected| {
+            if frame.period_us == expected {
+                Ok(())
+            } else {
+                Err(Rejection::PeriodMismatch {
+                    found: frame.period_us,
+                    expected,
+                })
+            }
+        };
         let result = frame
             .header
             .check(sixbar_msgs::FrameKind::ActuatorCommand)
             .and_then(|()| self.sequence.check(frame.header.sequence))
+            .and_then(|()| self.period_us.map_or(Ok(()), period))
             .and_then(|()| frame.check(&self.limits));
         match result {
             Ok((mode, command)) => {
@@ -167,6 +186,25 @@ mod tests {
             assert_eq!(g.admit(&frame(s, 0.2)).unwrap().sequence, s);
         }
         assert_eq!(g.counters().stale_sequence, 2);
+    }
+
+    #[test]
+    fn a_gate_with_a_period_refuses_frames_of_another() {
+        let mut g = CommandGate::new(CommandLimits::PAPER).with_period(500);
+        assert_eq!(
+            g.admit(&frame(1, 0.2)),
+            Err(Rejection::PeriodMismatch {
+                found: 1000,
+                expected: 500
+            })
+        );
+        assert_eq!(g.counters().malformed, 1);
+        let mut ok = frame(1, 0.2);
+        ok.period_us = 500;
+        assert_eq!(g.admit(&ok).unwrap().sequence, 1);
+        // without a period, any is admitted
+        let mut g = CommandGate::new(CommandLimits::PAPER);
+        assert!(g.admit(&frame(1, 0.2)).is_ok());
     }
 
     #[test]

@@ -53,6 +53,14 @@ pub enum Rejection {
         /// The last sequence number accepted (0: none).
         last: u64,
     },
+    /// The frame's control period is not the receiver's (the two sides would disagree on
+    /// time: one period of the sender would be a different stretch of the plant's time).
+    PeriodMismatch {
+        /// The sender's period (microseconds).
+        found: u32,
+        /// The receiver's period (microseconds).
+        expected: u32,
+    },
     /// An operator frame's command byte names no [`OperatorCode`](crate::OperatorCode).
     UnknownOperatorCommand {
         /// The command byte found.
@@ -89,6 +97,11 @@ impl fmt::Display for Rejection {
                  ahead and {} in all)",
                 SequenceGuard::MAX_JUMP,
                 SequenceGuard::MAX_SEQUENCE
+            ),
+            Self::PeriodMismatch { found, expected } => write!(
+                f,
+                "control period {found} us, but this receiver runs at {expected} us (give both \
+                 sides the same --period-us)"
             ),
             Self::UnknownOperatorCommand { found } => {
                 write!(f, "unknown operator command {found}")
@@ -200,8 +213,8 @@ impl SequenceGuard {
 pub struct RejectionCounters {
     /// [`Rejection::UnknownVersion`].
     pub unknown_version: u32,
-    /// [`Rejection::WrongKind`], [`Rejection::UnknownMode`] and
-    /// [`Rejection::UnknownOperatorCommand`].
+    /// [`Rejection::WrongKind`], [`Rejection::UnknownMode`],
+    /// [`Rejection::UnknownOperatorCommand`] and [`Rejection::PeriodMismatch`].
     pub malformed: u32,
     /// [`Rejection::NonFinite`].
     pub non_finite: u32,
@@ -234,7 +247,8 @@ impl RejectionCounters {
             Rejection::UnknownVersion { .. } => &mut self.unknown_version,
             Rejection::WrongKind { .. }
             | Rejection::UnknownMode { .. }
-            | Rejection::UnknownOperatorCommand { .. } => &mut self.malformed,
+            | Rejection::UnknownOperatorCommand { .. }
+            | Rejection::PeriodMismatch { .. } => &mut self.malformed,
             Rejection::NonFinite { .. } => &mut self.non_finite,
             Rejection::OutOfStroke { .. } => &mut self.out_of_stroke,
             Rejection::StaleSequence { .. } | Rejection::ImplausibleSequence { .. } => {

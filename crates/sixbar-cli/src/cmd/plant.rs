@@ -459,6 +459,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.period_us == 0 {
         bail!("--period-us must be > 0");
     }
+    let period_u32 = u32::try_from(args.period_us)
+        .with_context(|| format!("--period-us {} does not fit a command frame", args.period_us))?;
     // simulate's setup validates the options and the recording window the same way, with the
     // plant model at this period (the step: `--dt`, or the default one that divides it)
     let setup = simulate_setup(
@@ -468,6 +470,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.every,
     )?;
     let record_us = args.duration.map(|_| setup.duration_us);
+    if let Some(p) = &args.report {
+        // checked now, not after the run: the report is written where write_report writes it
+        let tmp = p.with_extension("partial");
+        File::create(&tmp).with_context(|| format!("creating {} (for --report)", tmp.display()))?;
+        let _ = std::fs::remove_file(&tmp);
+    }
     let mut plant = Plant::new(setup.robot.clone(), setup.plant)?;
     let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
     let ports = PlantPorts::open(&ipc).context("opening the plant's iceoryx2 ports")?;
@@ -485,7 +493,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut link = Link {
         args: &args,
         ports: &ports,
-        gate: CommandGate::new(limits(&plant)),
+        gate: CommandGate::new(limits(&plant)).with_period(period_u32),
         report: CommandReport::default(),
         flags: PlantFlags::default().with(PlantFlags::LOCKSTEP, args.clock == PlantClock::Lockstep),
         last_firmware: None,

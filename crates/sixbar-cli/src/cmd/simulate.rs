@@ -93,6 +93,18 @@ pub struct Setup {
     pub gait_setup: GaitSetup,
 }
 
+/// Whether two output paths name one file: the same absolute path, or (for files that exist)
+/// the same file after resolving links.
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => match (std::path::absolute(a), std::path::absolute(b)) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => a == b,
+        },
+    }
+}
+
 impl Setup {
     /// Builds the setup from `simulate`'s arguments (also used by `sixbar demo`).
     pub fn from_args(args: &Args) -> anyhow::Result<Self> {
@@ -102,6 +114,15 @@ impl Setup {
     /// [`Setup::from_args`] for a control period of `control_period_us` (the plant's step is
     /// then `--dt`, checked against this period, or the default step that divides it).
     pub fn at_period(args: &Args, control_period_us: u64) -> anyhow::Result<Self> {
+        if let (Some(out), Some(record)) = (&args.out, &args.record)
+            && same_file(out, record)
+        {
+            bail!(
+                "--out and --record name the same file ({}): the trajectory CSV and the run log \
+                 would overwrite each other",
+                out.display()
+            );
+        }
         let robot = args.model.load_robot()?;
         let duration_us = micros("duration", args.duration)?;
         let every_us = micros("every", args.every)?;
