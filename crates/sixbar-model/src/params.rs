@@ -155,6 +155,18 @@ pub enum ParamError {
     },
     /// The end caps are so thick that bars of one plane would overlap.
     RadiusTooLarge(f64),
+    /// A value lies outside the range the model is built for ([`RobotParams::RANGES`]): so
+    /// large or small that derived quantities overflow or lose all precision.
+    OutOfRange {
+        /// The parameter.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// Smallest accepted value.
+        min: f64,
+        /// Largest accepted value.
+        max: f64,
+    },
 }
 
 impl fmt::Display for ParamError {
@@ -184,6 +196,16 @@ impl fmt::Display for ParamError {
                     "bar_radius_m ({r} m) is too large: bars of one plane would touch"
                 )
             }
+            Self::OutOfRange {
+                name,
+                value,
+                min,
+                max,
+            } => write!(
+                f,
+                "parameter `{name}` = {value} is outside the range the model is built for \
+                 ({min} ..= {max})"
+            ),
         }
     }
 }
@@ -192,6 +214,26 @@ impl core::error::Error for ParamError {}
 
 impl RobotParams {
     /// Checks every field; a robot is only built from validated parameters.
+    /// The range each parameter must lie in, far beyond any physical six-bar robot (a
+    /// millimetre to 100 m, a milligram to 1000 t, ...), so that nothing a user can pass
+    /// overflows in the model or the plant (`1e300 kg` would). Checked by [`Self::validate`]
+    /// after the sign checks.
+    pub const RANGES: [(&'static str, f64, f64); 11] = [
+        ("bar_length_m", 1e-3, 100.0),
+        ("bar_max_length_m", 1e-3, 100.0),
+        ("bar_spacing_m", 1e-3, 100.0),
+        ("bar_mass_kg", 1e-6, 1e6),
+        ("string_stiffness_n_per_m", 1e-3, 1e9),
+        ("string_damping_n_s_per_m", 0.0, 1e9),
+        ("string_preload_n", 0.0, 1e9),
+        ("static_friction", 0.0, 10.0),
+        ("dynamic_friction", 0.0, 10.0),
+        ("gravity_m_per_s2", 0.0, 1e3),
+        ("bar_radius_m", 1e-5, 10.0),
+    ];
+
+    /// Checks every parameter: finite, positive or non-negative where the physics needs it,
+    /// within [`Self::RANGES`], and consistent (stroke, friction order, preload, cap radius).
     pub fn validate(&self) -> Result<(), ParamError> {
         let fields: [(&'static str, f64); 11] = [
             ("bar_length_m", self.bar_length_m),
@@ -231,6 +273,17 @@ impl RobotParams {
         ] {
             if v < 0.0 {
                 return Err(ParamError::Negative(name, v));
+            }
+        }
+        // RANGES lists the fields in this order (unit test `ranges_follow_the_fields`)
+        for ((name, value), (_, min, max)) in fields.into_iter().zip(Self::RANGES) {
+            if !(min..=max).contains(&value) {
+                return Err(ParamError::OutOfRange {
+                    name,
+                    value,
+                    min,
+                    max,
+                });
             }
         }
         if self.bar_max_length_m < self.bar_length_m {
@@ -371,6 +424,72 @@ mod tests {
         let mut p = ok;
         p.bar_radius_m = 0.15;
         assert!(matches!(p.validate(), Err(ParamError::RadiusTooLarge(_))));
+        // finite but absurd: refused by range, not left to overflow in the plant
+        let mut p = ok;
+        p.bar_mass_kg = 1e300;
+        assert_eq!(
+            p.validate(),
+            Err(ParamError::OutOfRange {
+                name: "bar_mass_kg",
+                value: 1e300,
+                min: 1e-6,
+                max: 1e6
+            })
+        );
+        let mut p = ok;
+        (p.bar_length_m, p.bar_max_length_m, p.bar_spacing_m) = (1e300, 1e300, 1e300);
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::OutOfRange {
+                name: "bar_length_m",
+                ..
+            })
+        ));
+        let mut p = ok;
+        p.bar_length_m = 1e-300;
+        let msg = std::format!("{}", p.validate().unwrap_err());
+        assert!(msg.contains("outside the range the model is built for"), "{msg}");
+    }
+
+    #[test]
+    fn ranges_follow_the_fields_and_hold_the_paper_robot() {
+        let p = RobotParams::default();
+        let names: [&str; 11] = [
+            "bar_length_m",
+            "bar_max_length_m",
+            "bar_spacing_m",
+            "bar_mass_kg",
+            "string_stiffness_n_per_m",
+            "string_damping_n_s_per_m",
+            "string_preload_n",
+            "static_friction",
+            "dynamic_friction",
+            "gravity_m_per_s2",
+            "bar_radius_m",
+        ];
+        assert_eq!(RobotParams::RANGES.map(|(n, _, _)| n), names);
+        // each bound is accepted, one step past it refused
+        for (i, (name, min, max)) in RobotParams::RANGES.into_iter().enumerate() {
+            for (v, ok) in [(max, true), (max * 1.000_001, false)] {
+                let mut q = p;
+                let field = match i {
+                    0 => &mut q.bar_length_m,
+                    1 => &mut q.bar_max_length_m,
+                    2 => &mut q.bar_spacing_m,
+                    3 => &mut q.bar_mass_kg,
+                    4 => &mut q.string_stiffness_n_per_m,
+                    5 => &mut q.string_damping_n_s_per_m,
+                    6 => &mut q.string_preload_n,
+                    7 => &mut q.static_friction,
+                    8 => &mut q.dynamic_friction,
+                    9 => &mut q.gravity_m_per_s2,
+                    _ => &mut q.bar_radius_m,
+                };
+                *field = v;
+                let range_error = matches!(q.validate(), Err(ParamError::OutOfRange { name: n, .. }) if n == name);
+                assert_eq!(range_error, !ok, "{name} = {v} (min {min})");
+            }
+        }
     }
 
     #[test]

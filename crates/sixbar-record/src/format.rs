@@ -61,6 +61,39 @@ pub struct Header {
     pub extra: BTreeMap<String, serde_json::Value>,
 }
 
+impl Header {
+    /// Checks what the readers compute with: the robot ([`RobotParams::validate`]), the string
+    /// law and the step (where recorded), the rest face. A header that passes its checksum can still
+    /// carry values no writer of this crate produces (edited, or from a foreign tool); they are
+    /// refused here instead of turning into `inf` in a report.
+    pub fn validate(&self) -> Result<(), String> {
+        self.robot
+            .validate()
+            .map_err(|e| format!("the header's robot is invalid: {e}"))?;
+        // empty and 0: not recorded (the defaults)
+        if !matches!(
+            self.string_law.as_str(),
+            "" | "bidirectional" | "tension-only"
+        ) {
+            return Err(format!("unknown string law {:?} in the header", self.string_law));
+        }
+        if !(self.dt_s.is_finite() && self.dt_s >= 0.0) {
+            return Err(format!("the header's physics step {} s is not valid", self.dt_s));
+        }
+        if let Some(f) = self.rest_face
+            && (f.iter().any(|&n| n >= sixbar_model::NODE_COUNT)
+                || f[0] == f[1]
+                || f[1] == f[2]
+                || f[0] == f[2])
+        {
+            return Err(format!(
+                "the header's rest face {f:?} is not three distinct nodes 0..12"
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for Header {
     fn default() -> Self {
         Self {

@@ -106,6 +106,7 @@ impl<R: BufRead, T: DeserializeOwned> LogReader<R, T> {
                 supported: FORMAT_VERSION,
             });
         }
+        header.validate().map_err(ReadError::Header)?;
         Ok(Self {
             input,
             header,

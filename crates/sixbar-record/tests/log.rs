@@ -218,6 +218,26 @@ fn bad_files_are_refused_with_a_reason() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("cannot create log"), "{e}");
+
+    // a header with a valid checksum but values no reader can compute with
+    let mut bad_robot = header();
+    bad_robot.robot.bar_length_m = 0.0;
+    let mut bad_law = header();
+    bad_law.string_law = "weird".into();
+    let mut bad_face = header();
+    bad_face.rest_face = Some([99, 100, 101]);
+    for (h, why) in [
+        (bad_robot, "the header's robot is invalid"),
+        (bad_law, "unknown string law"),
+        (bad_face, "rest face"),
+    ] {
+        LogWriter::new(std::fs::File::create(&p).unwrap(), &h)
+            .unwrap()
+            .finish()
+            .unwrap();
+        let e = read_log::<Rec>(&p, OnDamage::Stop).unwrap_err();
+        assert!(e.to_string().contains(why), "{why}: {e}");
+    }
 }
 
 #[test]
