@@ -63,3 +63,27 @@ fn a_full_stdout_is_an_error_not_a_panic() {
         );
     }
 }
+
+#[test]
+fn an_output_file_that_cannot_be_written_is_named_in_the_error() {
+    for (args, want) in [
+        (
+            &["simulate", "--duration", "0.2", "--dt", "1e-3", "--out", "/dev/full"][..],
+            "error: writing /dev/full: No space left on device",
+        ),
+        (
+            &["simulate", "--duration", "0.2", "--dt", "1e-3", "--record", "/dev/full"],
+            "error: finishing the recording /dev/full",
+        ),
+        (&["gait", "--csv", "/dev/full"], "error: writing /dev/full"),
+    ] {
+        let out = Command::new(sixbar())
+            .args(args)
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}

@@ -271,7 +271,10 @@ pub fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
         bail!("--{what} must be a positive number of seconds, got {s}");
     }
     let us = (s * 1e6).round();
-    if !(1.0..=1e12).contains(&us) || (us - s * 1e6).abs() > 1e-6 * us {
+    if us > 1e12 {
+        bail!("--{what} must be at most 1e6 s (11.6 days), got {s} s");
+    }
+    if us < 1.0 || (us - s * 1e6).abs() > 1e-6 * us {
         bail!("--{what} must be a whole number of microseconds, got {s} s");
     }
     Ok(us as u64)
@@ -778,6 +781,9 @@ mod tests {
         for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 0.000_000_5, 0.001_000_4] {
             assert!(micros("dt", bad).is_err(), "{bad}");
         }
+        assert_eq!(micros("duration", 1e6).unwrap(), 1_000_000_000_000);
+        let e = micros("duration", 1e7).unwrap_err().to_string();
+        assert!(e.contains("at most 1e6 s"), "{e}");
     }
 
     #[test]

@@ -233,3 +233,12 @@ fn the_plant_checks_its_report_path_before_the_run() {
     assert_eq!(out.status.code(), Some(2), "{e}");
     assert!(e.contains("(for --report)"), "{e}");
 }
+
+#[test]
+fn a_run_too_short_to_move_prints_no_inf() {
+    let out = sixbar(&["--duration", "0.0005", "--dt", "1e-3"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("undefined (no net displacement)"), "{text}");
+    assert!(!text.contains("inf"), "{text}");
+}

@@ -291,8 +291,10 @@ impl Schedule {
     /// * then one symbol per window, `+`, `-`/`–`/`−` or `0`, separated by any whitespace or not
     ///   at all (`L1 +-00` is the same as `L1 + - 0 0`);
     /// * `#` starts a comment; blank lines and header lines (starting with `Time`, or with a time
-    ///   range such as `0–5`) are skipped.
+    ///   range such as `0–5`) are skipped; a leading byte-order mark (editors on Windows write
+    ///   one) is ignored.
     pub fn parse(text: &str, params: ScheduleParams) -> Result<Self, ParseError> {
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
         /// One bar's row: its line (0 = not seen yet), its symbols.
         #[derive(Clone, Copy)]
         struct Row {
@@ -652,6 +654,10 @@ mod tests {
             0b10_0001,
             "L1 and L6 extended after window 1"
         );
+        // the same text saved with a byte-order mark
+        let mut bom = std::string::String::from("\u{feff}");
+        bom.push_str(PAPER_TABLE4_TEXT);
+        assert_eq!(Schedule::parse(&bom, ScheduleParams::default()), Ok(parsed));
     }
 
     /// The embedded text is the paper's, when the paper is at hand (`../shared` of the repo).

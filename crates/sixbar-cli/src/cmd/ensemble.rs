@@ -175,13 +175,17 @@ pub fn print(e: &Ensemble, setup: &Setup) {
     for m in &e.members {
         let x = &m.outcome.metrics;
         println!(
-            "  {:<14} {:>10.4} {:>9.1}{} {:>8.3} {:>7.2} {:>5} {:>9.4}",
+            "  {:<14} {:>10.4} {:>9.1}{} {:>8.3} {:>7} {:>5} {:>9.4}",
             m.robot,
             x.distance_m,
             x.direction_deg,
             along(format!("{:.4}", x.along_heading_m)),
             x.path_length_m,
-            x.stroke_per_distance,
+            if x.stroke_per_distance.is_finite() {
+                format!("{:.2}", x.stroke_per_distance)
+            } else {
+                "-".into()
+            },
             x.tip_overs,
             x.lateral_drift_max_m
         );

@@ -93,6 +93,16 @@ pub struct Setup {
     pub gait_setup: GaitSetup,
 }
 
+/// The stroke per distance for a reader: two decimals, or why there is none (a robot that did
+/// not move has an infinite SPD; the JSON gives `null`).
+pub(super) fn spd_text(spd: f64) -> String {
+    if spd.is_finite() {
+        format!("{spd:.2}")
+    } else {
+        "undefined (no net displacement)".into()
+    }
+}
+
 /// Whether two output paths name one file: the same absolute path, or (for files that exist)
 /// the same file after resolving links.
 fn same_file(a: &Path, b: &Path) -> bool {
@@ -159,7 +169,8 @@ impl Setup {
 /// times relative to the gait start.
 pub struct Recorder {
     metrics: MetricsRecorder,
-    csv: Option<TrajectoryWriter<BufWriter<File>>>,
+    /// The CSV writer and the path it writes (named in its errors).
+    csv: Option<(TrajectoryWriter<BufWriter<File>>, PathBuf)>,
     gait_start_us: Option<u64>,
     end_us: Option<u64>,
     /// The latest state seen before the gait started: the state at the gait start once it does.
@@ -182,7 +193,9 @@ impl Recorder {
         let csv = match out {
             Some(p) => {
                 let f = File::create(p).with_context(|| format!("creating {}", p.display()))?;
-                Some(TrajectoryWriter::new(BufWriter::new(f), every_us)?)
+                let w = TrajectoryWriter::new(BufWriter::new(f), every_us)
+                    .with_context(|| format!("writing {}", p.display()))?;
+                Some((w, p.to_path_buf()))
             }
             None => None,
         };
@@ -211,8 +224,9 @@ impl Recorder {
 
     fn record(&mut self, s: Snapshot) -> anyhow::Result<()> {
         self.metrics.record(&s);
-        if let Some(w) = &mut self.csv {
-            w.record(&s)?;
+        if let Some((w, p)) = &mut self.csv {
+            w.record(&s)
+                .with_context(|| format!("writing {}", p.display()))?;
         }
         Ok(())
     }
@@ -241,9 +255,10 @@ impl Recorder {
     /// Flushes the CSV and returns the metrics and the number of CSV rows.
     pub fn finish(self) -> anyhow::Result<(LocomotionMetrics, u64)> {
         let rows = match self.csv {
-            Some(w) => {
+            Some((w, p)) => {
                 let rows = w.rows();
-                w.finish()?;
+                w.finish()
+                    .with_context(|| format!("writing {}", p.display()))?;
                 rows
             }
             None => 0,
@@ -314,9 +329,11 @@ pub fn simulate(
         }
     };
     let outcome = simulate_recorded(setup, out, capture.as_ref());
-    if let Some(c) = capture {
+    if let (Some(c), Some(path)) = (capture, record) {
         // finish the log even when the run failed: what was recorded stays readable
-        let stats = c.finish().context("finishing the recording")?;
+        let stats = c
+            .finish()
+            .with_context(|| format!("finishing the recording {}", path.display()))?;
         eprintln!("{stats}");
     }
     outcome
@@ -461,8 +478,11 @@ pub fn verdict(m: &LocomotionMetrics, p: &PaperClaims) -> String {
         p.body_lengths_per_s
     );
     s += &format!(
-        " The bars stroked {:.2} m (the paper counts {:.2} m), so the stroke per distance is {:.2} instead of {:.3}.",
-        m.total_stroke_m, p.total_stroke_m, m.stroke_per_distance, p.stroke_per_distance
+        " The bars stroked {:.2} m (the paper counts {:.2} m), so the stroke per distance is {} instead of {:.3}.",
+        m.total_stroke_m,
+        p.total_stroke_m,
+        spd_text(m.stroke_per_distance),
+        p.stroke_per_distance
     );
     s += &format!(
         " The paper's figures assume the robot rolls like a wheel of radius R (six revolutions of 2 pi R); \
@@ -629,7 +649,7 @@ pub fn print_metrics(m: &LocomotionMetrics, p: &PaperClaims) {
     );
     row(
         "stroke per distance (m/m)",
-        format!("{:.2}", m.stroke_per_distance),
+        spd_text(m.stroke_per_distance),
         format!("{:.3}", p.stroke_per_distance),
     );
     row(
