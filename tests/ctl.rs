@@ -80,11 +80,29 @@ fn operator_commands_drive_the_state_machine() {
         fw.output()
     );
 
+    // a command the controller refuses in its state is an error of ctl, with the state
+    let mut args = vec!["ctl".to_string(), "resume".into()];
+    args.extend(s.ipc_args());
+    let mut refused = Proc::spawn(&s, "ctl-refused", &sixbar(), &args);
+    assert_eq!(
+        refused.wait(Duration::from_secs(20)).code(),
+        Some(2),
+        "{}",
+        refused.output()
+    );
+    assert!(
+        refused
+            .stderr()
+            .contains("resume: refused by the controller, which is idle"),
+        "{}",
+        refused.output()
+    );
+
     fw.terminate();
     fw.wait_success(Duration::from_secs(5));
     let summary = fw.json();
     assert_eq!(summary["operator"]["applied"], 5, "{summary}");
-    assert_eq!(summary["operator"]["refused"], 0, "{summary}");
+    assert_eq!(summary["operator"]["refused"], 1, "{summary}");
     // with the firmware gone a command has nobody to go to
     let mut args = vec!["ctl".to_string(), "start".into()];
     args.extend(s.ipc_args());

@@ -12,7 +12,7 @@ use sixbar_ipc::{
     ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, SensorFrame, TelemetryFrame,
     count_nodes,
 };
-use sixbar_msgs::{ControllerStateCode, OperatorCode, PlantFlags};
+use sixbar_msgs::{ControllerFault, ControllerStateCode, OperatorCode, PlantFlags};
 use std::time::{Duration, Instant};
 
 /// What to do.
@@ -109,13 +109,30 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
         }
     }
     let state = last.map(|f| (f.controller_state(), f.controller_fault()));
+    // the firmware refuses a command that does not apply in its state (and says why in its
+    // log); the state after it tells: a command that applied leaves one of these
+    let applied = state.map(|(s, _)| after(code).contains(&s));
     if args.json {
         let (s, f) = state.map_or(("unknown", "none"), |(s, f)| (s.name(), f.name()));
         println!(
             "{}",
-            serde_json::json!({"sent": code.name(), "instance": args.instance, "state": s, "fault": f})
+            serde_json::json!({"sent": code.name(), "instance": args.instance, "state": s, "fault": f, "applied": applied})
         );
-    } else {
+    }
+    if applied == Some(false) {
+        let (s, f) = state.unwrap_or((ControllerStateCode::Unknown, ControllerFault::None));
+        let fault = if s == ControllerStateCode::Fault {
+            format!(" ({})", f.name())
+        } else {
+            String::new()
+        };
+        bail!(
+            "{}: refused by the controller, which is {}{fault} (the firmware's log says why)",
+            code.name(),
+            s.name()
+        );
+    }
+    if !args.json {
         match state {
             Some((ControllerStateCode::Fault, f)) => {
                 println!("{}: sent; controller: fault ({})", code.name(), f.name())
@@ -128,6 +145,22 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
         }
     }
     Ok(())
+}
+
+/// The states a controller can be in one tick after it applied `code` (`docs/control.md`, the
+/// transition table): Start homes (from Idle; a short homing can pass Ready on its way) or runs
+/// (from Ready), Resume runs (and a gait that ends at once stops), Stop retracts or, with
+/// nothing to retract, is ready at once.
+fn after(code: OperatorCode) -> &'static [ControllerStateCode] {
+    use ControllerStateCode as S;
+    match code {
+        OperatorCode::Start => &[S::Homing, S::Ready, S::Running],
+        OperatorCode::Pause => &[S::Paused],
+        OperatorCode::Resume => &[S::Running, S::Stopping],
+        OperatorCode::Stop => &[S::Stopping, S::Ready],
+        OperatorCode::EmergencyStop => &[S::Fault],
+        OperatorCode::Reset => &[S::Idle],
+    }
 }
 
 fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()> {
