@@ -160,3 +160,31 @@ fn the_demo_refuses_bad_gait_options_before_starting_anything() {
         );
     }
 }
+
+/// `sixbar demo` killed with SIGKILL cannot stop its processes; the kernel does
+/// (`PR_SET_PDEATHSIG`): they get SIGTERM, stop, and remove their shared memory.
+#[test]
+fn a_demo_killed_with_sigkill_takes_its_processes_with_it() {
+    let s = Scratch::new("demo-kill9");
+    let mut args: Vec<String> = ["demo", "--duration", "600", "--dt", "1e-3"]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    args.extend(s.ipc_args());
+    let mut demo = Proc::spawn(&s, "demo", &sixbar(), &args);
+    let mut obs = sixbar_e2e::Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(30), |o| o.command.is_some_and(|c| c
+            .controller_state()
+            == sixbar_msgs::ControllerStateCode::Running)),
+        "the demo's gait did not start\n{}",
+        demo.output()
+    );
+    drop(obs);
+    demo.kill9();
+    assert!(
+        sixbar_e2e::wait_until(Duration::from_secs(20), || s.leftovers().is_empty()),
+        "the plant and firmware of a killed demo left {:?}",
+        s.leftovers()
+    );
+}

@@ -106,6 +106,29 @@ pub fn remove_domain_if_idle(config: &IpcConfig) -> Result<bool, IpcError> {
         .map_err(|e| IpcError::iox("removing the global management segment", format!("{e:?}")))
 }
 
+/// Makes a child started from `cmd` receive SIGTERM when this process dies, also by SIGKILL
+/// (`PR_SET_PDEATHSIG`): a `sixbar demo` killed with `kill -9` cannot clean up its plant and
+/// firmware, so the kernel asks them to stop and they clean up after themselves. A parent that
+/// died between `fork` and the `prctl` is caught by comparing the parent pid.
+pub fn terminate_with_parent(cmd: &mut std::process::Command) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: getpid(2) has no preconditions; it runs in the parent, before the fork
+    let parent = unsafe { libc::getpid() };
+    // SAFETY: the closure runs in the forked child before exec and calls only async-signal-safe
+    // functions (prctl, getppid, raise), allocating nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != parent {
+                libc::raise(libc::SIGTERM);
+            }
+            Ok(())
+        });
+    }
+}
+
 /// Sends SIGTERM to process `pid` (a clean shutdown request; `Child::kill` would be SIGKILL).
 pub fn terminate(pid: u32) -> std::io::Result<()> {
     let pid = libc::pid_t::try_from(pid).map_err(|_| std::io::Error::other("pid out of range"))?;

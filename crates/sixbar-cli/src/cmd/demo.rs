@@ -24,7 +24,9 @@
 use super::simulate::{self, RollingReport, Setup};
 use anyhow::{Context, bail};
 use sixbar_ipc::IpcConfig;
-use sixbar_ipc::cleanup::{leftover_files, remove_domain_if_idle, terminate, termination_flag};
+use sixbar_ipc::cleanup::{
+    leftover_files, remove_domain_if_idle, terminate, terminate_with_parent, termination_flag,
+};
 use sixbar_plant::metrics::{LocomotionMetrics, PAPER_CLAIMS, PaperClaims};
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -200,6 +202,8 @@ fn check_writable(path: &Path) -> anyhow::Result<()> {
 }
 
 fn common(cmd: &mut Command, args: &Args, instance: &str, ipc: &IpcConfig, period_us: u64) {
+    // a demo killed with SIGKILL takes its processes with it (they get SIGTERM and clean up)
+    terminate_with_parent(cmd);
     cmd.arg("--instance")
         .arg(instance)
         .arg("--prefix")
