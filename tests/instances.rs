@@ -86,3 +86,48 @@ fn sigint_and_sigterm_shut_down_cleanly() {
     // both released everything; only the prefix's domain segment was left, and it goes
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }
+
+/// One plant per instance: a second one is refused (it would answer the firmware in turn with
+/// the first, each answer a plant restart to it); after the first is killed, a new one starts.
+#[test]
+fn a_second_plant_on_an_instance_is_refused() {
+    let s = Scratch::new("two-plants");
+    let plant = |name: &str| {
+        let mut args = vec!["plant".to_string()];
+        args.extend(s.ipc_args());
+        Proc::spawn(&s, name, &sixbar(), &args)
+    };
+    let mut first = plant("first");
+    let mut observer = sixbar_e2e::Observer::new(&s);
+    assert!(
+        observer.until(Duration::from_secs(20), |o| o.sensor.is_some()),
+        "{}",
+        first.output()
+    );
+    drop(observer);
+    let mut second = plant("second");
+    assert_eq!(
+        second.wait(Duration::from_secs(20)).code(),
+        Some(2),
+        "{}",
+        second.output()
+    );
+    assert!(
+        second.stderr().contains("already has a plant"),
+        "{}",
+        second.output()
+    );
+    assert!(first.running(), "the first plant goes on");
+    first.kill9();
+    let mut third = plant("third");
+    let mut observer = sixbar_e2e::Observer::new(&s);
+    assert!(
+        observer.until(Duration::from_secs(20), |o| o.sensor.is_some()),
+        "a plant after a killed one must start\n{}",
+        third.output()
+    );
+    drop(observer);
+    assert!(third.running(), "{}", third.output());
+    third.terminate();
+    third.wait_success(Duration::from_secs(10));
+}

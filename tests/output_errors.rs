@@ -5,17 +5,18 @@ use sixbar_e2e::sixbar;
 use std::fs::File;
 use std::process::{Command, Stdio};
 
-/// Runs `exe ARGS` with stdout closed before it writes: (exit code, stderr).
+/// Runs `exe ARGS` with stdout a pipe whose reader is gone before the process starts (so its
+/// first write fails, whatever the timing): (exit code, stderr).
 fn with_closed_stdout(exe: &std::path::Path, args: &[&str]) -> (Option<i32>, String) {
-    let mut child = Command::new(exe)
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = Command::new(exe)
         .args(args)
         .stdin(Stdio::null())
-        .stdout(Stdio::piped())
+        .stdout(writer)
         .stderr(Stdio::piped())
-        .spawn()
+        .output()
         .unwrap();
-    drop(child.stdout.take());
-    let out = child.wait_with_output().unwrap();
     (
         out.status.code(),
         String::from_utf8_lossy(&out.stderr).into_owned(),

@@ -254,6 +254,13 @@ pub struct Tx<T: Wire> {
 }
 
 impl<T: Wire> Tx<T> {
+    /// Publishers on this channel now, this one included (a crashed process keeps its slot
+    /// until dead-node cleanup).
+    pub fn publishers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory;
+        self._pubsub.dynamic_config().number_of_publishers()
+    }
+
     /// Writes `frame` into shared memory, delivers it and notifies. Returns the number of
     /// subscribers it was delivered to.
     pub fn send(&self, frame: &T) -> Result<usize, IpcError> {

@@ -91,6 +91,17 @@ pub enum IpcError {
     /// SIGINT or SIGTERM arrived while waiting.
     #[error("interrupted by a termination request")]
     Terminated,
+    /// Another live process already serves this role on the instance (a second plant).
+    #[error(
+        "instance {instance:?} already has a {role} (another live process publishes its frames): \
+         stop it, or use another --instance"
+    )]
+    Occupied {
+        /// The instance name.
+        instance: String,
+        /// The role, e.g. `plant`.
+        role: &'static str,
+    },
 }
 
 impl IpcError {

@@ -19,12 +19,25 @@ pub struct PlantPorts {
 }
 
 impl PlantPorts {
-    /// Opens the plant's node `sixbar-plant` and its ports.
+    /// Opens the plant's node `sixbar-plant` and its ports. Refuses with
+    /// [`IpcError::Occupied`] when another live process already publishes sensor frames on the
+    /// instance: two plants would answer one firmware in turn, each a restart to it. The slot
+    /// of a plant that died is freed first (dead-node cleanup), so a restarted plant takes over.
     pub fn open(config: &IpcConfig) -> Result<Self, IpcError> {
         let endpoint = Endpoint::open(config, "sixbar-plant")?;
+        let state: Tx<SensorFrame> = endpoint.tx()?;
+        if state.publishers() > 1 {
+            crate::cleanup::cleanup_dead_nodes(config)?;
+            if state.publishers() > 1 {
+                return Err(IpcError::Occupied {
+                    instance: config.instance().to_string(),
+                    role: "plant",
+                });
+            }
+        }
         Ok(Self {
             commands: endpoint.rx()?,
-            state: endpoint.tx()?,
+            state,
             telemetry: endpoint.tx()?,
             waitset: new_waitset()?,
             session: crate::new_session_id(),
