@@ -515,10 +515,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.period_us == 0 {
         bail!("--period-us must be > 0");
     }
+    if args.lockstep_timeout_ms == 0 {
+        bail!("--lockstep-timeout-ms must be > 0 (how long a tick waits for the plant's answer)");
+    }
+    lockstep_give_up(&args)?;
     let limit = match (args.ticks, args.duration) {
+        (Some(0), _) => bail!("--ticks must be at least 1"),
         (Some(n), _) => Limit::Ticks(n),
-        (None, Some(s)) if s.is_finite() && s >= 0.0 => Limit::GaitUs((s * 1e6).round() as u64),
-        (None, Some(s)) => bail!("--duration must be a non-negative number of seconds, got {s}"),
+        (None, Some(s)) if s.is_finite() && s > 0.0 => Limit::GaitUs((s * 1e6).round() as u64),
+        (None, Some(s)) => bail!("--duration must be a positive number of seconds, got {s}"),
         (None, None) if args.clock == Clock::Lockstep => Limit::GaitEnd,
         (None, None) => Limit::Signal,
     };
@@ -795,6 +800,15 @@ fn run_connected<G: Gait>(
     }))
 }
 
+/// `--lockstep-give-up-s` as a duration (> 0).
+fn lockstep_give_up(args: &Args) -> anyhow::Result<Duration> {
+    let s = args.lockstep_give_up_s;
+    Duration::try_from_secs_f64(s)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .with_context(|| format!("--lockstep-give-up-s must be > 0 s, got {s}"))
+}
+
 /// Lockstep: controller time `t0 + k * period`, one plant answer per tick.
 fn run_lockstep<G: Gait>(
     fw: &mut Firmware<'_, G>,
@@ -808,11 +822,7 @@ fn run_lockstep<G: Gait>(
     if !fw.args.no_autostart {
         fw.handle(t0_us, OperatorCommand::Start, "autostart");
     }
-    let give_up = fw.args.lockstep_give_up_s;
-    let give_up = Duration::try_from_secs_f64(give_up)
-        .ok()
-        .filter(|d| !d.is_zero())
-        .with_context(|| format!("--lockstep-give-up-s must be > 0 s, got {give_up}"))?;
+    let give_up = lockstep_give_up(fw.args)?;
     let mut last_answer = Instant::now();
     let mut now = t0_us;
     for k in 0u64.. {

@@ -327,6 +327,13 @@ fn bad_input_is_an_error_with_its_place() {
         let out = sixbar(&["--dt", dt]);
         assert_eq!(out.status.code(), Some(2), "--dt {dt}");
     }
+    let out = sixbar(&["--dt", "100"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("longer than one gait window"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = sixbar(&["--profile", "cubic"]);
     assert!(!out.status.success());
     // a faster window than the rate limit allows is refused, unless the limit is raised

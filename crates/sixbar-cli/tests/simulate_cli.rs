@@ -209,6 +209,10 @@ fn bad_options_are_refused_with_clear_errors() {
     ]);
     assert!(e.contains("--out and --record name the same file"), "{e}");
     assert!(!same.exists());
+    // a robot too stiff for the step: the divergence is named as such, with the way out
+    std::fs::write(&robot, "string_stiffness_n_per_m = 1e6\n").unwrap();
+    let e = err(&["--robot", robot.to_str().unwrap(), "--dt", "1e-3", "--duration", "1"]);
+    assert!(e.contains("no longer finite") && e.contains("try a smaller --dt"), "{e}");
 }
 
 #[test]
@@ -241,4 +245,27 @@ fn a_run_too_short_to_move_prints_no_inf() {
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("undefined (no net displacement)"), "{text}");
     assert!(!text.contains("inf"), "{text}");
+}
+
+#[test]
+fn degenerate_process_options_are_refused_before_connecting() {
+    for (args, want) in [
+        (&["plant", "--command-timeout-ms", "0"][..], "--command-timeout-ms must be > 0"),
+        (&["plant", "--telemetry-every", "0"], "--telemetry-every must be at least 1"),
+        (&["firmware", "--lockstep-timeout-ms", "0"], "--lockstep-timeout-ms must be > 0"),
+        (&["firmware", "--ticks", "0"], "--ticks must be at least 1"),
+        (&["firmware", "--duration", "0"], "--duration must be a positive number"),
+        (&["firmware", "--lockstep-give-up-s", "0"], "--lockstep-give-up-s must be > 0"),
+    ] {
+        // should a check be missed, the process fails fast instead of waiting for a peer
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_sixbar"));
+        cmd.args(args).args(["--instance", "degenerate-options"]);
+        if args[0] == "firmware" {
+            cmd.args(["--connect-timeout-ms", "100"]);
+        }
+        let out = cmd.output().expect("run sixbar");
+        let e = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}");
+        assert!(e.contains(want), "{args:?}: {e}");
+    }
 }

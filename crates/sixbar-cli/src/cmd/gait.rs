@@ -86,6 +86,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         extended_m: defaults.max_length_m,
     };
     let window_us = args.gait.window_us()?;
+    if dt_us > window_us {
+        bail!(
+            "--dt {} s is longer than one gait window ({} s): the STEP profile would not be \
+             sampled even once per window",
+            args.dt,
+            window_us as f64 * 1e-6
+        );
+    }
     let (gait, gait_name) = args.gait.timetable(stroke)?;
     let schedule = *gait.schedule();
     let config = ControllerConfig {

@@ -8,7 +8,7 @@
 
 use anyhow::{Context, bail};
 use serde::Serialize;
-use sixbar_control::{Controller, ControllerConfig, Profile, State, TimetableGait};
+use sixbar_control::{Controller, ControllerConfig, FaultReason, Profile, State, TimetableGait};
 use sixbar_firmware::options::{
     GaitArgs, GaitChoice, GaitOptions, GaitSetup, PlantModelArgs, RollingSetup, Stroke,
     TableInputs, controller_config, micros, rolling_table,
@@ -405,8 +405,19 @@ fn simulate_with<G: sixbar_control::Gait>(
             }
             inspect(ctrl.gait());
             if let State::Fault(reason) = out.state {
+                // a non-finite reading of this in-process plant means its integration diverged
+                let hint = if matches!(reason, FaultReason::NonFiniteReading(_)) {
+                    format!(
+                        " (the plant's state is no longer finite: its physics step, {} s, is too \
+                         coarse for this robot, e.g. stiff strings on light bars; try a smaller \
+                         --dt)",
+                        setup.plant.dt_s
+                    )
+                } else {
+                    String::new()
+                };
                 return Err(format!(
-                    "controller fault at {:.3} s: {reason}",
+                    "controller fault at {:.3} s: {reason}{hint}",
                     t as f64 * 1e-6
                 ));
             }
@@ -466,10 +477,11 @@ fn mm(m: f64) -> String {
 pub fn verdict(m: &LocomotionMetrics, p: &PaperClaims) -> String {
     let pct = 100.0 * m.distance_m / p.distance_m;
     let mut s = format!(
-        "The robot's centre of mass moved {:.3} m in {:.0} s, {:.1}% of the paper's claimed {:.4} m: \
+        "The robot's centre of mass moved {:.3} m in {} s, {:.1}% of the paper's claimed {:.4} m: \
          {:.4} m/s instead of {:.4} m/s, {:.4} BL/s instead of {:.3}.",
         m.distance_m,
-        m.duration_s,
+        // to the millisecond, without trailing zeros: 60, 2.5, 0.001
+        (m.duration_s * 1e3).round() / 1e3,
         pct,
         p.distance_m,
         m.mean_speed_m_s,
@@ -516,11 +528,15 @@ fn print_table(o: &Outcome, setup: &Setup) {
         mm(s.relaxed_bar_pair_spacing_m[0]),
         mm(s.relaxed_bar_pair_spacing_m[1]),
         mm(s.relaxed_bar_pair_spacing_m[2]),
-        s.contact_nodes
-            .iter()
-            .map(|&i| sixbar_model::node_name(i))
-            .collect::<Vec<_>>()
-            .join(","),
+        if s.contact_nodes.is_empty() {
+            "no node (nothing touches the ground: no gravity?)".to_string()
+        } else {
+            s.contact_nodes
+                .iter()
+                .map(|&i| sixbar_model::node_name(i))
+                .collect::<Vec<_>>()
+                .join(",")
+        },
         s.settle_time_s,
         if s.converged {
             ""
