@@ -225,6 +225,9 @@ pub struct Log<T> {
     pub damage: Vec<FrameError>,
     /// Bytes of the file that were read.
     pub bytes: u64,
+    /// Reading stopped at a damaged frame ([`OnDamage::Stop`]): what follows it, the end frame
+    /// included, was not read.
+    pub stopped_at_damage: bool,
 }
 
 impl<T> Log<T> {
@@ -251,12 +254,17 @@ impl<T> Log<T> {
                 "{lost} records were lost by the recorder (queue full) in {places} places"
             ));
         }
-        if self.end.is_none()
-            && self
-                .damage
-                .iter()
-                .all(|d| !matches!(d.fault, FrameFault::Truncated { .. }))
-        {
+        let truncated = self
+            .damage
+            .iter()
+            .any(|d| matches!(d.fault, FrameFault::Truncated { .. }));
+        if self.end.is_none() && self.stopped_at_damage && !truncated {
+            lines.push(
+                "reading stopped there: the frames after the damage, and whether the log ends \
+                 cleanly, were not read (`sixbar export --skip-damaged` reads past it)"
+                    .to_owned(),
+            );
+        } else if self.end.is_none() && !truncated {
             lines.push("the log has no end frame (the run did not finish cleanly)".to_owned());
         }
         if lines.is_empty() {
@@ -289,6 +297,7 @@ pub fn read_log_from<R: BufRead, T: DeserializeOwned>(
         end: None,
         damage: Vec::new(),
         bytes: 0,
+        stopped_at_damage: false,
     };
     while let Some(item) = reader.next() {
         match item {
@@ -324,6 +333,7 @@ pub fn read_log_from<R: BufRead, T: DeserializeOwned>(
                 let truncated = matches!(e.fault, FrameFault::Truncated { .. });
                 log.damage.push(e);
                 if on_damage == OnDamage::Stop {
+                    log.stopped_at_damage = true;
                     break;
                 }
                 if !truncated {

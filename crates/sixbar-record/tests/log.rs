@@ -167,6 +167,10 @@ fn a_corrupted_middle_frame_is_located_and_can_be_skipped() {
         msg.contains(&format!("byte offset {start}")) && msg.contains("frame 13"),
         "{msg}"
     );
+    // the end frame is there, it was just not read: not "no end frame"
+    let problems = stopped.problems().unwrap();
+    assert!(problems.contains("reading stopped there"), "{problems}");
+    assert!(!problems.contains("no end frame"), "{problems}");
 
     let skipped = read_log::<Rec>(&path, OnDamage::Skip).unwrap();
     let expected: Vec<Rec> = (0..30).filter(|&i| i != 12).map(rec).collect();
@@ -179,6 +183,7 @@ fn a_corrupted_middle_frame_is_located_and_can_be_skipped() {
     );
     assert!(skipped.end.is_some());
     assert!(!skipped.is_complete());
+    assert!(!skipped.problems().unwrap().contains("reading stopped"));
 }
 
 #[test]
