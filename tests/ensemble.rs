@@ -70,11 +70,8 @@ fn ensemble_reports_nine_runs_and_their_spread() {
     let (help, status) = run(&s, "demo-help", &["demo", "--help"]);
     assert!(status.success(), "{}", help.output());
     let (sim_help, _) = run(&s, "simulate-help", &["simulate", "--help"]);
-    let offers = |p: &Proc, flag: &str| {
-        p.stdout()
-            .lines()
-            .any(|l| l.trim_start().starts_with(flag))
-    };
+    let offers =
+        |p: &Proc, flag: &str| p.stdout().lines().any(|l| l.trim_start().starts_with(flag));
     for flag in ["--ensemble", "--bench"] {
         assert!(!offers(&help, flag), "{flag}: {}", help.output());
         assert!(offers(&sim_help, flag), "{flag}: {}", sim_help.output());

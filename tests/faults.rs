@@ -207,7 +207,8 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
     let status = fw.wait(Duration::from_secs(60));
     assert_eq!(status.code(), Some(1), "{}", fw.output());
     assert!(
-        fw.stderr().contains("the plant answered no command for 1.0 s"),
+        fw.stderr()
+            .contains("the plant answered no command for 1.0 s"),
         "{}",
         fw.output()
     );
@@ -226,9 +227,9 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
     let mut fw = lockstep_firmware("fw-killed", &log);
     let mut obs = Observer::new(&s);
     assert!(
-        obs.until(Duration::from_secs(20), |o| o
-            .command
-            .is_some_and(|c| c.controller_state() == ControllerStateCode::Running)),
+        obs.until(Duration::from_secs(20), |o| o.command.is_some_and(|c| c
+            .controller_state()
+            == ControllerStateCode::Running)),
         "the gait did not start\n{}",
         fw.output()
     );
@@ -254,6 +255,14 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
         &sixbar(),
         &["replay".to_string(), log.display().to_string()],
     );
-    assert!(replay.wait(Duration::from_secs(60)).success(), "{}", replay.output());
-    assert!(replay.stdout().contains("bit-identical"), "{}", replay.output());
+    assert!(
+        replay.wait(Duration::from_secs(60)).success(),
+        "{}",
+        replay.output()
+    );
+    assert!(
+        replay.stdout().contains("bit-identical"),
+        "{}",
+        replay.output()
+    );
 }

@@ -51,7 +51,11 @@ fn a_closed_stdout_ends_quietly_as_a_broken_pipe() {
 fn a_full_stdout_is_an_error_not_a_panic() {
     let cases: [(&std::path::Path, &[&str], i32); 3] = [
         (&sixbar(), &["model"], 2),
-        (&sixbar(), &["simulate", "--duration", "0.1", "--dt", "1e-3", "--json"], 2),
+        (
+            &sixbar(),
+            &["simulate", "--duration", "0.1", "--dt", "1e-3", "--json"],
+            2,
+        ),
         (&sixbar(), &["gait", "--digest"], 2),
     ];
     for (exe, args, want) in cases {
@@ -69,11 +73,27 @@ fn a_full_stdout_is_an_error_not_a_panic() {
 fn an_output_file_that_cannot_be_written_is_named_in_the_error() {
     for (args, want) in [
         (
-            &["simulate", "--duration", "0.2", "--dt", "1e-3", "--out", "/dev/full"][..],
+            &[
+                "simulate",
+                "--duration",
+                "0.2",
+                "--dt",
+                "1e-3",
+                "--out",
+                "/dev/full",
+            ][..],
             "error: writing /dev/full: No space left on device",
         ),
         (
-            &["simulate", "--duration", "0.2", "--dt", "1e-3", "--record", "/dev/full"],
+            &[
+                "simulate",
+                "--duration",
+                "0.2",
+                "--dt",
+                "1e-3",
+                "--record",
+                "/dev/full",
+            ],
             "error: finishing the recording /dev/full",
         ),
         (&["gait", "--csv", "/dev/full"], "error: writing /dev/full"),

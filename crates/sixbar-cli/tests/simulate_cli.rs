@@ -211,8 +211,18 @@ fn bad_options_are_refused_with_clear_errors() {
     assert!(!same.exists());
     // a robot too stiff for the step: the divergence is named as such, with the way out
     std::fs::write(&robot, "string_stiffness_n_per_m = 1e6\n").unwrap();
-    let e = err(&["--robot", robot.to_str().unwrap(), "--dt", "1e-3", "--duration", "1"]);
-    assert!(e.contains("no longer finite") && e.contains("try a smaller --dt"), "{e}");
+    let e = err(&[
+        "--robot",
+        robot.to_str().unwrap(),
+        "--dt",
+        "1e-3",
+        "--duration",
+        "1",
+    ]);
+    assert!(
+        e.contains("no longer finite") && e.contains("try a smaller --dt"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -241,7 +251,11 @@ fn the_plant_checks_its_report_path_before_the_run() {
 #[test]
 fn a_run_too_short_to_move_prints_no_inf() {
     let out = sixbar(&["--duration", "0.0005", "--dt", "1e-3"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("undefined (no net displacement)"), "{text}");
     assert!(!text.contains("inf"), "{text}");
@@ -250,12 +264,27 @@ fn a_run_too_short_to_move_prints_no_inf() {
 #[test]
 fn degenerate_process_options_are_refused_before_connecting() {
     for (args, want) in [
-        (&["plant", "--command-timeout-ms", "0"][..], "--command-timeout-ms must be > 0"),
-        (&["plant", "--telemetry-every", "0"], "--telemetry-every must be at least 1"),
-        (&["firmware", "--lockstep-timeout-ms", "0"], "--lockstep-timeout-ms must be > 0"),
+        (
+            &["plant", "--command-timeout-ms", "0"][..],
+            "--command-timeout-ms must be > 0",
+        ),
+        (
+            &["plant", "--telemetry-every", "0"],
+            "--telemetry-every must be at least 1",
+        ),
+        (
+            &["firmware", "--lockstep-timeout-ms", "0"],
+            "--lockstep-timeout-ms must be > 0",
+        ),
         (&["firmware", "--ticks", "0"], "--ticks must be at least 1"),
-        (&["firmware", "--duration", "0"], "--duration must be a positive number"),
-        (&["firmware", "--lockstep-give-up-s", "0"], "--lockstep-give-up-s must be > 0"),
+        (
+            &["firmware", "--duration", "0"],
+            "--duration must be a positive number",
+        ),
+        (
+            &["firmware", "--lockstep-give-up-s", "0"],
+            "--lockstep-give-up-s must be > 0",
+        ),
     ] {
         // should a check be missed, the process fails fast instead of waiting for a peer
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_sixbar"));

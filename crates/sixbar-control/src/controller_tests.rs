@@ -716,7 +716,11 @@ fn a_reading_from_the_future_faults_and_reset_recovers() {
             limit_us: limit
         })
     );
-    assert_eq!(ctrl.last_readings().unwrap().time_us, t - PERIOD, "not taken");
+    assert_eq!(
+        ctrl.last_readings().unwrap().time_us,
+        t - PERIOD,
+        "not taken"
+    );
     let far = ctrl.tick(t + PERIOD, Ok(&readings(u64::MAX, l)));
     assert!(!far.fresh_readings);
     assert!(std::format!("{}", far.state).contains("ahead of the controller's clock"));
@@ -733,7 +737,10 @@ fn a_reading_from_the_future_faults_and_reset_recovers() {
     let mut now = t + PERIOD;
     for k in 1..=3 * cfg.sensor_timeout_us / PERIOD {
         now += PERIOD;
-        let o = ctrl.tick(now, Ok(&readings(t_plant + k * PERIOD, ctrl.last_command_m())));
+        let o = ctrl.tick(
+            now,
+            Ok(&readings(t_plant + k * PERIOD, ctrl.last_command_m())),
+        );
         assert!(o.fresh_readings);
         assert!(!matches!(o.state, State::Fault(_)), "{}", o.state);
     }

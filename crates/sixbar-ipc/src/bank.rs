@@ -147,14 +147,10 @@ impl FirmwarePorts {
     pub fn operator_commands(&self) -> Result<Vec<Result<OperatorCode, Rejection>>, IpcError> {
         let mut out = Vec::new();
         while let Some(f) = self.operator.try_recv()? {
-            out.push(
-                f.header
-                    .check(FrameKind::Operator)
-                    .and_then(|()| {
-                        f.command()
-                            .ok_or(Rejection::UnknownOperatorCommand { found: f.command })
-                    }),
-            );
+            out.push(f.header.check(FrameKind::Operator).and_then(|()| {
+                f.command()
+                    .ok_or(Rejection::UnknownOperatorCommand { found: f.command })
+            }));
         }
         Ok(out)
     }

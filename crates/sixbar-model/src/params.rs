@@ -448,7 +448,10 @@ mod tests {
         let mut p = ok;
         p.bar_length_m = 1e-300;
         let msg = std::format!("{}", p.validate().unwrap_err());
-        assert!(msg.contains("outside the range the model is built for"), "{msg}");
+        assert!(
+            msg.contains("outside the range the model is built for"),
+            "{msg}"
+        );
     }
 
     #[test]

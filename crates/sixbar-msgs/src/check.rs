@@ -188,8 +188,7 @@ impl SequenceGuard {
         let last = self.last;
         if sequence <= last {
             Err(Rejection::StaleSequence { sequence, last })
-        } else if sequence > Self::MAX_SEQUENCE || (last != 0 && sequence - last > Self::MAX_JUMP)
-        {
+        } else if sequence > Self::MAX_SEQUENCE || (last != 0 && sequence - last > Self::MAX_JUMP) {
             Err(Rejection::ImplausibleSequence { sequence, last })
         } else {
             Ok(())

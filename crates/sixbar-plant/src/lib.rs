@@ -52,10 +52,16 @@ pub enum PlantError {
         reason: &'static str,
     },
     /// The requested resting face is not a face of the convex hull.
-    #[error("{} is not a face of the convex hull; valid faces: {}", face_name(.face), .valid.iter().map(face_name).collect::<Vec<_>>().join(" "))]
+    #[error("{}{} is not a face of the convex hull{}; valid faces: {}",
+        if *.default { "the default rest face " } else { "" },
+        face_name(.face),
+        if *.default { " of this robot (choose one with --rest-face)" } else { "" },
+        .valid.iter().map(face_name).collect::<Vec<_>>().join(" "))]
     UnknownRestFace {
         /// The requested nodes (0-based).
         face: [usize; 3],
+        /// No face was asked for: `face` is [`DEFAULT_REST_FACE`].
+        default: bool,
         /// The hull's faces (0-based, each sorted).
         valid: Vec<[usize; 3]>,
     },

@@ -229,7 +229,11 @@ impl Plant {
                 .collect();
             valid.sort_unstable();
             valid.dedup();
-            return Err(PlantError::UnknownRestFace { face: want, valid });
+            return Err(PlantError::UnknownRestFace {
+                face: want,
+                default: config.rest_face.is_none(),
+                valid,
+            });
         }
         let reference = columns(robot.nodes());
         let positions = place_on_face(&reference, placement_face(&reference, want), p.bar_radius_m);

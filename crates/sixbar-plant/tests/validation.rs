@@ -746,7 +746,22 @@ fn bad_parameters_are_refused_with_clear_errors() {
         msg.contains("n5,n11,n12") && msg.matches(',').count() >= 40,
         "{msg}"
     );
-    assert!(matches!(e, PlantError::UnknownRestFace { ref valid, .. } if valid.len() == 20));
+    assert!(
+        matches!(e, PlantError::UnknownRestFace { ref valid, default: false, .. } if valid.len() == 20)
+    );
+    // a robot whose hull lacks the default face says that the default was used
+    let narrow = RobotParams {
+        bar_spacing_m: 0.05,
+        bar_radius_m: 0.001,
+        ..RobotParams::default()
+    };
+    let e = Plant::new(Robot::new(narrow).unwrap(), PlantConfig::default()).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.starts_with("the default rest face n5,n11,n12 is not a face")
+            && msg.contains("--rest-face"),
+        "{msg}"
+    );
     // cables prestressed in the self-stressed form may also rest on that form's faces (n1, n3,
     // n5 is one of them, not a Table 2 face); a triple of neither is still refused
     let cables = |face| PlantConfig {

@@ -75,10 +75,16 @@ impl Header {
             self.string_law.as_str(),
             "" | "bidirectional" | "tension-only"
         ) {
-            return Err(format!("unknown string law {:?} in the header", self.string_law));
+            return Err(format!(
+                "unknown string law {:?} in the header",
+                self.string_law
+            ));
         }
         if !(self.dt_s.is_finite() && self.dt_s >= 0.0) {
-            return Err(format!("the header's physics step {} s is not valid", self.dt_s));
+            return Err(format!(
+                "the header's physics step {} s is not valid",
+                self.dt_s
+            ));
         }
         if let Some(f) = self.rest_face
             && (f.iter().any(|&n| n >= sixbar_model::NODE_COUNT)

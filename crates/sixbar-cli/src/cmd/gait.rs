@@ -153,12 +153,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     })
     .map_err(|e| anyhow::anyhow!("gait run failed: {e}"))?;
-    let csv_path = || args.csv.as_deref().map_or("the CSV".into(), |p| p.display().to_string());
+    let csv_path = || {
+        args.csv
+            .as_deref()
+            .map_or("the CSV".into(), |p| p.display().to_string())
+    };
     if let Some(e) = io_error {
         return Err(e).with_context(|| format!("writing {}", csv_path()));
     }
     if let Some(mut w) = csv {
-        w.flush().with_context(|| format!("writing {}", csv_path()))?;
+        w.flush()
+            .with_context(|| format!("writing {}", csv_path()))?;
     }
 
     let digest = format!("{:#018x}", report.digest.digest());

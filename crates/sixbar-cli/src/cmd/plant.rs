@@ -460,13 +460,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--period-us must be > 0");
     }
     if args.command_timeout_ms == 0 {
-        bail!("--command-timeout-ms must be > 0 (the plant would brake between every two commands)");
+        bail!(
+            "--command-timeout-ms must be > 0 (the plant would brake between every two commands)"
+        );
     }
     if args.telemetry_every == 0 {
         bail!("--telemetry-every must be at least 1 (a telemetry frame every N control periods)");
     }
-    let period_u32 = u32::try_from(args.period_us)
-        .with_context(|| format!("--period-us {} does not fit a command frame", args.period_us))?;
+    let period_u32 = u32::try_from(args.period_us).with_context(|| {
+        format!(
+            "--period-us {} does not fit a command frame",
+            args.period_us
+        )
+    })?;
     // simulate's setup validates the options and the recording window the same way, with the
     // plant model at this period (the step: `--dt`, or the default one that divides it)
     let setup = simulate_setup(
