@@ -193,6 +193,12 @@ fn bad_options_are_refused_with_clear_errors() {
     assert!(err(&["--dt", "0.0003"]).contains("whole number of substeps"));
     assert!(err(&["--duration", "0"]).contains("--duration"));
     assert!(err(&["--every", "0.05"]).contains("at most 0.01"));
+    assert!(err(&["--every", "0"]).contains("positive number of seconds"));
+    let e = err(&["--every", "0.0005"]);
+    assert!(
+        e.contains("0.0005 s is shorter than the control period (0.001 s)"),
+        "{e}"
+    );
     let dir = tempfile::tempdir().unwrap();
     let robot = dir.path().join("robot.toml");
     std::fs::write(&robot, "bar_mass_kg = -1.0\n").unwrap();

@@ -116,7 +116,7 @@ pub struct Args {
     /// `sixbar simulate --duration` does; default: everything from the first gait command.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// CSV sample period (seconds, at most 0.01).
+    /// CSV sample period (seconds, from one control period to 0.01).
     #[arg(long, default_value_t = 0.01, value_name = "SECONDS")]
     pub every: f64,
     /// Write the trajectory CSV (the file of `sixbar simulate --out`).

@@ -38,7 +38,7 @@ pub struct Args {
     /// contact forces; see `docs/plant.md`).
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,
-    /// CSV sample period (seconds, at most 0.01).
+    /// CSV sample period (seconds, from one control period to 0.01).
     #[arg(long, default_value_t = 0.01, value_name = "SECONDS")]
     pub every: f64,
     /// Print JSON (settle report, metrics, paper claims) instead of the table.
@@ -136,12 +136,20 @@ impl Setup {
         let robot = args.model.load_robot()?;
         let duration_us = micros("duration", args.duration)?;
         let every_us = micros("every", args.every)?;
-        if every_us > 10_000 {
+        let plant = args.model.plant_config(control_period_us)?;
+        if every_us > 10_000.max(plant.control_period_us) {
             bail!(
                 "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)"
             );
         }
-        let plant = args.model.plant_config(control_period_us)?;
+        if every_us < plant.control_period_us {
+            let period_s = plant.control_period_us as f64 / 1e6;
+            bail!(
+                "--every {} s is shorter than the control period ({period_s} s): the trajectory \
+                 is sampled once per period at most (pass --every {period_s} or more)",
+                every_us as f64 / 1e6
+            );
+        }
         let stroke = Stroke::of(robot.params());
         let gait = args.gait.build(stroke)?;
         let controller = controller_config(stroke, plant.control_period_us, gait.max_rate_m_per_s);
