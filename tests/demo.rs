@@ -181,10 +181,21 @@ fn a_demo_killed_with_sigkill_takes_its_processes_with_it() {
         demo.output()
     );
     drop(obs);
+    let work = std::env::temp_dir().join(format!("sixbar-demo-{}", demo.pid()));
+    assert!(work.is_dir(), "the demo's scratch directory {work:?}");
     demo.kill9();
     assert!(
         sixbar_e2e::wait_until(Duration::from_secs(20), || s.leftovers().is_empty()),
         "the plant and firmware of a killed demo left {:?}",
         s.leftovers()
     );
+    // the killed demo could not remove its scratch directory; the next demo does
+    let mut next: Vec<String> = ["demo", "--duration", "0.05", "--dt", "1e-3"]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    next.extend(s.ipc_args());
+    let mut again = Proc::spawn(&s, "demo-after", &sixbar(), &next);
+    again.wait_success(Duration::from_secs(60));
+    assert!(!work.exists(), "{work:?} outlived its demo");
 }

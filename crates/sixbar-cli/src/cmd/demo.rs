@@ -155,7 +155,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .gait_setup
         .check(firmware_config, &setup.robot, &setup.plant)?;
     let exe = std::env::current_exe().context("locating the sixbar executable")?;
-    let work = std::env::temp_dir().join(format!("sixbar-demo-{}", std::process::id()));
+    let tmp = std::env::temp_dir();
+    remove_stale_work_dirs(&tmp);
+    let work = tmp.join(format!("{WORK_DIR_PREFIX}{}", std::process::id()));
     std::fs::create_dir_all(&work).with_context(|| format!("creating {}", work.display()))?;
     let result = run_in(&args, &setup, &instance, &ipc, &exe, &work, &stop);
     let _ = std::fs::remove_dir_all(&work);
@@ -180,6 +182,32 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     result
+}
+
+/// A demo's scratch directory (the plant's report) is `<tmp>/sixbar-demo-<pid>`.
+const WORK_DIR_PREFIX: &str = "sixbar-demo-";
+
+/// Removes the scratch directories of demos that are no longer running (killed with SIGKILL,
+/// they could not remove their own); a directory whose process is alive, or that this user may
+/// not remove, is left alone.
+fn remove_stale_work_dirs(tmp: &Path) {
+    let Ok(entries) = std::fs::read_dir(tmp) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix(WORK_DIR_PREFIX))
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let alive = Path::new("/proc").join(pid.to_string()).exists();
+        if !alive && entry.file_type().is_ok_and(|t| t.is_dir()) {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 /// Refuses a `--record` path that the firmware could not create, before any process starts.
