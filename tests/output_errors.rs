@@ -108,3 +108,33 @@ fn an_output_file_that_cannot_be_written_is_named_in_the_error() {
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn a_demo_names_the_file_its_plant_or_firmware_could_not_write() {
+    let s = sixbar_e2e::Scratch::new("demo-full");
+    for (flag, want) in [
+        ("--out", "error: writing the trajectory CSV /dev/full"),
+        ("--record", "error: finishing the recording /dev/full"),
+    ] {
+        let out = Command::new(sixbar())
+            .args([
+                "demo",
+                "--duration",
+                "0.5",
+                "--dt",
+                "1e-3",
+                flag,
+                "/dev/full",
+            ])
+            .args(s.ipc_args())
+            .stdin(Stdio::null())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag}: {err}");
+        assert!(
+            err.contains(want) && !err.contains("panicked"),
+            "{flag}: {err}"
+        );
+    }
+}

@@ -67,7 +67,7 @@ use sixbar_ipc::{IpcConfig, IpcError, Rx, TelemetryFrame, WaitMode};
 use sixbar_msgs::{CommandLimits, Frame, FrameKind};
 use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use sixbar_record::{Header, RecordStats};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -677,7 +677,11 @@ fn serve<G: Gait>(
         None => None,
         Some(r) => {
             let kept = r.telemetry_kept;
-            let stats = r.capture.finish().context("finishing the recording");
+            let path = fw.args.record.as_deref().unwrap_or(Path::new("--record"));
+            let stats = r
+                .capture
+                .finish()
+                .with_context(|| format!("finishing the recording {}", path.display()));
             match (&result, stats) {
                 (_, Ok(stats)) => Some(RecordReport::new(&stats, kept)),
                 (Ok(_), Err(e)) => return Err(e),

@@ -565,16 +565,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(Halt::Ipc(e)) = &halt {
         link.log(plant.time_us(), format_args!("transport failed: {e}"));
     }
+    let csv_context = || {
+        let path = args.out.as_deref().unwrap_or(Path::new("--out"));
+        format!("writing the trajectory CSV {}", path.display())
+    };
     let trajectory_rows = match link.trajectory.take() {
         Some(w) => {
             let rows = w.rows();
-            w.finish().context("writing the trajectory CSV")?;
+            w.finish().with_context(csv_context)?;
             rows
         }
         None => 0,
     };
     if let Some(e) = link.io_error.take() {
-        return Err(e).context("writing the trajectory CSV");
+        return Err(e).with_context(csv_context);
     }
     let report = PlantReport {
         instance: args.instance.clone(),
