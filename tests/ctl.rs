@@ -122,3 +122,52 @@ fn operator_commands_drive_the_state_machine() {
         .leftovers()
         .is_empty()));
 }
+
+#[test]
+fn a_demo_whose_controller_ends_faulted_reports_the_run_and_exits_3() {
+    let s = Scratch::new("ctl-faulted-demo");
+    // a real-time demo (so that there is time to stop it) with a sensor timeout a loaded
+    // machine cannot trip: the only fault is the operator's emergency stop
+    let mut args: Vec<String> = [
+        "demo",
+        "--realtime",
+        "--duration",
+        "4",
+        "--dt",
+        "1e-3",
+        "--sensor-timeout-ms",
+        "1000",
+        "--json",
+    ]
+    .iter()
+    .map(|a| a.to_string())
+    .collect();
+    args.extend(s.ipc_args());
+    let mut demo = Proc::spawn(&s, "demo", &sixbar(), &args);
+    let mut obs = Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(30), |o| o
+            .command
+            .is_some_and(|c| c.controller_state() == S::Running)),
+        "the demo's gait did not start\n{}",
+        demo.output()
+    );
+    let sent = ctl(&s, "estop");
+    drop(obs);
+    let status = demo.wait(Duration::from_secs(60));
+    assert_eq!(status.code(), Some(3), "{sent}\n{}", demo.output());
+    assert!(
+        demo.stderr()
+            .contains("error: the run ended with the controller in Fault(EmergencyStop)"),
+        "{}",
+        demo.output()
+    );
+    // the results are printed all the same
+    let out = demo.json();
+    assert_eq!(out["controller_state"], "Fault(EmergencyStop)", "{out}");
+    assert_eq!(out["firmware"]["final_state_kind"], "fault", "{out}");
+    assert!(
+        out["metrics"]["duration_s"].as_f64().unwrap() > 3.9,
+        "{out}"
+    );
+}

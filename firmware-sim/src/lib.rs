@@ -166,10 +166,36 @@ pub struct Args {
     quiet: bool,
 }
 
-/// Runs the firmware and maps the result to an exit code (errors are printed).
+/// The exit status of a firmware whose run ended with its controller in `Fault` (an emergency
+/// stop, a sensor timeout, an actuator fault that no operator reset): the run happened and its
+/// summary and log are complete, but a software-in-the-loop script should not count it a pass.
+/// Errors (the run could not happen or broke off) exit with 1.
+pub const EXIT_FAULTED: u8 = 3;
+
+/// How a run that did not fail ended.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum RunEnd {
+    /// The controller was not in `Fault` at the end (or the plant never came).
+    Clean,
+    /// The controller was in `Fault` at the end; `state` as the summary's `final_state_debug`.
+    Faulted {
+        /// The final state, e.g. `Fault(SensorTimeout)`.
+        state: String,
+    },
+}
+
+/// Runs the firmware and maps the result to an exit code (errors are printed; a run that ended
+/// faulted exits with [`EXIT_FAULTED`]).
 pub fn main_with(args: Args) -> ExitCode {
+    let quiet = args.quiet;
     match run(args) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(RunEnd::Clean) => ExitCode::SUCCESS,
+        Ok(RunEnd::Faulted { state }) => {
+            if !quiet {
+                eprintln!("sixbar-firmware: the run ended with the controller in {state}");
+            }
+            ExitCode::from(EXIT_FAULTED)
+        }
         Err(e) => {
             eprintln!("sixbar-firmware: error: {e:#}");
             ExitCode::FAILURE
@@ -510,7 +536,7 @@ impl<G: Gait> Firmware<'_, G> {
 
 /// Runs the firmware until its tick limit, the end of the gait (lockstep without a limit), or
 /// SIGINT/SIGTERM.
-pub fn run(args: Args) -> anyhow::Result<()> {
+pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     let stop = termination_flag()?;
     if args.period_us == 0 {
         bail!("--period-us must be > 0");
@@ -598,7 +624,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let Some(summary) = summary else {
-        return Ok(()); // stopped before the plant came
+        return Ok(RunEnd::Clean); // stopped before the plant came
     };
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
@@ -619,7 +645,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     {
         eprintln!("sixbar-firmware[{}]: {}", summary.instance, r.text);
     }
-    Ok(())
+    Ok(if summary.final_state_kind == StateKind::Fault.name() {
+        RunEnd::Faulted {
+            state: summary.final_state_debug,
+        }
+    } else {
+        RunEnd::Clean
+    })
 }
 
 /// Connects and runs the loop with controller `ctrl` (of the gait called `gait_name`); with

@@ -69,7 +69,11 @@ fn run(cli: Cli) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(2)
+            if e.is::<cmd::demo::EndedFaulted>() {
+                ExitCode::from(sixbar_firmware::EXIT_FAULTED)
+            } else {
+                ExitCode::from(2)
+            }
         }
     }
 }

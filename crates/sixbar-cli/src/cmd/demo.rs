@@ -346,7 +346,9 @@ fn run_in(
     if let Some(mut so) = children.firmware.take().and_then(|mut c| c.stdout.take()) {
         std::io::Read::read_to_string(&mut so, &mut fw_out)?;
     }
-    if !fw_status.success() {
+    // a run that ended faulted is reported like any other, and then as an error (exit 3)
+    let faulted = fw_status.code() == Some(i32::from(sixbar_firmware::EXIT_FAULTED));
+    if !fw_status.success() && !faulted {
         bail!("the firmware process failed ({fw_status})");
     }
     // the plant stays in `children` until it is reaped, so that any early return stops it
@@ -396,7 +398,7 @@ fn run_in(
             firmware: &fw,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
-        return Ok(());
+        return ended(faulted, &fw);
     }
     println!(
         "sixbar demo: {} ({}), {:.1} s of gait, plant and firmware processes over iceoryx2 ({}, instance {instance:?})",
@@ -464,6 +466,38 @@ fn run_in(
             plant_report["trajectory_rows"],
             setup.every_us as f64 / 1e3
         );
+    }
+    ended(faulted, &fw)
+}
+
+/// A demo that ran to its end with the firmware's controller in `Fault`: everything was printed
+/// as usual, and `sixbar` then exits with [`sixbar_firmware::EXIT_FAULTED`] (3), as the firmware
+/// does, so that a script running the demo as a software-in-the-loop check sees it.
+#[derive(Debug)]
+pub struct EndedFaulted {
+    /// The controller's final state, e.g. `Fault(SensorTimeout)`.
+    pub state: String,
+}
+
+impl std::fmt::Display for EndedFaulted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the run ended with the controller in {} (the results above are of the whole run)",
+            self.state
+        )
+    }
+}
+
+impl std::error::Error for EndedFaulted {}
+
+fn ended(faulted: bool, fw: &serde_json::Value) -> anyhow::Result<()> {
+    if faulted {
+        let state = fw["final_state_debug"].as_str().unwrap_or("a fault");
+        return Err(EndedFaulted {
+            state: state.to_string(),
+        }
+        .into());
     }
     Ok(())
 }
