@@ -223,16 +223,20 @@ fn a_restarted_firmware_continues_the_plant_sequence_and_stale_frames_are_reject
     assert_clean(&cfg);
 }
 
+/// Newest-reading pacing with a 50 ms answer timeout.
+fn latest_50ms() -> BankOptions {
+    BankOptions {
+        answer_timeout: Duration::from_millis(50),
+        pacing: Pacing::Latest,
+        ..BankOptions::default()
+    }
+}
+
 #[test]
 fn latest_pacing_detects_silence_and_a_plant_restart() {
     let cfg = config("latest");
     let ports = FirmwarePorts::open(&cfg).unwrap();
-    let opts = BankOptions {
-        answer_timeout: Duration::from_millis(50),
-        pacing: Pacing::Latest,
-        ..BankOptions::default()
-    };
-    let mut bank = ports.bank(opts).unwrap();
+    let mut bank = ports.bank(latest_50ms()).unwrap();
     assert_eq!(
         bank.read().unwrap_err().kind(),
         ErrorKind::Timeout,
@@ -281,12 +285,7 @@ fn latest_pacing_detects_silence_and_a_plant_restart() {
 fn damaged_sensor_frames_neither_panic_nor_poison_the_sequence() {
     let cfg = config("damaged");
     let ports = FirmwarePorts::open(&cfg).unwrap();
-    let opts = BankOptions {
-        answer_timeout: Duration::from_millis(50),
-        pacing: Pacing::Latest,
-        ..BankOptions::default()
-    };
-    let mut bank = ports.bank(opts).unwrap();
+    let mut bank = ports.bank(latest_50ms()).unwrap();
     let plant = PlantPorts::open(&cfg).unwrap();
     let r = |t| BankReadings {
         time_us: t,
