@@ -265,6 +265,17 @@ fn a_run_too_short_to_move_prints_no_inf() {
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("undefined (no net displacement)"), "{text}");
     assert!(!text.contains("inf"), "{text}");
+    assert!(
+        text.contains("the schedule does not tip the robot onto another face"),
+        "{text}"
+    );
+    // the first 5 s of Table 4 tip the robot once: said as such, not "1 times"
+    let out = sixbar(&["--duration", "5", "--dt", "1e-3"]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("tips the robot once onto a neighbouring face"),
+        "{text}"
+    );
 }
 
 #[test]

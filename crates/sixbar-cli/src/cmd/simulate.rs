@@ -504,11 +504,16 @@ pub fn verdict(m: &LocomotionMetrics, p: &PaperClaims) -> String {
         spd_text(m.stroke_per_distance),
         p.stroke_per_distance
     );
+    let tips = match m.tip_overs {
+        0 => "does not tip the robot onto another face".to_string(),
+        1 => "tips the robot once onto a neighbouring face".to_string(),
+        n => format!("tips the robot {n} times between neighbouring faces and mostly back"),
+    };
     s += &format!(
         " The paper's figures assume the robot rolls like a wheel of radius R (six revolutions of 2 pi R); \
-         in this plant the schedule tips the robot {} times between neighbouring faces and mostly back, \
+         in this plant the schedule {tips}, \
          a path of {:.2} m for a net {:.3} m, drifting up to {:.3} m sideways from the straight line.",
-        m.tip_overs, m.path_length_m, m.distance_m, m.lateral_drift_max_m
+        m.path_length_m, m.distance_m, m.lateral_drift_max_m
     );
     s
 }
@@ -609,8 +614,9 @@ pub fn print_rolling(m: &LocomotionMetrics, r: &RollingReport, profile: Profile)
         }
     );
     println!(
-        "  {} actions: {} tips confirmed onto the predicted face, {} onto another face, {} missed; odometry ({:.3}, {:.3}) m",
+        "  {} action{}: {} tips confirmed onto the predicted face, {} onto another face, {} missed; odometry ({:.3}, {:.3}) m",
         r.actions,
+        if r.actions == 1 { "" } else { "s" },
         r.confirmed,
         r.unexpected,
         r.missed,
