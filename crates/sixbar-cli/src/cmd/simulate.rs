@@ -139,7 +139,8 @@ impl Setup {
         let plant = args.model.plant_config(control_period_us)?;
         if every_us > 10_000.max(plant.control_period_us) {
             bail!(
-                "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms)"
+                "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms, \
+                 or every control period where that is longer)"
             );
         }
         if every_us < plant.control_period_us {
