@@ -208,7 +208,9 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
     assert_eq!(status.code(), Some(1), "{}", fw.output());
     assert!(
         fw.stderr()
-            .contains("the plant answered no command for 1.0 s"),
+            .contains("the plant answered no command for 1.0 s")
+            && fw.stderr().contains("the plant is running")
+            && fw.stderr().contains("and rejects the commands"),
         "{}",
         fw.output()
     );
@@ -243,7 +245,8 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
         killed.elapsed()
     );
     assert!(
-        fw.stderr().contains("the plant answered no command"),
+        fw.stderr().contains("the plant answered no command")
+            && fw.stderr().contains("it died or hangs"),
         "{}",
         fw.output()
     );

@@ -64,7 +64,7 @@ use sixbar_ipc::rt::{
     tighten_timer_slack,
 };
 use sixbar_ipc::{IpcConfig, IpcError, Rx, TelemetryFrame, WaitMode};
-use sixbar_msgs::{CommandLimits, Frame, FrameKind};
+use sixbar_msgs::{CommandLimits, Frame, FrameKind, PlantFlags, SensorFrame};
 use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use sixbar_record::{Header, RecordStats};
 use std::path::{Path, PathBuf};
@@ -845,6 +845,35 @@ fn lockstep_give_up(args: &Args) -> anyhow::Result<Duration> {
         .with_context(|| format!("--lockstep-give-up-s must be > 0 s, got {s}"))
 }
 
+/// Why a lockstep plant answers no command, from its newest sensor frame (`latest`: the frame
+/// and how long ago it arrived; the plant publishes heartbeats while it waits for commands).
+fn why_unanswered(latest: Option<(&SensorFrame, Duration)>, give_up: Duration) -> String {
+    match latest {
+        Some((f, age))
+            if age < give_up && PlantFlags(f.flags).has(PlantFlags::LAST_COMMAND_REJECTED) =>
+        {
+            format!(
+                "the plant is running (its last frame came {:.1} s ago) and rejects the commands \
+                 ({} rejected since it started): do both sides have the same --period-us and \
+                 stroke (--min-length-m, --max-length-m, --robot)? The plant's log names each \
+                 refusal",
+                age.as_secs_f64(),
+                f.rejected_commands
+            )
+        }
+        Some((_, age)) if age < give_up => format!(
+            "the plant is running (its last frame came {:.1} s ago) but answers none of the \
+             commands (is it on this instance? its log says more)",
+            age.as_secs_f64()
+        ),
+        Some((_, age)) => format!(
+            "its last sensor frame came {:.1} s ago: it died or hangs",
+            age.as_secs_f64()
+        ),
+        None => "no sensor frame came: it died or hangs".to_string(),
+    }
+}
+
 /// Lockstep: controller time `t0 + k * period`, one plant answer per tick.
 fn run_lockstep<G: Gait>(
     fw: &mut Firmware<'_, G>,
@@ -877,12 +906,11 @@ fn run_lockstep<G: Gait>(
         } else if last_answer.elapsed() >= give_up {
             let stats = bank.stats();
             bail!(
-                "the plant answered no command for {:.1} s (lockstep, at t = {:.3} s): it died, \
-                 hangs, or refuses the commands (same instance, --period-us and stroke on both \
-                 sides? its log names each refusal); controller state: {}; {} commands sent, \
-                 {} timeouts",
+                "the plant answered no command for {:.1} s (lockstep, at t = {:.3} s): {}; \
+                 controller state: {}; {} commands sent, {} timeouts",
                 give_up.as_secs_f64(),
                 now as f64 * 1e-6,
+                why_unanswered(bank.latest(), give_up),
                 fw.ctrl.state(),
                 stats.commands_sent,
                 stats.timeouts
