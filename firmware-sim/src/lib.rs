@@ -548,8 +548,7 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     let limit = match (args.ticks, args.duration) {
         (Some(0), _) => bail!("--ticks must be at least 1"),
         (Some(n), _) => Limit::Ticks(n),
-        (None, Some(s)) if s.is_finite() && s > 0.0 => Limit::GaitUs((s * 1e6).round() as u64),
-        (None, Some(s)) => bail!("--duration must be a positive number of seconds, got {s}"),
+        (None, Some(s)) => Limit::GaitUs(options::micros("duration", s)?),
         (None, None) if args.clock == Clock::Lockstep => Limit::GaitEnd,
         (None, None) => Limit::Signal,
     };

@@ -280,14 +280,43 @@ pub fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
     Ok(us as u64)
 }
 
+/// The largest input text file read (a robot TOML, a gait table): 16 MiB, far above any real
+/// one, so that a wrong path (`/dev/zero`, a disk image) is an error and not all of memory.
+pub const MAX_INPUT_BYTES: u64 = 16 << 20;
+
+/// Reads the UTF-8 text file `path` (a `what`, for messages) of at most [`MAX_INPUT_BYTES`];
+/// invalid UTF-8 is named by its line.
+pub fn read_text_file(path: &Path, what: &str) -> anyhow::Result<String> {
+    use std::io::Read as _;
+    let file = std::fs::File::open(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut bytes = Vec::new();
+    file.take(MAX_INPUT_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .with_context(|| format!("reading {}", path.display()))?;
+    if bytes.len() as u64 > MAX_INPUT_BYTES {
+        bail!(
+            "{} is larger than {} MiB: not a {what}",
+            path.display(),
+            MAX_INPUT_BYTES >> 20
+        );
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        let good = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+        let line = 1 + good.iter().filter(|&&b| b == b'\n').count();
+        anyhow::anyhow!(
+            "{}: line {line}: not UTF-8 text (a {what} is UTF-8)",
+            path.display()
+        )
+    })
+}
+
 /// Loads robot parameters from a TOML file (fields of `RobotParams`; missing ones: the
 /// paper's), or the paper's robot; validates them.
 pub fn load_robot(path: Option<&Path>) -> anyhow::Result<Robot> {
     let params = match path {
         None => RobotParams::default(),
         Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let text = read_text_file(p, "robot TOML file")?;
             toml::from_str::<RobotParams>(&text)
                 .with_context(|| format!("parsing {}", p.display()))?
         }
@@ -440,8 +469,7 @@ impl GaitArgs {
                 "Table 4".to_string(),
             ),
             Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("reading {}", path.display()))?;
+                let text = read_text_file(path, "gait table")?;
                 let s = Schedule::parse(&text, params)
                     .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
                 (s, path.display().to_string())
@@ -715,6 +743,26 @@ mod tests {
         assert_eq!(s.name, "Table 4");
         assert_eq!(s.heading_rad, Some(30f64.to_radians()));
         assert!(s.rolling().is_none());
+    }
+
+    #[test]
+    fn input_files_are_bounded_and_bad_bytes_are_placed() {
+        // an endless device is refused at the bound, not read into all of memory
+        let e = read_text_file(Path::new("/dev/zero"), "gait table").unwrap_err();
+        assert!(
+            format!("{e:#}").contains("/dev/zero is larger than 16 MiB: not a gait table"),
+            "{e:#}"
+        );
+        let dir = std::env::temp_dir().join(format!("sixbar-options-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let bad = dir.join("bad.toml");
+        std::fs::write(&bad, b"bar_mass_kg = 0.15\n# caf\xe9\n").unwrap();
+        let e = load_robot(Some(&bad)).unwrap_err();
+        assert!(
+            format!("{e:#}").contains("bad.toml: line 2: not UTF-8 text"),
+            "{e:#}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

@@ -192,6 +192,11 @@ fn bad_options_are_refused_with_clear_errors() {
     assert!(err(&["--preload-pose", "loose"]).contains("`table2` or `self-stressed`"));
     assert!(err(&["--dt", "0.0003"]).contains("whole number of substeps"));
     assert!(err(&["--duration", "0"]).contains("--duration"));
+    let e = err(&["--duration", "0.0005"]);
+    assert!(
+        e.contains("--duration 0.0005 s is shorter than one control period (0.001 s)"),
+        "{e}"
+    );
     assert!(err(&["--every", "0.05"]).contains("at most 0.01"));
     assert!(err(&["--every", "0"]).contains("positive number of seconds"));
     let e = err(&["--every", "0.0005"]);
@@ -215,6 +220,26 @@ fn bad_options_are_refused_with_clear_errors() {
     ]);
     assert!(e.contains("--out and --record name the same file"), "{e}");
     assert!(!same.exists());
+    // through a link to a file the run would create, and through a hard link
+    let target = dir.path().join("target.bin");
+    let link = dir.path().join("link.csv");
+    std::os::unix::fs::symlink(&target, &link).unwrap();
+    let hard = dir.path().join("hard.bin");
+    std::fs::write(&hard, "x").unwrap();
+    let hard2 = dir.path().join("hard2.bin");
+    std::fs::hard_link(&hard, &hard2).unwrap();
+    for (out, record) in [(&link, &target), (&target, &link), (&hard2, &hard)] {
+        let e = err(&[
+            "--duration",
+            "0.1",
+            "--out",
+            out.to_str().unwrap(),
+            "--record",
+            record.to_str().unwrap(),
+        ]);
+        assert!(e.contains("--out and --record name the same file"), "{e}");
+    }
+    assert!(!target.exists());
     // a robot too stiff for the step: the divergence is named as such, with the way out
     std::fs::write(&robot, "string_stiffness_n_per_m = 1e6\n").unwrap();
     let e = err(&[
@@ -256,14 +281,15 @@ fn the_plant_checks_its_report_path_before_the_run() {
 
 #[test]
 fn a_run_too_short_to_move_prints_no_inf() {
-    let out = sixbar(&["--duration", "0.0005", "--dt", "1e-3"]);
+    let out = sixbar(&["--duration", "0.001", "--dt", "1e-3"]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    // one control period: the shortest run there is (an unmoved robot's SPD is "undefined",
+    // `spd_text`'s unit test)
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("undefined (no net displacement)"), "{text}");
     assert!(!text.contains("inf"), "{text}");
     assert!(
         text.contains("the schedule does not tip the robot onto another face"),

@@ -253,6 +253,9 @@ impl ContactParams {
 }
 
 impl PlantConfig {
+    /// The smallest physics step accepted (s): 1 us, 125 times below the default.
+    pub const MIN_DT_S: f64 = 1e-6;
+
     /// Number of physics substeps per control period.
     pub fn substeps(&self) -> u32 {
         self.rounded_substeps() as u32
@@ -301,6 +304,15 @@ impl PlantConfig {
                 field: "dt_s",
                 value: self.dt_s,
                 reason: "must divide the control period into a whole number of substeps",
+            });
+        }
+        // a 60 s run at 1 us is already some 6e7 substeps (minutes); below it a run only
+        // looks hung
+        if self.dt_s < Self::MIN_DT_S {
+            return Err(PlantError::Config {
+                field: "dt_s",
+                value: self.dt_s,
+                reason: "must be >= 1 us (smaller steps take hours for a few seconds of gait)",
             });
         }
         if self.rounded_substeps() > 1e6 {

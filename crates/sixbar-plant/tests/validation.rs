@@ -709,6 +709,9 @@ fn bad_parameters_are_refused_with_clear_errors() {
     let e = cfg_err(|c| c.dt_s = 3e-4);
     assert!(matches!(e, PlantError::Config { field: "dt_s", .. }), "{e}");
     assert!(e.to_string().contains("whole number of substeps"));
+    // a step so small that a run only looks hung (it divides the period: 1e5 substeps)
+    let e = cfg_err(|c| c.dt_s = 1e-8);
+    assert!(e.to_string().contains("must be >= 1 us"), "{e}");
     assert!(
         cfg_err(|c| c.dt_s = f64::NAN)
             .to_string()

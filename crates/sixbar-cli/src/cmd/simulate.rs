@@ -103,16 +103,38 @@ pub(super) fn spd_text(spd: f64) -> String {
     }
 }
 
-/// Whether two output paths name one file: the same absolute path, or (for files that exist)
-/// the same file after resolving links.
+/// Whether two output paths name one file: one file (device and inode: hard links too) when
+/// both exist, else the same path after resolving symbolic links, dangling ones included (a
+/// link to a file that the run would create).
 fn same_file(a: &Path, b: &Path) -> bool {
-    match (std::fs::canonicalize(a), std::fs::canonicalize(b)) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => match (std::path::absolute(a), std::path::absolute(b)) {
-            (Ok(x), Ok(y)) => x == y,
-            _ => a == b,
-        },
+    use std::os::unix::fs::MetadataExt as _;
+    if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
+        return (x.dev(), x.ino()) == (y.dev(), y.ino());
     }
+    match (resolve_output_path(a), resolve_output_path(b)) {
+        (Some(x), Some(y)) => x == y,
+        _ => a == b,
+    }
+}
+
+/// The file an output path will write: symbolic links followed (also to a file not yet
+/// created), then the directory canonicalized.
+fn resolve_output_path(p: &Path) -> Option<PathBuf> {
+    let mut p = std::path::absolute(p).ok()?;
+    for _ in 0..40 {
+        match std::fs::symlink_metadata(&p) {
+            Ok(m) if m.file_type().is_symlink() => {
+                let target = std::fs::read_link(&p).ok()?;
+                p = p.parent()?.join(target);
+            }
+            Ok(_) => return std::fs::canonicalize(&p).ok(),
+            Err(_) => {
+                let dir = std::fs::canonicalize(p.parent()?).ok()?;
+                return Some(dir.join(p.file_name()?));
+            }
+        }
+    }
+    None
 }
 
 impl Setup {
@@ -141,6 +163,14 @@ impl Setup {
             bail!(
                 "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms, \
                  or every control period where that is longer)"
+            );
+        }
+        if duration_us < plant.control_period_us {
+            bail!(
+                "--duration {} s is shorter than one control period ({} s): there would be no \
+                 gait tick to measure",
+                duration_us as f64 / 1e6,
+                plant.control_period_us as f64 / 1e6
             );
         }
         if every_us < plant.control_period_us {
@@ -816,4 +846,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spd_text;
+
+    #[test]
+    fn a_robot_that_did_not_move_has_no_stroke_per_distance() {
+        assert_eq!(spd_text(8.0123), "8.01");
+        assert_eq!(spd_text(f64::INFINITY), "undefined (no net displacement)");
+        assert_eq!(spd_text(f64::NAN), "undefined (no net displacement)");
+    }
 }
