@@ -131,3 +131,60 @@ fn a_second_plant_on_an_instance_is_refused() {
     third.terminate();
     third.wait_success(Duration::from_secs(10));
 }
+
+/// One firmware per instance: a second one is refused (two would drive the plant in turn and
+/// fault each other with tracking errors); after the first is killed, a new one takes over.
+#[test]
+fn a_second_firmware_on_an_instance_is_refused() {
+    let s = Scratch::new("two-firmwares");
+    let mut args = vec!["plant".to_string(), "--clock".into(), "realtime".into()];
+    args.extend(s.ipc_args());
+    let mut plant = Proc::spawn(&s, "plant", &sixbar(), &args);
+    let firmware_proc = |name: &str| {
+        // a sensor timeout no scheduling stall of a loaded machine reaches: not tested here
+        let mut args: Vec<String> = ["--clock", "realtime", "--sensor-timeout-ms", "1000"]
+            .iter()
+            .map(|a| a.to_string())
+            .collect();
+        args.extend(s.ipc_args());
+        Proc::spawn(&s, name, &firmware(), &args)
+    };
+    let mut first = firmware_proc("firmware1");
+    let mut observer = sixbar_e2e::Observer::new(&s);
+    assert!(
+        observer.until(Duration::from_secs(20), |o| o.command.is_some()),
+        "{}",
+        first.output()
+    );
+    let first_session = observer.command.map(|c| c.header.session);
+    drop(observer);
+    let mut second = firmware_proc("firmware2");
+    assert_eq!(
+        second.wait(Duration::from_secs(20)).code(),
+        Some(1),
+        "{}",
+        second.output()
+    );
+    assert!(
+        second.stderr().contains("already has a firmware"),
+        "{}",
+        second.output()
+    );
+    assert!(first.running(), "the first firmware goes on");
+    first.kill9();
+    let mut third = firmware_proc("firmware3");
+    let mut observer = sixbar_e2e::Observer::new(&s);
+    assert!(
+        observer.until(Duration::from_secs(20), |o| o
+            .command
+            .is_some_and(|c| Some(c.header.session) != first_session)),
+        "a firmware after a killed one must start\n{}",
+        third.output()
+    );
+    drop(observer);
+    assert!(third.running(), "{}", third.output());
+    third.terminate();
+    third.wait(Duration::from_secs(10));
+    plant.terminate();
+    plant.wait_success(Duration::from_secs(10));
+}

@@ -120,11 +120,25 @@ pub struct FirmwarePorts {
 }
 
 impl FirmwarePorts {
-    /// Opens the firmware's node `sixbar-firmware` and its ports.
+    /// Opens the firmware's node `sixbar-firmware` and its ports. Refuses with
+    /// [`IpcError::Occupied`] when another live process already publishes command frames on
+    /// the instance: two firmwares would drive one plant in turn (each session a new firmware
+    /// to it) and fault each other with tracking errors. The slot of a firmware that died is
+    /// freed first (dead-node cleanup), so a restarted firmware takes over.
     pub fn open(config: &IpcConfig) -> Result<Self, IpcError> {
         let endpoint = Endpoint::open(config, "sixbar-firmware")?;
+        let commands: Tx<ActuatorCommandFrame> = endpoint.tx()?;
+        if commands.publishers() > 1 {
+            crate::cleanup::cleanup_dead_nodes(config)?;
+            if commands.publishers() > 1 {
+                return Err(IpcError::Occupied {
+                    instance: config.instance().to_string(),
+                    role: "firmware",
+                });
+            }
+        }
         Ok(Self {
-            commands: endpoint.tx()?,
+            commands,
             state: endpoint.rx()?,
             operator: endpoint.rx()?,
             waitset: new_waitset()?,
