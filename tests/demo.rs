@@ -161,6 +161,38 @@ fn the_demo_refuses_bad_gait_options_before_starting_anything() {
     }
 }
 
+/// A robot the physics step cannot integrate: the plant process says so after settling and
+/// exits, and the demo ends at once (not after the firmware's 10 s give-up).
+#[test]
+fn a_demo_whose_plant_diverges_says_why_at_once() {
+    let s = Scratch::new("demo-diverged");
+    let robot = s.path("stiff.toml");
+    std::fs::write(&robot, "string_stiffness_n_per_m = 1e9\n").unwrap();
+    let mut args: Vec<String> = ["demo", "--duration", "1", "--dt", "1e-3", "--robot"]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    args.push(robot.display().to_string());
+    args.extend(s.ipc_args());
+    let exe = sixbar();
+    let started = std::time::Instant::now();
+    let mut p = Proc::spawn(&s, "demo", &exe, &args);
+    let status = p.wait(Duration::from_secs(60));
+    assert_eq!(status.code(), Some(2), "{}", p.output());
+    assert!(
+        p.stderr()
+            .contains("settling the robot failed: the plant's state is no longer finite")
+            && p.stderr().contains("try a smaller --dt"),
+        "{}",
+        p.output()
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(8),
+        "{:?}",
+        started.elapsed()
+    );
+}
+
 /// `sixbar demo` killed with SIGKILL cannot stop its processes; the kernel does
 /// (`PR_SET_PDEATHSIG`): they get SIGTERM, stop, and remove their shared memory.
 #[test]

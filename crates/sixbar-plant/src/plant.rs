@@ -367,6 +367,16 @@ impl Plant {
         (t, false)
     }
 
+    /// Whether every node position and velocity is finite: false once the integration has
+    /// diverged (a step too coarse for the robot, e.g. stiff strings on light bars).
+    pub fn is_finite(&self) -> bool {
+        self.world
+            .positions()
+            .iter()
+            .chain(self.world.velocities())
+            .all(|v| v.iter().all(|c| c.is_finite()))
+    }
+
     /// Relaxes the structure and puts it down before the gait:
     /// 1. weightless and without ground, the Table 2 shape relaxes (actuators holding the
     ///    retracted length) until still: the prestress of Table 3 is not self-balanced;

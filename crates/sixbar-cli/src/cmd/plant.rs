@@ -502,6 +502,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let settle = plant.settle();
+    simulate::check_settled(&plant, setup.plant.dt_s)?;
     let mut link = Link {
         args: &args,
         ports: &ports,

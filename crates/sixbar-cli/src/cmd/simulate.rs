@@ -103,6 +103,22 @@ pub(super) fn spd_text(spd: f64) -> String {
     }
 }
 
+/// What a diverged integration says: the step and the way out.
+fn diverged(dt_s: f64) -> String {
+    format!(
+        "the plant's state is no longer finite: its physics step, {dt_s} s, is too coarse for \
+         this robot, e.g. stiff strings on light bars; try a smaller --dt"
+    )
+}
+
+/// Refuses to start a gait on a plant whose settling diverged.
+pub fn check_settled(plant: &Plant, dt_s: f64) -> anyhow::Result<()> {
+    if !plant.is_finite() {
+        bail!("settling the robot failed: {}", diverged(dt_s));
+    }
+    Ok(())
+}
+
 /// Whether two output paths name one file: one file (device and inode: hard links too) when
 /// both exist, else the same path after resolving symbolic links, dangling ones included (a
 /// link to a file that the run would create).
@@ -411,6 +427,7 @@ fn simulate_with<G: sixbar_control::Gait>(
     let mut plant =
         Plant::new(setup.robot.clone(), setup.plant).map_err(|e| anyhow::anyhow!("{e}"))?;
     let settle = plant.settle();
+    check_settled(&plant, setup.plant.dt_s)?;
     let mut ctrl = Controller::new(setup.controller, gait)
         .map_err(|e| anyhow::anyhow!("controller configuration: {e}"))?;
     ctrl.handle(plant.time_us(), sixbar_control::OperatorCommand::Start)
@@ -446,12 +463,7 @@ fn simulate_with<G: sixbar_control::Gait>(
             if let State::Fault(reason) = out.state {
                 // a non-finite reading of this in-process plant means its integration diverged
                 let hint = if matches!(reason, FaultReason::NonFiniteReading(_)) {
-                    format!(
-                        " (the plant's state is no longer finite: its physics step, {} s, is too \
-                         coarse for this robot, e.g. stiff strings on light bars; try a smaller \
-                         --dt)",
-                        setup.plant.dt_s
-                    )
+                    format!(" ({})", diverged(setup.plant.dt_s))
                 } else {
                     String::new()
                 };
