@@ -26,7 +26,9 @@
 //!    along the tip): along the lattice diagonals every tip is forward; other headings are
 //!    followed by mixing tips, some of them sideways or slightly back. For a point, the tip that
 //!    ends closest to it; the gait finishes within the tolerance, or when no tip gets it at least
-//!    1 cm closer (the lattice's nearest point).
+//!    1 cm closer (the lattice's nearest point). A point farther than 0.3 m that no tip gets
+//!    closer to (it lies across the directions the face tips in) is headed for as a heading
+//!    from the current position until a tip gets closer again.
 //! 4. **Extend** the action's bars from the retracted to the extended length with
 //!    `STEP(t, 0, L_r, T, L_e)` over [`RollingConfig::window_us`] (eq. 24). A change of rhombus
 //!    sensed during the extension is the tip; with [`RollingConfig::early_retract`] (the default)
@@ -52,6 +54,10 @@ use sixbar_hal::BAR_COUNT;
 /// An action that missed or went astray this often from a face is not tried from it again
 /// (each confirmed tip of that action from that face forgives one).
 const MAX_FAILURES: u8 = 3;
+
+/// A point goal farther than this (m, about one and a half tips) that no tip gets 1 cm closer
+/// to is headed for as a heading (a detour by sideways tips); nearer, the gait finishes there.
+const POINT_DETOUR_M: f64 = 0.3;
 
 /// Readings over which the face votes decay (1/e), 20 ms at 1 kHz.
 const VOTE_TICKS: f32 = 20.0;
@@ -499,7 +505,12 @@ impl<'t> RollingGait<'t> {
     /// predicts to end on another rhombus, not given up on, robust to the sensed wing where
     /// possible, moving at least 3 cm; with their world displacements. Also returns the largest
     /// progress along the heading among them (`-inf` for a point goal or none).
-    fn candidates(&self, face: FaceId, q: [f64; 4]) -> ([Option<Candidate>; ACTION_COUNT], f64) {
+    fn candidates(
+        &self,
+        face: FaceId,
+        q: [f64; 4],
+        goal: Goal,
+    ) -> ([Option<Candidate>; ACTION_COUNT], f64) {
         let f = usize::from(face) % FACE_COUNT;
         let mut cands: [Option<Candidate>; ACTION_COUNT] = [None; ACTION_COUNT];
         let mut best_progress = f64::NEG_INFINITY;
@@ -535,18 +546,18 @@ impl<'t> RollingGait<'t> {
                 continue;
             }
             *c = Some((a, *o, w));
-            if let Goal::Heading { unit } = self.goal {
+            if let Goal::Heading { unit } = goal {
                 best_progress = best_progress.max(unit[0] * w[0] + unit[1] * w[1]);
             }
         }
         (cands, best_progress)
     }
 
-    /// Cost of a tip by `w` from `p` (module docs); `None` if it does not count (a point goal
-    /// that it brings less than 1 cm closer).
-    fn tip_cost(&self, p: [f64; 2], w: [f64; 2], best_progress: f64) -> Option<f64> {
+    /// Cost of a tip by `w` from `p` towards `goal` (module docs); `None` if it does not count
+    /// (a point goal that it brings less than 1 cm closer).
+    fn tip_cost(goal: Goal, p: [f64; 2], w: [f64; 2], best_progress: f64) -> Option<f64> {
         let after = [p[0] + w[0], p[1] + w[1]];
-        match self.goal {
+        match goal {
             Goal::Heading { unit } => {
                 let len = norm([w[0], w[1], 0.0]);
                 let progress = unit[0] * w[0] + unit[1] * w[1];
@@ -574,13 +585,33 @@ impl<'t> RollingGait<'t> {
     /// (A two-tip lookahead, scoring each candidate with the best tip from its end face too,
     /// was tried and changed no choice at the diagonal headings: the lattice leaves none.)
     fn choose(&self, face: FaceId, q: [f64; 4]) -> Option<Candidate> {
+        self.choose_for(self.goal, self.position, face, q)
+            .or_else(|| {
+                // a point farther than a tip that no single tip gets closer to (it lies across the
+                // directions this face can tip in): head for it as for a heading, sideways tips
+                // included, and choose greedily again from the next face
+                let Goal::Point { xy_m, .. } = self.goal else {
+                    return None;
+                };
+                let d = [xy_m[0] - self.position[0], xy_m[1] - self.position[1]];
+                let dist = norm([d[0], d[1], 0.0]);
+                (dist > POINT_DETOUR_M).then_some(())?;
+                let toward = Goal::Heading {
+                    unit: [d[0] / dist, d[1] / dist],
+                };
+                // the line to follow runs from here (position 0 of this choice) to the point
+                self.choose_for(toward, [0.0; 2], face, q)
+            })
+    }
+
+    /// The cheapest tip from `face` towards `goal`, the robot at `p`.
+    fn choose_for(&self, goal: Goal, p: [f64; 2], face: FaceId, q: [f64; 4]) -> Option<Candidate> {
         let f = usize::from(face) % FACE_COUNT;
-        let p = self.position;
-        let (cands, best_progress) = self.candidates(face, q);
+        let (cands, best_progress) = self.candidates(face, q, goal);
         let mut best: Option<(f64, Candidate)> = None;
         for c in cands.iter().flatten() {
             let (a, o, w) = *c;
-            let Some(mut cost) = self.tip_cost(p, w, best_progress) else {
+            let Some(mut cost) = Self::tip_cost(goal, p, w, best_progress) else {
                 continue;
             };
             cost += 0.04 * f64::from(self.failures[f][a % ACTION_COUNT])
@@ -1084,15 +1115,15 @@ mod tests {
         let p = [0.0, 0.1];
         let (a, b) = ([-0.02, -0.1], [0.1, -0.03]);
         let best = 0.1;
-        let cost_a = g.tip_cost(p, a, best).unwrap();
-        let cost_b = g.tip_cost(p, b, best).unwrap();
+        let cost_a = RollingGait::tip_cost(g.goal(), p, a, best).unwrap();
+        let cost_b = RollingGait::tip_cost(g.goal(), p, b, best).unwrap();
         // A: on the line, 0.12 m of progress given up (half counts), 0.02 m back (counts again)
         assert!((cost_a - (0.0 + 0.06 + 0.02)).abs() < 1e-12, "{cost_a}");
         assert!((cost_b - 0.07).abs() < 1e-12, "{cost_b}");
         // without the backward term A (0.06) would win over B (0.07)
         assert!(cost_b < cost_a);
         // a tip mostly backwards is not feasible: it costs more than any feasible one
-        let c = g.tip_cost(p, [-0.1, -0.02], best).unwrap();
+        let c = RollingGait::tip_cost(g.goal(), p, [-0.1, -0.02], best).unwrap();
         assert!(c > 10.0, "{c}");
     }
 

@@ -416,6 +416,26 @@ fn a_point_goal_is_reached() {
 }
 
 #[test]
+fn a_point_across_the_tip_directions_is_reached_by_a_detour() {
+    // on its side the robot tips only about +-y; a point 0.8 m along +x is closer after no
+    // single tip, so the gait heads for it with sideways tips instead of finishing at once
+    let s = Setup {
+        goal: Goal::point(0.8, 0.0, 0.1).unwrap(),
+        heading_deg: None,
+        rolling: fast(),
+        seconds: 30.0,
+        ..Default::default()
+    };
+    let r = run(&s);
+    print("point (0.8, 0)", &r);
+    assert!(r.events.len() >= 3, "{} actions", r.events.len());
+    let last = r.events.last().unwrap().1;
+    let d = [last[0] - r.start_com[0] - 0.8, last[1] - r.start_com[1]];
+    let left = (d[0] * d[0] + d[1] * d[1]).sqrt();
+    assert!(left < 0.45, "ended {d:?} from the point ({left:.3} m)");
+}
+
+#[test]
 fn keeps_rolling_under_contact_and_imu_noise() {
     // every contact bit flips with probability 2 % per 1 ms reading, the IMU orientation is off
     // by up to 3 degrees per axis and the rate by up to 0.03 rad/s, all independently per tick
