@@ -138,3 +138,59 @@ fn a_demo_names_the_file_its_plant_or_firmware_could_not_write() {
         );
     }
 }
+
+#[test]
+fn a_recording_to_a_device_that_cannot_sync_succeeds() {
+    // /dev/null takes the log and refuses fsync (EINVAL): only a regular file is synced
+    let out = Command::new(sixbar())
+        .args([
+            "simulate",
+            "--duration",
+            "0.2",
+            "--dt",
+            "1e-3",
+            "--record",
+            "/dev/null",
+        ])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("to /dev/null; 0 lost"), "{err}");
+}
+
+#[test]
+fn an_output_directory_that_is_a_file_is_refused_before_the_work() {
+    let s = sixbar_e2e::Scratch::new("out-dir-file");
+    let log = s.path("run.log");
+    let file = s.path("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let (log_s, file_s) = (log.to_str().unwrap(), file.to_str().unwrap());
+    let ok = Command::new(sixbar())
+        .args([
+            "simulate",
+            "--duration",
+            "0.1",
+            "--dt",
+            "1e-3",
+            "--record",
+            log_s,
+        ])
+        .output()
+        .unwrap();
+    assert!(ok.status.success());
+    for (args, flag) in [
+        (vec!["export", log_s, "--csv", file_s], "--csv"),
+        (vec!["report", log_s, "--out", file_s], "--out"),
+        (vec!["bench", "--quick", "--out", file_s], "--out"),
+    ] {
+        let out = Command::new(sixbar()).args(&args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("{flag} {file_s}: exists and is not a directory")),
+            "{args:?}: {err}"
+        );
+    }
+}

@@ -541,9 +541,9 @@ impl GaitOptions {
     pub fn build(&self, stroke: Stroke) -> anyhow::Result<GaitSetup> {
         let (b, r) = (&self.base, &self.rolling);
         if let Some(h) = r.heading
-            && !h.is_finite()
+            && !(h.is_finite() && h.abs() <= 360.0)
         {
-            bail!("--heading must be a finite number of degrees, got {h}");
+            bail!("--heading must be a finite number of degrees within -360..360, got {h}");
         }
         if let Some(rate) = b.max_rate
             && !(rate.is_finite() && rate > 0.0)
@@ -776,6 +776,9 @@ mod tests {
         assert!(err(&["--full-stroke"]).contains("need --gait rolling"));
         assert!(err(&["--gait", "rolling", "--heading", "nan"]).contains("finite"));
         assert!(err(&["--gait", "rolling", "--heading", "inf"]).contains("finite"));
+        // cos and sin of 1e308 degrees are rounding noise, not a direction
+        assert!(err(&["--gait", "rolling", "--heading", "1e308"]).contains("within -360..360"));
+        assert!(parse(&strs(&["--gait", "rolling", "--heading", "-360"])).is_ok());
         assert!(
             err(&[
                 "--gait",

@@ -120,7 +120,14 @@ impl<T: Serialize + Send + 'static> Recorder<T> {
             header,
             config,
             path,
-            Box::new(|file: File| file.sync_all()),
+            // a device or a pipe (`/dev/null`, a FIFO) has nothing to sync (and says EINVAL)
+            Box::new(|file: File| {
+                if file.metadata()?.is_file() {
+                    file.sync_all()
+                } else {
+                    Ok(())
+                }
+            }),
         )
     }
 

@@ -89,6 +89,9 @@ pub struct Args {
 
 /// Runs `sixbar bench`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(dir) = &args.out {
+        super::check_out_dir("--out", dir)?;
+    }
     if args.role == Role::Echo {
         let spec = args
             .echo_spec

@@ -25,6 +25,7 @@ pub struct Args {
 
 /// Runs `sixbar export`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    super::check_out_dir("--csv", &args.csv)?;
     let on_damage = if args.skip_damaged {
         OnDamage::Skip
     } else {

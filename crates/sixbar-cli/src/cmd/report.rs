@@ -63,6 +63,7 @@ fn progress(total: u64, what: &str) -> ProgressBar {
 
 /// Runs `sixbar report`.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    super::check_out_dir("--out", &args.out)?;
     anyhow::ensure!(
         args.speedup.is_finite() && args.speedup > 0.0,
         "--speedup must be a positive number"
