@@ -171,3 +171,27 @@ fn a_demo_whose_controller_ends_faulted_reports_the_run_and_exits_3() {
         "{out}"
     );
 }
+
+#[test]
+fn status_of_an_instance_with_nothing_on_it_is_an_error() {
+    let s = Scratch::new("ctl-empty");
+    let mut args = vec![
+        "ctl".to_string(),
+        "status".into(),
+        "--timeout-ms".into(),
+        "200".into(),
+    ];
+    args.extend(s.ipc_args());
+    let mut p = Proc::spawn(&s, "ctl-status", &sixbar(), &args);
+    assert_eq!(
+        p.wait(Duration::from_secs(20)).code(),
+        Some(2),
+        "{}",
+        p.output()
+    );
+    assert!(
+        p.stdout().contains("0 node(s) alive") && p.stderr().contains("no plant or firmware"),
+        "{}",
+        p.output()
+    );
+}

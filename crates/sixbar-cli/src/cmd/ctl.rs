@@ -178,6 +178,9 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
         t = telemetry.latest()?.or(t);
         std::thread::sleep(Duration::from_millis(2));
     }
+    let nothing = c.is_none() && s.is_none() && t.is_none();
+    // counted without this command's own node
+    drop((commands, state, telemetry, node));
     let (alive, dead) = count_nodes(ipc)?;
     if args.json {
         let j = serde_json::json!({
@@ -194,11 +197,12 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
             "telemetry": t.map(|f| serde_json::json!({"time_us": f.time_us, "center_of_mass_m": f.center_of_mass_m, "rejections": f.rejections})),
         });
         println!("{j}");
-        return Ok(());
+        return nothing_running(args, nothing, timeout);
     }
     println!(
-        "instance {:?}: {alive} node(s) alive, {dead} dead",
-        args.instance
+        "instance {:?}: {alive} node(s) alive, {dead} dead (prefix {:?}, this command not counted)",
+        args.instance,
+        ipc.prefix()
     );
     match c {
         Some(f) => println!(
@@ -239,9 +243,20 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
             f.time_us as f64 * 1e-6
         );
     }
-    Ok(())
+    nothing_running(args, nothing, timeout)
 }
 
+/// `status` of an instance on which no plant or firmware publishes is an error (exit 2), after
+/// the report.
+fn nothing_running(args: &Args, nothing: bool, timeout: Duration) -> anyhow::Result<()> {
+    if nothing {
+        bail!(
+            "no plant or firmware publishes on instance {:?} (no frame within {timeout:?})",
+            args.instance
+        );
+    }
+    Ok(())
+}
 fn cleanup(args: &Args, ipc: &IpcConfig) -> anyhow::Result<()> {
     let report = cleanup_dead_nodes(ipc)?;
     let domain_removed = remove_domain_if_idle(ipc)?;
