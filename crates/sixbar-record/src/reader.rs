@@ -159,6 +159,12 @@ impl<R: BufRead, T: DeserializeOwned> LogReader<R, T> {
                         "{} unexpected trailing bytes",
                         rest.len()
                     ))),
+                    // postcard's "Serde Deserialization Error" says nothing to a reader
+                    Err(postcard::Error::SerdeDeCustom) => Err(FrameFault::Decode(
+                        "a field holds a value its record type does not have (e.g. an unknown \
+                         variant)"
+                            .into(),
+                    )),
                     Err(e) => Err(FrameFault::Decode(e.to_string())),
                 }
             })
@@ -243,9 +249,18 @@ impl<T> Log<T> {
 
     /// A one-paragraph account of everything that is not right with the log, or `None`.
     pub fn problems(&self) -> Option<String> {
+        // the first few places; a log of nothing but damage would otherwise be one line of
+        // every frame
+        const LISTED: usize = 5;
         let mut lines = Vec::new();
-        for d in &self.damage {
+        for d in self.damage.iter().take(LISTED) {
             lines.push(format!("damaged {d}"));
+        }
+        if self.damage.len() > LISTED {
+            lines.push(format!(
+                "and {} more damaged frames",
+                self.damage.len() - LISTED
+            ));
         }
         let lost = self.lost_records();
         if lost > 0 {

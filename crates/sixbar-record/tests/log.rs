@@ -187,6 +187,26 @@ fn a_corrupted_middle_frame_is_located_and_can_be_skipped() {
 }
 
 #[test]
+fn a_log_damaged_everywhere_is_summed_up_in_a_few_places() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.log");
+    let offsets = write_log(&path, 30);
+    let mut bytes = std::fs::read(&path).unwrap();
+    for &o in &offsets[..20] {
+        bytes[o as usize + 3] ^= 0x40;
+    }
+    std::fs::write(&path, &bytes).unwrap();
+    let log = read_log::<Rec>(&path, OnDamage::Skip).unwrap();
+    assert_eq!(log.damage.len(), 20);
+    let problems = log.problems().unwrap();
+    assert_eq!(problems.matches("at byte offset").count(), 5, "{problems}");
+    assert!(
+        problems.contains("and 15 more damaged frames"),
+        "{problems}"
+    );
+}
+
+#[test]
 fn a_zero_byte_injected_mid_frame_splits_it_but_the_next_frames_survive() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("run.log");
