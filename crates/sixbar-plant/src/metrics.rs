@@ -224,7 +224,8 @@ impl MetricsRecorder {
         if path.last() != Some(&p1) {
             path.push(p1);
         }
-        let duration_s = (t1 - t0) as f64 * 1e-6;
+        // samples are in time order; a log whose aren't must not wrap (or panic)
+        let duration_s = t1.saturating_sub(t0) as f64 * 1e-6;
         let d = [p1[0] - p0[0], p1[1] - p0[1]];
         let distance = (d[0] * d[0] + d[1] * d[1]).sqrt();
         let speed = if duration_s > 0.0 {

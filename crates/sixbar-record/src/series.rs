@@ -100,6 +100,42 @@ impl RunSeries {
         s
     }
 
+    /// What makes the telemetry unfit for the metrics although every frame decoded: time
+    /// going back within one plant session, or non-finite values (a log written by something else than the recorder,
+    /// or doctored). `None` when there is nothing to say.
+    pub fn inconsistencies(&self) -> Option<String> {
+        let mut notes = Vec::new();
+        if let Some(i) = self
+            .telemetry
+            .windows(2)
+            // a restarted plant (a new session) starts its clock again: that is no fault
+            .position(|w| w[1].header.session == w[0].header.session && w[1].time_us < w[0].time_us)
+        {
+            notes.push(format!(
+                "the telemetry's time goes back at frame {} ({} us after {} us)",
+                i + 1,
+                self.telemetry[i + 1].time_us,
+                self.telemetry[i].time_us
+            ));
+        }
+        let bad = self
+            .telemetry
+            .iter()
+            .filter(|f| {
+                !(f.center_of_mass_m.iter())
+                    .chain(f.node_position_m.iter().flatten())
+                    .chain(f.bar_length_m.iter())
+                    .all(|v| v.is_finite())
+            })
+            .count();
+        if bad > 0 {
+            notes.push(format!(
+                "{bad} telemetry frame(s) hold non-finite positions or lengths"
+            ));
+        }
+        (!notes.is_empty()).then(|| notes.join("; "))
+    }
+
     /// End of the gait on the plant clock (both clocks advance alike from the start on).
     pub fn gait_end_plant_us(&self) -> u64 {
         let span = self
@@ -177,6 +213,34 @@ fn within<T>(frames: &[T], time: impl Fn(&T) -> u64, start: u64, end: u64) -> &[
 mod tests {
     use super::*;
     use sixbar_msgs::ControllerFault;
+
+    #[test]
+    fn telemetry_going_back_or_not_finite_is_named() {
+        let (header, records) = crate::synthetic::rolling_run(1.0, 10_000, 1);
+        let s = RunSeries::from_records(header.clone(), &records);
+        assert_eq!(s.inconsistencies(), None, "a recorded run is consistent");
+        let mut doctored = records.clone();
+        doctored.reverse();
+        let s = RunSeries::from_records(header.clone(), &doctored);
+        let note = s.inconsistencies().unwrap();
+        assert!(
+            note.contains("the telemetry's time goes back at frame 1"),
+            "{note}"
+        );
+        let mut doctored = records;
+        for r in &mut doctored {
+            if let Record::Telemetry(t) = r {
+                t.center_of_mass_m[0] = f64::NAN;
+                break;
+            }
+        }
+        let s = RunSeries::from_records(header, &doctored);
+        let note = s.inconsistencies().unwrap();
+        assert!(
+            note.contains("1 telemetry frame(s) hold non-finite"),
+            "{note}"
+        );
+    }
 
     #[test]
     fn the_gait_window_spans_the_running_commands() {

@@ -82,6 +82,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let series = RunSeries::from_log(&log);
+    if let Some(note) = series.inconsistencies() {
+        eprintln!(
+            "warning: {}: {note}: the figures and metrics below are not to be trusted \
+             (`sixbar export` shows the frames as they are)",
+            args.log.display()
+        );
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
 
