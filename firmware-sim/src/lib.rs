@@ -138,7 +138,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0, value_name = "US")]
     spin_us: u64,
     /// Real time: run under SCHED_FIFO at this priority (1-99) with locked memory.
-    #[arg(long, value_name = "PRIO")]
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: Option<i32>,
     /// Do not send Start after connecting (wait for `sixbar ctl start`).
     #[arg(long)]

@@ -50,8 +50,8 @@ pub struct Args {
     /// Silence of the plant after which the controller faults (milliseconds).
     #[arg(long, default_value_t = 10, value_name = "MS")]
     sensor_timeout_ms: u64,
-    /// Real time: run both processes under SCHED_FIFO at this priority (needs root).
-    #[arg(long, value_name = "PRIO")]
+    /// Real time: run both processes under SCHED_FIFO at this priority (1-99, needs root).
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(i32).range(1..=99))]
     rt_priority: Option<i32>,
     /// Instance name (default: `demo-<pid>`, so that demos side by side never meet).
     #[arg(long)]

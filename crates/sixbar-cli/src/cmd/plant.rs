@@ -110,7 +110,7 @@ pub struct Args {
     #[arg(long, default_value_t = 0, value_name = "US")]
     pub spin_us: u64,
     /// Real time: run under SCHED_FIFO at this priority (1-99) with locked memory.
-    #[arg(long, value_name = "PRIO")]
+    #[arg(long, value_name = "PRIO", value_parser = clap::value_parser!(i32).range(1..=99))]
     pub rt_priority: Option<i32>,
     /// Seconds of gait to record (metrics, CSV), from the first gait command on, as
     /// `sixbar simulate --duration` does; default: everything from the first gait command.
