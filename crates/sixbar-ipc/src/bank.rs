@@ -128,15 +128,7 @@ impl FirmwarePorts {
     pub fn open(config: &IpcConfig) -> Result<Self, IpcError> {
         let endpoint = Endpoint::open(config, "sixbar-firmware")?;
         let commands: Tx<ActuatorCommandFrame> = endpoint.tx()?;
-        if commands.publishers() > 1 {
-            crate::cleanup::cleanup_dead_nodes(config)?;
-            if commands.publishers() > 1 {
-                return Err(IpcError::Occupied {
-                    instance: config.instance().to_string(),
-                    role: "firmware",
-                });
-            }
-        }
+        commands.ensure_sole_publisher(config, "firmware")?;
         Ok(Self {
             commands,
             state: endpoint.rx()?,

@@ -261,6 +261,26 @@ impl<T: Wire> Tx<T> {
         self._pubsub.dynamic_config().number_of_publishers()
     }
 
+    /// Refuses with [`IpcError::Occupied`] (`role` on `config`'s instance) when another live
+    /// process publishes on this channel too. A dead process's slot is freed first (dead-node
+    /// cleanup), so a restarted process takes over from one that crashed.
+    pub fn ensure_sole_publisher(
+        &self,
+        config: &IpcConfig,
+        role: &'static str,
+    ) -> Result<(), IpcError> {
+        if self.publishers() > 1 {
+            crate::cleanup::cleanup_dead_nodes(config)?;
+            if self.publishers() > 1 {
+                return Err(IpcError::Occupied {
+                    instance: config.instance().to_string(),
+                    role,
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Writes `frame` into shared memory, delivers it and notifies. Returns the number of
     /// subscribers it was delivered to.
     pub fn send(&self, frame: &T) -> Result<usize, IpcError> {

@@ -26,15 +26,7 @@ impl PlantPorts {
     pub fn open(config: &IpcConfig) -> Result<Self, IpcError> {
         let endpoint = Endpoint::open(config, "sixbar-plant")?;
         let state: Tx<SensorFrame> = endpoint.tx()?;
-        if state.publishers() > 1 {
-            crate::cleanup::cleanup_dead_nodes(config)?;
-            if state.publishers() > 1 {
-                return Err(IpcError::Occupied {
-                    instance: config.instance().to_string(),
-                    role: "plant",
-                });
-            }
-        }
+        state.ensure_sole_publisher(config, "plant")?;
         Ok(Self {
             commands: endpoint.rx()?,
             state,
