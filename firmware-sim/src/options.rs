@@ -75,7 +75,7 @@ pub struct RollingArgs {
     #[arg(long, value_name = "X,Y", value_parser = parse_point, allow_hyphen_values = true)]
     pub goto: Option<[f64; 2]>,
     /// `--gait rolling`: stop this close to the `--goto` point (metres).
-    #[arg(long, default_value_t = 0.1, value_name = "METRES")]
+    #[arg(long, default_value_t = 0.1, value_name = "METRES", requires = "goto")]
     pub goto_tolerance: f64,
     /// `--gait rolling`: extend fully every time, even after the expected tip was sensed (by
     /// default the bars retract as soon as it is).
@@ -505,8 +505,8 @@ impl RollingArgs {
         }
         if let Some([x, y]) = self.goto {
             a.push(format!("--goto={x},{y}"));
+            a.push(format!("--goto-tolerance={}", self.goto_tolerance));
         }
-        a.push(format!("--goto-tolerance={}", self.goto_tolerance));
         if self.full_stroke {
             a.push("--full-stroke".into());
         }
@@ -791,6 +791,12 @@ mod tests {
             .contains("--goto-tolerance must be a positive")
         );
         assert!(err(&["--gait", "rolling", "--goto", "1"]).contains("expected X,Y"));
+        // a tolerance without a point to be tolerant about
+        assert!(
+            err(&["--gait", "rolling", "--goto-tolerance", "0.2"]).contains("--goto <X,Y>"),
+            "{}",
+            err(&["--gait", "rolling", "--goto-tolerance", "0.2"])
+        );
         assert!(err(&["--gait", "rolling", "--goto", "1,nan"]).contains("not a finite"));
         assert!(
             err(&["--gait", "rolling", "--goto", "1,1", "--heading", "3"])
