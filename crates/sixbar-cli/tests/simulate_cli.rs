@@ -328,6 +328,15 @@ fn degenerate_process_options_are_refused_before_connecting() {
             &["firmware", "--lockstep-give-up-s", "0"],
             "--lockstep-give-up-s must be > 0",
         ),
+        (
+            &["plant", "--spin-us", "5000"],
+            "--spin-us 5000 must be shorter than the control period (1000 us)",
+        ),
+        (
+            &["firmware", "--spin-us", "1000"],
+            "--spin-us 1000 must be shorter than the control period (1000 us)",
+        ),
+        (&["firmware", "--duration", "1e308"], "at most 1e6 s"),
     ] {
         // should a check be missed, the process fails fast instead of waiting for a peer
         let mut cmd = Command::new(env!("CARGO_BIN_EXE_sixbar"));
