@@ -209,6 +209,15 @@ fn bad_arguments_are_clear_errors() {
             &["--role", "echo", "--echo-spec", "{"][..],
             "parsing --echo-spec",
         ),
+        (
+            &[
+                "--no-controller",
+                "--no-roundtrip",
+                "--no-realtime",
+                "--no-serialization",
+            ][..],
+            "leave nothing to measure",
+        ),
     ] {
         let out = sixbar().arg("bench").args(args).output().unwrap();
         assert!(!out.status.success(), "{args:?} succeeded");

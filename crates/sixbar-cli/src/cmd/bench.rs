@@ -104,6 +104,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             &mut stdout.lock(),
         )?);
     }
+    if args.no_controller && args.no_roundtrip && args.no_realtime && args.no_serialization {
+        anyhow::bail!(
+            "--no-controller, --no-roundtrip, --no-realtime and --no-serialization together \
+             leave nothing to measure"
+        );
+    }
     let config = config(&args)?;
     let result = (|| {
         std::fs::create_dir_all(&config.work_dir)
