@@ -267,15 +267,16 @@ pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
 
 /// `--what` seconds to whole microseconds (1 us .. 1e6 s), refusing anything else.
 pub fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
+    let n = sixbar_model::MessageNumber(s);
     if !(s.is_finite() && s > 0.0) {
-        bail!("--{what} must be a positive number of seconds, got {s}");
+        bail!("--{what} must be a positive number of seconds, got {n}");
     }
     let us = (s * 1e6).round();
     if us > 1e12 {
-        bail!("--{what} must be at most 1e6 s (11.6 days), got {s} s");
+        bail!("--{what} must be at most 1e6 s (11.6 days), got {n} s");
     }
     if us < 1.0 || (us - s * 1e6).abs() > 1e-6 * us {
-        bail!("--{what} must be a whole number of microseconds, got {s} s");
+        bail!("--{what} must be a whole number of microseconds, got {n} s");
     }
     Ok(us as u64)
 }

@@ -199,6 +199,9 @@ fn bad_options_are_refused_with_clear_errors() {
     );
     assert!(err(&["--every", "0.05"]).contains("at most 0.01"));
     assert!(err(&["--every", "0"]).contains("positive number of seconds"));
+    // a huge or tiny number is echoed in exponent form, not as 300 digits
+    assert!(err(&["--duration", "1e308"]).contains("got 1e308 s"));
+    assert!(err(&["--dt", "1e-300"]).contains("`dt_s` = 1e-300:"));
     let e = err(&["--every", "0.0005"]);
     assert!(
         e.contains("0.0005 s is shorter than the control period (0.001 s)"),

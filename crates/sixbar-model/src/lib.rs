@@ -15,7 +15,7 @@ pub mod hull;
 mod params;
 mod robot;
 
-pub use params::{ParamError, PreloadPose, RobotParams, StringLaw};
+pub use params::{MessageNumber, ParamError, PreloadPose, RobotParams, StringLaw};
 pub use robot::{
     BAR_COUNT, BARS, CORRECTED_STRINGS, NODE_COUNT, PAPER_TABLE1_STRINGS, Robot, STRING_COUNT,
     derive_strings, node_name, node_plane, node_position, table2_nodes,

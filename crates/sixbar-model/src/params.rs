@@ -169,15 +169,36 @@ pub enum ParamError {
     },
 }
 
+/// A number as an error message shows it: plainly between 1e-4 and 1e9, else in exponent form
+/// (`1e308`, not 309 digits).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MessageNumber(pub f64);
+
+impl fmt::Display for MessageNumber {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let a = self.0.abs();
+        if a == 0.0 || !a.is_finite() || (1e-4..1e9).contains(&a) {
+            write!(f, "{}", self.0)
+        } else {
+            write!(f, "{:e}", self.0)
+        }
+    }
+}
+
 impl fmt::Display for ParamError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use MessageNumber as N;
         match *self {
             Self::NotFinite(name) => write!(f, "parameter `{name}` is not a finite number"),
-            Self::NotPositive(name, v) => write!(f, "parameter `{name}` must be > 0, got {v}"),
-            Self::Negative(name, v) => write!(f, "parameter `{name}` must be >= 0, got {v}"),
+            Self::NotPositive(name, v) => {
+                write!(f, "parameter `{name}` must be > 0, got {}", N(v))
+            }
+            Self::Negative(name, v) => write!(f, "parameter `{name}` must be >= 0, got {}", N(v)),
             Self::StrokeOutsideBar { min_m, max_m } => write!(
                 f,
-                "bar_max_length_m ({max_m} m) must be at least bar_length_m ({min_m} m)"
+                "bar_max_length_m ({} m) must be at least bar_length_m ({} m)",
+                N(max_m),
+                N(min_m)
             ),
             Self::FrictionOrder {
                 static_mu,
@@ -203,8 +224,11 @@ impl fmt::Display for ParamError {
                 max,
             } => write!(
                 f,
-                "parameter `{name}` = {value} is outside the range the model is built for \
-                 ({min} ..= {max})"
+                "parameter `{name}` = {} is outside the range the model is built for \
+                 ({} ..= {})",
+                N(value),
+                N(min),
+                N(max)
             ),
         }
     }
@@ -369,6 +393,16 @@ impl RobotParams {
 mod tests {
     extern crate std;
     use super::*;
+
+    #[test]
+    fn numbers_in_messages_are_short() {
+        use std::format;
+        assert_eq!(format!("{}", MessageNumber(1e308)), "1e308");
+        assert_eq!(format!("{}", MessageNumber(-1e-300)), "-1e-300");
+        assert_eq!(format!("{}", MessageNumber(0.15)), "0.15");
+        assert_eq!(format!("{}", MessageNumber(5000.0)), "5000");
+        assert_eq!(format!("{}", MessageNumber(0.0)), "0");
+    }
 
     #[test]
     fn defaults_are_table3_in_si() {

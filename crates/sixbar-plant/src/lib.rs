@@ -42,7 +42,7 @@ pub enum PlantError {
     #[error("invalid robot parameters: {0}")]
     Robot(#[from] sixbar_model::ParamError),
     /// A configuration field is invalid.
-    #[error("invalid plant configuration: `{field}` = {value}: {reason}")]
+    #[error("invalid plant configuration: `{field}` = {}: {reason}", sixbar_model::MessageNumber(*.value))]
     Config {
         /// Field name.
         field: &'static str,
