@@ -541,14 +541,7 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     if args.period_us == 0 {
         bail!("--period-us must be > 0");
     }
-    if args.spin_us >= u64::from(args.period_us) {
-        bail!(
-            "--spin-us {} must be shorter than the control period ({} us): the firmware would \
-             busy-wait through every period",
-            args.spin_us,
-            args.period_us
-        );
-    }
+    options::check_spin_us(args.spin_us, u64::from(args.period_us), "firmware")?;
     if args.lockstep_timeout_ms == 0 {
         bail!("--lockstep-timeout-ms must be > 0 (how long a tick waits for the plant's answer)");
     }

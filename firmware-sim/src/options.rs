@@ -281,6 +281,18 @@ pub fn micros(what: &str, s: f64) -> anyhow::Result<u64> {
     Ok(us as u64)
 }
 
+/// Refuses a real-time `--spin-us` (busy-waiting before each deadline) of a whole control
+/// period or more: the `process` (`plant`, `firmware`) would busy-wait through every period.
+pub fn check_spin_us(spin_us: u64, period_us: u64, process: &str) -> anyhow::Result<()> {
+    if spin_us >= period_us {
+        bail!(
+            "--spin-us {spin_us} must be shorter than the control period ({period_us} us): the \
+             {process} would busy-wait through every period"
+        );
+    }
+    Ok(())
+}
+
 /// The largest input text file read (a robot TOML, a gait table): 16 MiB, far above any real
 /// one, so that a wrong path (`/dev/zero`, a disk image) is an error and not all of memory.
 pub const MAX_INPUT_BYTES: u64 = 16 << 20;

@@ -464,14 +464,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "--command-timeout-ms must be > 0 (the plant would brake between every two commands)"
         );
     }
-    if args.spin_us >= args.period_us {
-        bail!(
-            "--spin-us {} must be shorter than the control period ({} us): the plant would \
-             busy-wait through every period",
-            args.spin_us,
-            args.period_us
-        );
-    }
+    sixbar_firmware::options::check_spin_us(args.spin_us, args.period_us, "plant")?;
     if args.telemetry_every == 0 {
         bail!("--telemetry-every must be at least 1 (a telemetry frame every N control periods)");
     }
