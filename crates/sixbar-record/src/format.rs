@@ -71,10 +71,10 @@ impl Header {
             .validate()
             .map_err(|e| format!("the header's robot is invalid: {e}"))?;
         // empty and 0: not recorded (the defaults)
-        if !matches!(
-            self.string_law.as_str(),
-            "" | "bidirectional" | "tension-only"
-        ) {
+        // empty in logs from before the string law was recorded
+        if !self.string_law.is_empty()
+            && self.string_law.parse::<sixbar_model::StringLaw>().is_err()
+        {
             return Err(format!(
                 "unknown string law {:?} in the header",
                 self.string_law
