@@ -469,11 +469,11 @@ impl<G: Gait> Firmware<'_, G> {
             self.gait_start_us.get_or_insert(now_us);
         }
         if self.start_when_fresh {
-            self.start_when_fresh = false;
-            if out.fresh_readings && self.ctrl.state().kind() == StateKind::Idle {
+            // waits in Idle for a fresh reading; leaving Idle (an operator command) cancels it
+            let idle = self.ctrl.state().kind() == StateKind::Idle;
+            self.start_when_fresh = idle && !out.fresh_readings;
+            if idle && out.fresh_readings {
                 self.handle(now_us, OperatorCommand::Start, "recover");
-            } else if self.ctrl.state().kind() == StateKind::Idle {
-                self.start_when_fresh = true;
             }
         }
         if bank.take_plant_restart() {
