@@ -23,6 +23,21 @@ fn with_closed_stdout(exe: &std::path::Path, args: &[&str]) -> (Option<i32>, Str
     )
 }
 
+/// Runs `sixbar ARGS` (stdin closed, output captured): (exit code, stderr).
+fn run_sixbar<S: AsRef<std::ffi::OsStr>>(
+    args: impl IntoIterator<Item = S>,
+) -> (Option<i32>, String) {
+    let out = Command::new(sixbar())
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// Runs `exe ARGS` with stdout on `/dev/full`: (exit code, stderr).
 fn with_full_stdout(exe: &std::path::Path, args: &[&str]) -> (Option<i32>, String) {
     let out = Command::new(exe)
@@ -98,13 +113,8 @@ fn an_output_file_that_cannot_be_written_is_named_in_the_error() {
         ),
         (&["gait", "--csv", "/dev/full"], "error: writing /dev/full"),
     ] {
-        let out = Command::new(sixbar())
-            .args(args)
-            .stdin(Stdio::null())
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        let (code, err) = run_sixbar(args);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
         assert!(err.contains(want), "{args:?}: {err}");
     }
 }
@@ -116,22 +126,18 @@ fn a_demo_names_the_file_its_plant_or_firmware_could_not_write() {
         ("--out", "error: writing the trajectory CSV /dev/full"),
         ("--record", "error: finishing the recording /dev/full"),
     ] {
-        let out = Command::new(sixbar())
-            .args([
-                "demo",
-                "--duration",
-                "0.5",
-                "--dt",
-                "1e-3",
-                flag,
-                "/dev/full",
-            ])
-            .args(s.ipc_args())
-            .stdin(Stdio::null())
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{flag}: {err}");
+        let args = [
+            "demo",
+            "--duration",
+            "0.5",
+            "--dt",
+            "1e-3",
+            flag,
+            "/dev/full",
+        ];
+        let ipc = s.ipc_args();
+        let (code, err) = run_sixbar(args.iter().copied().chain(ipc.iter().map(String::as_str)));
+        assert_eq!(code, Some(2), "{flag}: {err}");
         assert!(
             err.contains(want) && !err.contains("panicked"),
             "{flag}: {err}"
@@ -142,21 +148,16 @@ fn a_demo_names_the_file_its_plant_or_firmware_could_not_write() {
 #[test]
 fn a_recording_to_a_device_that_cannot_sync_succeeds() {
     // /dev/null takes the log and refuses fsync (EINVAL): only a regular file is synced
-    let out = Command::new(sixbar())
-        .args([
-            "simulate",
-            "--duration",
-            "0.2",
-            "--dt",
-            "1e-3",
-            "--record",
-            "/dev/null",
-        ])
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{err}");
+    let (code, err) = run_sixbar([
+        "simulate",
+        "--duration",
+        "0.2",
+        "--dt",
+        "1e-3",
+        "--record",
+        "/dev/null",
+    ]);
+    assert_eq!(code, Some(0), "{err}");
     assert!(err.contains("to /dev/null; 0 lost"), "{err}");
 }
 
@@ -167,27 +168,23 @@ fn an_output_directory_that_is_a_file_is_refused_before_the_work() {
     let file = s.path("a-file");
     std::fs::write(&file, "x").unwrap();
     let (log_s, file_s) = (log.to_str().unwrap(), file.to_str().unwrap());
-    let ok = Command::new(sixbar())
-        .args([
-            "simulate",
-            "--duration",
-            "0.1",
-            "--dt",
-            "1e-3",
-            "--record",
-            log_s,
-        ])
-        .output()
-        .unwrap();
-    assert!(ok.status.success());
+    let (code, err) = run_sixbar([
+        "simulate",
+        "--duration",
+        "0.1",
+        "--dt",
+        "1e-3",
+        "--record",
+        log_s,
+    ]);
+    assert_eq!(code, Some(0), "{err}");
     for (args, flag) in [
         (vec!["export", log_s, "--csv", file_s], "--csv"),
         (vec!["report", log_s, "--out", file_s], "--out"),
         (vec!["bench", "--quick", "--out", file_s], "--out"),
     ] {
-        let out = Command::new(sixbar()).args(&args).output().unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        let (code, err) = run_sixbar(&args);
+        assert_eq!(code, Some(2), "{args:?}: {err}");
         assert!(
             err.contains(&format!("{flag} {file_s}: exists and is not a directory")),
             "{args:?}: {err}"
