@@ -5,52 +5,43 @@ use sixbar_e2e::sixbar;
 use std::fs::File;
 use std::process::{Command, Stdio};
 
+/// Runs `exe ARGS` with stdin closed and stdout on `stdout` (captured when `None`): (exit
+/// code, stderr).
+fn run(
+    exe: &std::path::Path,
+    args: impl IntoIterator<Item = impl AsRef<std::ffi::OsStr>>,
+    stdout: Option<Stdio>,
+) -> (Option<i32>, String) {
+    let mut cmd = Command::new(exe);
+    cmd.args(args).stdin(Stdio::null());
+    if let Some(s) = stdout {
+        cmd.stdout(s);
+    }
+    let out = cmd.output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// Runs `exe ARGS` with stdout a pipe whose reader is gone before the process starts (so its
-/// first write fails, whatever the timing): (exit code, stderr).
+/// first write fails, whatever the timing).
 fn with_closed_stdout(exe: &std::path::Path, args: &[&str]) -> (Option<i32>, String) {
     let (reader, writer) = std::io::pipe().unwrap();
     drop(reader);
-    let out = Command::new(exe)
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(writer)
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    run(exe, args, Some(writer.into()))
 }
 
-/// Runs `sixbar ARGS` (stdin closed, output captured): (exit code, stderr).
+/// Runs `sixbar ARGS` with stdout captured.
 fn run_sixbar<S: AsRef<std::ffi::OsStr>>(
     args: impl IntoIterator<Item = S>,
 ) -> (Option<i32>, String) {
-    let out = Command::new(sixbar())
-        .args(args)
-        .stdin(Stdio::null())
-        .output()
-        .unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    run(&sixbar(), args, None)
 }
 
-/// Runs `exe ARGS` with stdout on `/dev/full`: (exit code, stderr).
+/// Runs `exe ARGS` with stdout on `/dev/full`.
 fn with_full_stdout(exe: &std::path::Path, args: &[&str]) -> (Option<i32>, String) {
-    let out = Command::new(exe)
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(File::create("/dev/full").unwrap())
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    run(exe, args, Some(File::create("/dev/full").unwrap().into()))
 }
 
 #[test]
