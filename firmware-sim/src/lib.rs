@@ -307,6 +307,9 @@ struct Summary {
     /// The state as `sixbar simulate` prints it (`Debug`).
     final_state_debug: String,
     final_state_kind: &'static str,
+    /// The state's kind itself, which decides the exit status ([`RunEnd`]).
+    #[serde(skip)]
+    final_kind: StateKind,
     gait_ticks: u64,
     gait_digest: String,
     plant_restarts: u64,
@@ -645,7 +648,7 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     {
         eprintln!("sixbar-firmware[{}]: {}", summary.instance, r.text);
     }
-    Ok(if summary.final_state_kind == StateKind::Fault.name() {
+    Ok(if summary.final_kind == StateKind::Fault {
         RunEnd::Faulted {
             state: summary.final_state_debug,
         }
@@ -822,6 +825,7 @@ fn run_connected<G: Gait>(
         final_state: state.to_string(),
         final_state_debug: format!("{state:?}"),
         final_state_kind: state.kind().name(),
+        final_kind: state.kind(),
         gait_ticks: fw.digest.count(),
         gait_digest: format!("{:#018x}", fw.digest.digest()),
         plant_restarts: fw.plant_restarts,

@@ -42,7 +42,7 @@ pub struct GaitArgs {
     #[arg(long, default_value_t = 5.0, value_name = "SECONDS")]
     pub window: f64,
     /// Rate limit of the commands (m/s); default: the controller's 0.05.
-    #[arg(long, value_name = "M_PER_S")]
+    #[arg(long, value_name = "M_PER_S", value_parser = parse_rate)]
     pub max_rate: Option<f32>,
 }
 
@@ -231,6 +231,23 @@ pub fn parse_point(s: &str) -> Result<[f64; 2], String> {
 /// `step` or `step5`.
 pub fn parse_profile(s: &str) -> Result<Profile, String> {
     s.parse::<Profile>().map_err(|e| e.to_string())
+}
+
+/// A rate limit in m/s: a positive number that an `f32` holds (parsed as `f64` first, so that
+/// `1e308` is refused as out of range rather than read as infinity).
+pub fn parse_rate(s: &str) -> Result<f32, String> {
+    let rate: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of m/s"))?;
+    let narrowed = rate as f32;
+    if !(rate.is_finite() && rate > 0.0 && narrowed.is_finite() && narrowed > 0.0) {
+        return Err(format!(
+            "must be a positive number of m/s, got {}",
+            sixbar_model::MessageNumber(rate)
+        ));
+    }
+    Ok(narrowed)
 }
 
 /// `bidirectional` or `tension-only`.
@@ -822,6 +839,10 @@ mod tests {
         }
         assert!(err(&["--max-rate", "0"]).contains("--max-rate"));
         assert!(err(&["--max-rate", "nan"]).contains("--max-rate"));
+        // beyond what an f32 holds: refused with the number as given, not as `inf` or 0
+        assert!(err(&["--max-rate", "1e308"]).contains("got 1e308"));
+        assert!(err(&["--max-rate", "1e-60"]).contains("got 1e-60"));
+        assert!(err(&["--max-rate", "fast"]).contains("not a number of m/s"));
         assert!(err(&["--profile", "cubic"]).contains("cubic"));
         assert!(err(&["--gait", "/nonexistent/table.txt"]).contains("/nonexistent/table.txt"));
     }

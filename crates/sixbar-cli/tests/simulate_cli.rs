@@ -197,16 +197,23 @@ fn bad_options_are_refused_with_clear_errors() {
         e.contains("--duration 0.0005 s is shorter than one control period (0.001 s)"),
         "{e}"
     );
-    assert!(err(&["--every", "0.05"]).contains("at most 0.01"));
-    assert!(err(&["--every", "0"]).contains("positive number of seconds"));
+    let csv = tempfile::tempdir().unwrap();
+    let csv = csv.path().join("run.csv");
+    let csv = csv.to_str().unwrap();
+    assert!(err(&["--every", "0.05", "--out", csv]).contains("at most 0.01"));
+    assert!(err(&["--every", "0", "--out", csv]).contains("positive number of seconds"));
+    // a sample period with no CSV to sample into
+    let e = err(&["--every", "0.005"]);
+    assert!(e.contains("--out"), "{e}");
     // a huge or tiny number is echoed in exponent form, not as 300 digits
     assert!(err(&["--duration", "1e308"]).contains("got 1e308 s"));
     assert!(err(&["--dt", "1e-300"]).contains("`dt_s` = 1e-300:"));
-    let e = err(&["--every", "0.0005"]);
+    let e = err(&["--every", "0.0005", "--out", csv]);
     assert!(
         e.contains("0.0005 s is shorter than the control period (0.001 s)"),
         "{e}"
     );
+    assert!(!std::path::Path::new(csv).exists(), "a refused run wrote {csv}");
     let dir = tempfile::tempdir().unwrap();
     let robot = dir.path().join("robot.toml");
     std::fs::write(&robot, "bar_mass_kg = -1.0\n").unwrap();

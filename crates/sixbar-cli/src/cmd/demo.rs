@@ -272,11 +272,12 @@ fn run_in(
         .args(sim.model.to_args());
     plant
         .arg("--duration")
-        .arg(sim.duration.to_string())
-        .arg("--every")
-        .arg(sim.every.to_string());
+        .arg(sim.duration.to_string());
     if let Some(out) = &sim.out {
         plant.arg("--out").arg(out);
+    }
+    if let Some(every) = sim.every {
+        plant.arg("--every").arg(every.to_string());
     }
     if let Some(h) = setup.heading_rad {
         // the exact value (shortest round-trip decimal), so that the metrics are simulate's

@@ -62,7 +62,7 @@ fn simulate_setup(
     model: &PlantModelArgs,
     period_us: u64,
     duration_s: f64,
-    every_s: f64,
+    every_s: Option<f64>,
 ) -> anyhow::Result<Setup> {
     let args = simulate::Args {
         duration: duration_s,
@@ -116,9 +116,10 @@ pub struct Args {
     /// `sixbar simulate --duration` does; default: everything from the first gait command.
     #[arg(long, value_name = "SECONDS")]
     pub duration: Option<f64>,
-    /// CSV sample period (seconds, from one control period to 0.01).
-    #[arg(long, default_value_t = 0.01, value_name = "SECONDS")]
-    pub every: f64,
+    /// CSV sample period (seconds, from one control period to 0.01; default 0.01 or one
+    /// control period where that is longer); needs `--out`.
+    #[arg(long, value_name = "SECONDS", requires = "out")]
+    pub every: Option<f64>,
     /// Write the trajectory CSV (the file of `sixbar simulate --out`).
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,

@@ -38,9 +38,10 @@ pub struct Args {
     /// contact forces; see `docs/plant.md`).
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,
-    /// CSV sample period (seconds, from one control period to 0.01).
-    #[arg(long, default_value_t = 0.01, value_name = "SECONDS")]
-    pub every: f64,
+    /// CSV sample period (seconds, from one control period to 0.01; default 0.01 or one
+    /// control period where that is longer); needs `--out`.
+    #[arg(long, value_name = "SECONDS", requires = "out")]
+    pub every: Option<f64>,
     /// Print JSON (settle report, metrics, paper claims) instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -173,8 +174,11 @@ impl Setup {
         }
         let robot = args.model.load_robot()?;
         let duration_us = micros("duration", args.duration)?;
-        let every_us = micros("every", args.every)?;
         let plant = args.model.plant_config(control_period_us)?;
+        let every_us = match args.every {
+            Some(every) => micros("every", every)?,
+            None => 10_000.max(plant.control_period_us),
+        };
         if every_us > 10_000.max(plant.control_period_us) {
             bail!(
                 "--every must be at most 0.01 s (the trajectory is sampled at least every 10 ms, \
