@@ -805,16 +805,33 @@ mod tests {
             ..Default::default()
         };
         // 0.3 ms divides a 300 us period but not simulate's 1 ms one
-        let setup = simulate_setup(&model, 300, 1.0, 0.01).expect("0.3 ms divides 300 us");
+        let setup = simulate_setup(&model, 300, 1.0, Some(0.01)).expect("0.3 ms divides 300 us");
         assert_eq!(setup.plant.control_period_us, 300);
         assert_eq!(setup.plant.dt_s, 3e-4);
-        let Err(err) = simulate_setup(&model, 1000, 1.0, 0.01) else {
+        let Err(err) = simulate_setup(&model, 1000, 1.0, None) else {
             panic!("0.3 ms does not divide 1 ms");
         };
         assert!(format!("{err:#}").contains("dt_s"), "{err:#}");
         // without --dt: the default step, or the largest below it that divides the period
-        let setup = simulate_setup(&PlantModelArgs::default(), 200, 1.0, 0.01).unwrap();
+        let setup = simulate_setup(&PlantModelArgs::default(), 200, 1.0, None).unwrap();
         assert_eq!(setup.plant.dt_s, 1e-4);
+        assert_eq!(setup.every_us, 10_000, "10 ms rows by default");
+    }
+
+    #[test]
+    fn without_every_a_long_period_gives_a_row_per_period() {
+        let model = PlantModelArgs::default();
+        let setup = simulate_setup(&model, 20_000, 1.0, None).unwrap();
+        assert_eq!(setup.every_us, 20_000);
+        // a shorter period asked for explicitly is still refused, a multiple accepted
+        let Err(err) = simulate_setup(&model, 20_000, 1.0, Some(0.01)) else {
+            panic!("--every 0.01 with a 20 ms period");
+        };
+        assert!(format!("{err:#}").contains("--every 0.02"), "{err:#}");
+        assert_eq!(
+            simulate_setup(&model, 20_000, 1.0, Some(0.02)).unwrap().every_us,
+            20_000
+        );
     }
 
     #[test]
