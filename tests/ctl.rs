@@ -14,6 +14,20 @@ fn ctl(s: &Scratch, what: &str) -> serde_json::Value {
     p.json()
 }
 
+/// `sixbar ctl WHAT` that the controller refuses: exit 2 and the error it prints.
+fn ctl_refused(s: &Scratch, what: &str) -> String {
+    let mut args = vec!["ctl".to_string(), what.to_string()];
+    args.extend(s.ipc_args());
+    let mut p = Proc::spawn(s, &format!("ctl-{what}-refused"), &sixbar(), &args);
+    assert_eq!(
+        p.wait(Duration::from_secs(20)).code(),
+        Some(2),
+        "{}",
+        p.output()
+    );
+    p.stderr()
+}
+
 #[test]
 fn operator_commands_drive_the_state_machine() {
     let s = Scratch::new("ctl");
@@ -59,6 +73,15 @@ fn operator_commands_drive_the_state_machine() {
         "{sent}\n{}",
         fw.output()
     );
+    assert_eq!(sent["applied"], true, "{sent}");
+    // resuming a running gait is refused, although the state after it is one a resume leaves:
+    // the firmware's answer says so, not the state
+    let e = ctl_refused(&s, "resume");
+    assert!(
+        e.contains("resume: refused by the controller, which is running"),
+        "{e}\n{}",
+        fw.output()
+    );
     let st = ctl(&s, "status");
     assert_eq!(st["controller"]["state"], "running", "{st}");
     assert_eq!(st["plant"]["braked"], false, "{st}");
@@ -81,28 +104,17 @@ fn operator_commands_drive_the_state_machine() {
     );
 
     // a command the controller refuses in its state is an error of ctl, with the state
-    let mut args = vec!["ctl".to_string(), "resume".into()];
-    args.extend(s.ipc_args());
-    let mut refused = Proc::spawn(&s, "ctl-refused", &sixbar(), &args);
-    assert_eq!(
-        refused.wait(Duration::from_secs(20)).code(),
-        Some(2),
-        "{}",
-        refused.output()
-    );
+    let e = ctl_refused(&s, "resume");
     assert!(
-        refused
-            .stderr()
-            .contains("resume: refused by the controller, which is idle"),
-        "{}",
-        refused.output()
+        e.contains("resume: refused by the controller, which is idle"),
+        "{e}"
     );
 
     fw.terminate();
     fw.wait_success(Duration::from_secs(5));
     let summary = fw.json();
     assert_eq!(summary["operator"]["applied"], 5, "{summary}");
-    assert_eq!(summary["operator"]["refused"], 1, "{summary}");
+    assert_eq!(summary["operator"]["refused"], 2, "{summary}");
     // with the firmware gone a command has nobody to go to
     let mut args = vec!["ctl".to_string(), "start".into()];
     args.extend(s.ipc_args());

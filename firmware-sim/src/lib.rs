@@ -394,7 +394,8 @@ impl<G: Gait> Firmware<'_, G> {
         }
     }
 
-    fn handle(&mut self, now_us: u64, cmd: OperatorCommand, why: &str) {
+    /// Applies `cmd` (from `why`) if the controller's state allows it; returns whether it did.
+    fn handle(&mut self, now_us: u64, cmd: OperatorCommand, why: &str) -> bool {
         let result = self.ctrl.handle(now_us, cmd);
         if let Some(r) = &self.recording {
             r.capture.operator(now_us, cmd, result.is_ok());
@@ -406,10 +407,12 @@ impl<G: Gait> Firmware<'_, G> {
                     now_us,
                     format_args!("{cmd} ({why}) -> {}", self.ctrl.state()),
                 );
+                true
             }
             Err(refusal) => {
                 self.operator.refused += 1;
                 self.log(now_us, format_args!("{refusal} ({why})"));
+                false
             }
         }
     }
@@ -424,7 +427,10 @@ impl<G: Gait> Firmware<'_, G> {
     ) -> Result<TickOutput, IpcError> {
         for c in ports.operator_commands()? {
             match c {
-                Ok(code) => self.handle(now_us, code.into(), "operator"),
+                Ok(code) => {
+                    let applied = self.handle(now_us, code.into(), "operator");
+                    bank.report_operator(applied);
+                }
                 Err(r) => {
                     self.operator.invalid += 1;
                     self.log(now_us, format_args!("operator frame refused: {r}"));

@@ -213,7 +213,10 @@ fn bad_options_are_refused_with_clear_errors() {
         e.contains("0.0005 s is shorter than the control period (0.001 s)"),
         "{e}"
     );
-    assert!(!std::path::Path::new(csv).exists(), "a refused run wrote {csv}");
+    assert!(
+        !std::path::Path::new(csv).exists(),
+        "a refused run wrote {csv}"
+    );
     let dir = tempfile::tempdir().unwrap();
     let robot = dir.path().join("robot.toml");
     std::fs::write(&robot, "bar_mass_kg = -1.0\n").unwrap();

@@ -20,8 +20,9 @@ use crate::{Endpoint, IpcConfig, IpcError, Rx, Service, Tx, WaitMode, Waiter};
 use iceoryx2::prelude::WaitSet;
 use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, ErrorKind, ErrorType};
 use sixbar_msgs::{
-    ActuatorCommandFrame, CommandLimits, CommandMode, ControllerFault, ControllerStateCode,
-    FrameKind, OperatorCode, OperatorFrame, Rejection, SensorFrame, SequenceGuard,
+    ActuatorCommandFrame, CommandFlags, CommandLimits, CommandMode, ControllerFault,
+    ControllerStateCode, FrameKind, OperatorCode, OperatorFrame, Rejection, SensorFrame,
+    SequenceGuard,
 };
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -177,6 +178,7 @@ impl FirmwarePorts {
             time_us: 0,
             controller: (ControllerStateCode::Unknown, ControllerFault::None),
             gait: false,
+            operator: 0,
             last_command: None,
             last_read_age: None,
             last_read_publish_ns: None,
@@ -202,6 +204,8 @@ pub struct IpcBank<'a> {
     time_us: u64,
     controller: (ControllerStateCode, ControllerFault),
     gait: bool,
+    /// Operator bits ([`CommandFlags::OPERATOR`]) for the next frame.
+    operator: u8,
     last_command: Option<BankCommand>,
     last_read_age: Option<Duration>,
     last_read_publish_ns: Option<u64>,
@@ -249,7 +253,7 @@ impl IpcBank<'_> {
     }
 
     /// Reports the controller's state in the next command frames (for observers), and whether
-    /// they are computed in a gait tick ([`CommandFlags::GAIT`](sixbar_msgs::CommandFlags)).
+    /// they are computed in a gait tick ([`CommandFlags::GAIT`]).
     pub fn set_controller_state(
         &mut self,
         state: ControllerStateCode,
@@ -258,6 +262,17 @@ impl IpcBank<'_> {
     ) {
         self.controller = (state, fault);
         self.gait = gait;
+    }
+
+    /// Reports in the next command frame that an operator command was applied or refused in
+    /// this tick ([`CommandFlags::OPERATOR_APPLIED`],
+    /// `OPERATOR_REFUSED`), so that the sender can tell; cleared once a frame carried it.
+    pub fn report_operator(&mut self, applied: bool) {
+        self.operator |= if applied {
+            CommandFlags::OPERATOR_APPLIED
+        } else {
+            CommandFlags::OPERATOR_REFUSED
+        };
     }
 
     /// Whether a plant restart was seen since the last call.
@@ -306,6 +321,7 @@ impl IpcBank<'_> {
             .with_gait(false);
         self.ports.commands.send(&frame)?;
         self.next_sequence = self.next_sequence.saturating_add(1);
+        self.operator = 0;
         Ok(true)
     }
 
@@ -349,6 +365,7 @@ impl IpcBank<'_> {
         )
         .with_state(self.controller.0, self.controller.1)
         .with_gait(self.gait)
+        .with_operator_outcome(self.operator)
     }
 
     /// Takes every pending sensor frame: tracks the plant session, the newest frame, and the
@@ -457,6 +474,7 @@ impl ActuatorBank for IpcBank<'_> {
             return Err(BankError::Invalid(r));
         }
         self.ports.commands.send(&frame)?;
+        self.operator = 0;
         self.awaiting = Some(self.next_sequence);
         self.next_sequence = self.next_sequence.saturating_add(1);
         self.last_command = Some(*command);

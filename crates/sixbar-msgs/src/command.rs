@@ -149,6 +149,14 @@ impl CommandFlags {
     /// The command was computed in a gait tick (the gait clock runs): the plant process starts
     /// its recording window at the first such command, as `sixbar simulate` does.
     pub const GAIT: u8 = 1 << 0;
+    /// An operator command ([`OperatorFrame`](crate::OperatorFrame)) was applied at the start of
+    /// the tick that computed this command: `sixbar ctl` tells from it that its command took.
+    pub const OPERATOR_APPLIED: u8 = 1 << 1;
+    /// An operator command was refused at the start of that tick (it does not apply in the
+    /// controller's state, `docs/control.md`).
+    pub const OPERATOR_REFUSED: u8 = 1 << 2;
+    /// Both operator bits.
+    pub const OPERATOR: u8 = Self::OPERATOR_APPLIED | Self::OPERATOR_REFUSED;
 
     /// Whether all bits of `mask` are set.
     pub const fn has(self, mask: u8) -> bool {
@@ -231,6 +239,13 @@ impl ActuatorCommandFrame {
         } else {
             self.flags & !CommandFlags::GAIT
         };
+        self
+    }
+
+    /// The same frame with the operator bits ([`CommandFlags::OPERATOR_APPLIED`],
+    /// [`CommandFlags::OPERATOR_REFUSED`]) set to those of `outcome`; other bits are ignored.
+    pub const fn with_operator_outcome(mut self, outcome: u8) -> Self {
+        self.flags = (self.flags & !CommandFlags::OPERATOR) | (outcome & CommandFlags::OPERATOR);
         self
     }
 
@@ -336,5 +351,18 @@ mod tests {
         let g = f.with_gait(true);
         assert!(g.flags().has(CommandFlags::GAIT));
         assert!(!g.with_gait(false).flags().has(CommandFlags::GAIT));
+        // the operator bits leave the gait bit alone, and only they are taken from the outcome
+        let a = g.with_operator_outcome(CommandFlags::OPERATOR_APPLIED | 0xf8);
+        assert_eq!(
+            a.flags(),
+            CommandFlags(CommandFlags::GAIT | CommandFlags::OPERATOR_APPLIED)
+        );
+        let r = a.with_operator_outcome(CommandFlags::OPERATOR_REFUSED);
+        assert!(
+            r.flags()
+                .has(CommandFlags::OPERATOR_REFUSED | CommandFlags::GAIT)
+        );
+        assert!(!r.flags().has(CommandFlags::OPERATOR_APPLIED));
+        assert_eq!(r.with_operator_outcome(0).flags(), g.flags());
     }
 }

@@ -12,7 +12,7 @@ use sixbar_ipc::{
     ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, SensorFrame, TelemetryFrame,
     count_nodes,
 };
-use sixbar_msgs::{ControllerFault, ControllerStateCode, OperatorCode, PlantFlags};
+use sixbar_msgs::{CommandFlags, ControllerFault, ControllerStateCode, OperatorCode, PlantFlags};
 use std::time::{Duration, Instant};
 
 /// What to do.
@@ -96,22 +96,26 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
     // the firmware applies it at the start of its next tick and reports the state after the tick
     // in that tick's command; the first command after the send may come from a tick that began
     // before it, the second cannot. The publisher (and with it the frame) must live until then.
+    // The command frame of the tick that handled it says whether it applied
+    // (`CommandFlags::OPERATOR_*`); the firmware's log says why one was refused.
     let deadline = Instant::now() + timeout;
     let mut seen = 0;
     let mut last = None;
-    while Instant::now() < deadline && seen < 3 {
+    let mut outcome = None;
+    while Instant::now() < deadline && seen < 3 && outcome.is_none() {
         match commands.try_recv()? {
             Some(f) => {
                 seen += 1;
+                outcome = operator_outcome(f.flags());
                 last = Some(f);
             }
             None => std::thread::sleep(Duration::from_micros(200)),
         }
     }
     let state = last.map(|f| (f.controller_state(), f.controller_fault()));
-    // the firmware refuses a command that does not apply in its state (and says why in its
-    // log); the state after it tells: a command that applied leaves one of these
-    let applied = state.map(|(s, _)| after(code).contains(&s));
+    // without that answer (a firmware of an older protocol, two operators in one tick), the
+    // state after it tells: a command that applied leaves one of these
+    let applied = outcome.or_else(|| state.map(|(s, _)| after(code).contains(&s)));
     if args.json {
         let (s, f) = state.map_or(("unknown", "none"), |(s, f)| (s.name(), f.name()));
         println!(
@@ -145,6 +149,20 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
         }
     }
     Ok(())
+}
+
+/// Whether the operator command handled in a frame's tick applied (`Some(true)`) or was
+/// refused (`Some(false)`); `None` when the frame says neither or both (two commands in one
+/// tick).
+fn operator_outcome(flags: CommandFlags) -> Option<bool> {
+    match (
+        flags.has(CommandFlags::OPERATOR_APPLIED),
+        flags.has(CommandFlags::OPERATOR_REFUSED),
+    ) {
+        (true, false) => Some(true),
+        (false, true) => Some(false),
+        _ => None,
+    }
 }
 
 /// The states a controller can be in one tick after it applied `code` (`docs/control.md`, the

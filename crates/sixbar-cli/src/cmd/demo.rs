@@ -270,9 +270,7 @@ fn run_in(
         .arg("--report")
         .arg(&report_path)
         .args(sim.model.to_args());
-    plant
-        .arg("--duration")
-        .arg(sim.duration.to_string());
+    plant.arg("--duration").arg(sim.duration.to_string());
     if let Some(out) = &sim.out {
         plant.arg("--out").arg(out);
     }

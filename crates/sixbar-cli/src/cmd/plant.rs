@@ -829,7 +829,9 @@ mod tests {
         };
         assert!(format!("{err:#}").contains("--every 0.02"), "{err:#}");
         assert_eq!(
-            simulate_setup(&model, 20_000, 1.0, Some(0.02)).unwrap().every_us,
+            simulate_setup(&model, 20_000, 1.0, Some(0.02))
+                .unwrap()
+                .every_us,
             20_000
         );
     }
