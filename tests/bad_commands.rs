@@ -96,6 +96,15 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
         "{}",
         plant.stderr()
     );
+    // the good frame was not flagged as a gait command: nothing recorded, and the plant says so
+    assert!(r["gait_start_us"].is_null(), "{r}");
+    assert!(
+        plant
+            .stderr()
+            .contains("warning: no accepted command carried the GAIT flag"),
+        "{}",
+        plant.stderr()
+    );
     drop((obs, tx, rogue));
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }

@@ -22,9 +22,9 @@ fn bin_dir() -> PathBuf {
         .to_path_buf()
 }
 
-/// Builds `sixbar` and `sixbar-firmware` once per test process with the cargo that runs the
-/// tests (a no-op when `cargo test --workspace` built them already), so a test never runs a
-/// stale binary. `SIXBAR_E2E_NO_BUILD=1` skips it.
+/// Builds `sixbar`, `sixbar-firmware` and the `own_controller` example once per test process
+/// with the cargo that runs the tests (a no-op when `cargo test --workspace` built them
+/// already), so a test never runs a stale binary. `SIXBAR_E2E_NO_BUILD=1` skips it.
 fn ensure_built() {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
@@ -41,7 +41,11 @@ fn ensure_built() {
             "sixbar-cli",
             "-p",
             "sixbar-firmware",
+            "-p",
+            "sixbar-ipc",
             "--bins",
+            "--example",
+            "own_controller",
         ]);
         if dir.file_name().is_some_and(|n| n == "release") {
             cmd.arg("--release");
@@ -67,6 +71,12 @@ pub fn sixbar() -> PathBuf {
 pub fn firmware() -> PathBuf {
     ensure_built();
     bin_dir().join("sixbar-firmware")
+}
+
+/// Path of the `own_controller` example of `sixbar-ipc` (a controller of one's own).
+pub fn own_controller() -> PathBuf {
+    ensure_built();
+    bin_dir().join("examples").join("own_controller")
 }
 
 /// A test's own instance and iceoryx2 prefix, and a scratch directory. On drop: dead nodes

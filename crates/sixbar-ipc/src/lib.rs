@@ -22,6 +22,9 @@
 //! * [`PlantPorts`] and [`gate::CommandGate`]: the plant side and its checks of incoming commands.
 //! * [`cleanup`]: SIGINT/SIGTERM handling, dead-node cleanup and a check for leftover files.
 //! * [`rt`]: absolute-deadline pacing on the monotonic clock, latency percentiles.
+//!
+//! Examples: `publisher` and `subscriber` (one frame type, one direction), and
+//! `own_controller` (a controller of your own driving `sixbar plant` through the bank).
 
 pub mod bank;
 pub mod cleanup;
@@ -38,6 +41,7 @@ pub use plant_ports::PlantPorts;
 pub use wait::{HYBRID_SPIN, WaitMode, Waiter, new_waitset};
 
 pub use iceoryx2;
+pub use sixbar_hal::{ActuatorBank, BankCommand, BankReadings};
 pub use sixbar_msgs::{ActuatorCommandFrame, OperatorFrame, SensorFrame, TelemetryFrame};
 
 /// The iceoryx2 service flavour used throughout: inter-process, single-threaded ports.

@@ -36,7 +36,9 @@ pub fn header() -> String {
 /// One CSV row (without newline) for a snapshot.
 pub fn row(s: &Snapshot) -> String {
     let mut r = String::with_capacity(2048);
-    let _ = write!(r, "{}", s.time_us as f64 * 1e-6);
+    // divided, not multiplied by 1e-6: the nearest double to the decimal, so 50 ms prints
+    // as 0.05 rather than 0.049999999999999996
+    let _ = write!(r, "{}", s.time_us as f64 / 1e6);
     for c in s.com_m {
         let _ = write!(r, ",{c}");
     }
@@ -141,6 +143,12 @@ mod tests {
         let fields: Vec<f64> = lines[2].split(',').map(|f| f.parse().unwrap()).collect();
         assert_eq!(fields.len(), header().split(',').count());
         assert_eq!(fields[0], 0.01);
+        // the time column reads as the decimal it is (0.03, not 0.030000000000000002)
+        let times: Vec<&str> = lines[1..]
+            .iter()
+            .map(|l| l.split(',').next().unwrap())
+            .collect();
+        assert_eq!(times, ["0", "0.01", "0.02", "0.03"]);
         // round-trip formatting: the numbers are the snapshot's bits
         let s = &snaps[10];
         assert_eq!(fields[1], s.com_m[0]);

@@ -157,12 +157,13 @@ impl RunSeries {
 
     /// Seconds from the start of the gait of a plant-clock time (negative before it).
     pub fn plant_s(&self, time_us: u64) -> f64 {
-        (time_us as i128 - self.gait_start_plant_us as i128) as f64 * 1e-6
+        // divided: the nearest double to the decimal (0.05, not 0.049999999999999996)
+        (time_us as i128 - self.gait_start_plant_us as i128) as f64 / 1e6
     }
 
     /// Seconds from the start of the gait of a controller-clock time.
     pub fn controller_s(&self, time_us: u64) -> f64 {
-        (time_us as i128 - self.gait_start_controller_us as i128) as f64 * 1e-6
+        (time_us as i128 - self.gait_start_controller_us as i128) as f64 / 1e6
     }
 
     /// Telemetry frames from the start to the end of the gait.

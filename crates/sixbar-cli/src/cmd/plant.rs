@@ -16,7 +16,7 @@
 //!
 //! A `Hold` command (a firmware that shuts down) ends a lockstep run or engages the brakes in
 //! real time; the plant keeps serving and a restarted firmware takes over where the sequence
-//! numbers left off. While silent, the plant removes the resources of dead nodes. SIGINT or
+//! numbers left off (with `--once` the plant ends there instead). While silent, the plant removes the resources of dead nodes. SIGINT or
 //! SIGTERM end it cleanly; the report (metrics of section 3.2, counters) goes to `--report`
 //! and, with `--json`, to stdout.
 
@@ -93,6 +93,10 @@ pub struct Args {
     /// Control period (microseconds); must equal the firmware's.
     #[arg(long, default_value_t = 1000, value_name = "US")]
     pub period_us: u64,
+    /// Serve one run only: end (report, CSV, exit 0) at the first `Hold` command instead of
+    /// waiting for the next firmware. For scripts that start a plant per controller run.
+    #[arg(long)]
+    pub once: bool,
     /// The plant model.
     #[command(flatten)]
     pub plant: PlantModelArgs,
@@ -120,7 +124,8 @@ pub struct Args {
     /// control period where that is longer); needs `--out`.
     #[arg(long, value_name = "SECONDS", requires = "out")]
     pub every: Option<f64>,
-    /// Write the trajectory CSV (the file of `sixbar simulate --out`).
+    /// Write the trajectory CSV (the file of `sixbar simulate --out`), from the first command
+    /// flagged `GAIT` (computed in a gait tick, `docs/protocol.md`).
     #[arg(long, value_name = "PATH")]
     pub out: Option<PathBuf>,
     /// Measure the metrics' progress along and lateral drift from this heading (radians from
@@ -602,6 +607,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     }
+    if report.gait_start_us.is_none() && report.commands.accepted > 0 {
+        link.log(
+            report.time_us,
+            format_args!(
+                "warning: no accepted command carried the GAIT flag, so nothing was recorded \
+                 (metrics{}): the recording starts at the first command computed in a gait tick \
+                 (`CommandFlags::GAIT`, docs/protocol.md); a controller of your own sets it on \
+                 the commands of its run",
+                if args.out.is_some() { ", CSV rows" } else { "" }
+            ),
+        );
+    }
     link.log(
         report.time_us,
         format_args!(
@@ -694,6 +711,7 @@ fn serve_lockstep(
             |p| link.borrow_mut().observe(p),
         );
         match result {
+            Ok(_) if args.once => return None,
             Ok(_) => continue,
             Err(h) => return Some(h),
         }
@@ -722,9 +740,14 @@ fn serve_realtime(
     link.observe(plant);
     let mut last_command: Option<Instant> = None;
     let mut last_cleanup = None;
+    // `--once`: the Hold came; this period is published, then the run ends
+    let mut held = false;
     let halt = loop {
         if stop.load(Ordering::Relaxed) {
             break Some(Halt::Terminated);
+        }
+        if held {
+            break None;
         }
         pacer.wait();
         let woke = Instant::now();
@@ -745,6 +768,7 @@ fn serve_realtime(
                 last_command = Some(woke);
                 plant.set_brakes(true);
                 link.set_braked(t, true, false, "Hold command");
+                held = args.once;
             }
             None => {
                 let silent =
