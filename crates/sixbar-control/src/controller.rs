@@ -112,6 +112,10 @@ pub struct Controller<G: Gait> {
     /// ahead of the controller's than [`READING_CLOCK_LEAD_US`]. `None` after `Reset`.
     reading_clock: Option<(u64, u64)>,
     last_fresh_at_us: Option<u64>,
+    /// Since when the bank has failed every command with a transient error (`None`: the last
+    /// one went out), and whether this tick's failed ([`Controller::command_failed`]).
+    commands_failing_since_us: Option<u64>,
+    command_failed_this_tick: bool,
     state_since_us: u64,
 }
 
@@ -191,6 +195,8 @@ impl<G: Gait> Controller<G> {
             readings: None,
             reading_clock: None,
             last_fresh_at_us: None,
+            commands_failing_since_us: None,
+            command_failed_this_tick: false,
             state_since_us: 0,
         })
     }
@@ -302,11 +308,19 @@ impl<G: Gait> Controller<G> {
         Ok(())
     }
 
-    /// Reports that the bank refused the last command. Transient errors (timeout,
-    /// communication) are ignored here (a lasting link loss shows up as a sensor timeout);
-    /// any other kind is a fault.
+    /// Reports that the bank refused the last command. Any kind but the transient ones
+    /// (timeout, communication) is a fault at once. Transient failures are ridden out (the next
+    /// tick sends a new command) unless every command has failed for longer than
+    /// `sensor_timeout_us`: then the commands are not getting through (a write path that is
+    /// down while the readings still come) and that is a fault too.
     pub fn command_failed(&mut self, now_us: u64, kind: ErrorKind) {
         if !transient(kind) {
+            self.fault(now_us, FaultReason::CommandRejected { kind });
+            return;
+        }
+        self.command_failed_this_tick = true;
+        let since_us = *self.commands_failing_since_us.get_or_insert(now_us);
+        if now_us.saturating_sub(since_us) > self.config.sensor_timeout_us {
             self.fault(now_us, FaultReason::CommandRejected { kind });
         }
     }
@@ -337,6 +351,10 @@ impl<G: Gait> Controller<G> {
         };
         if self.last_fresh_at_us.is_none() {
             self.last_fresh_at_us = Some(now_us);
+        }
+        // the previous tick's command went out (or none was sent): no failing streak
+        if !core::mem::take(&mut self.command_failed_this_tick) {
+            self.commands_failing_since_us = None;
         }
 
         let fresh = self.intake(now_us, readings);

@@ -787,6 +787,48 @@ fn rejected_commands_fault_unless_transient() {
 }
 
 #[test]
+fn commands_that_keep_failing_transiently_fault_after_the_sensor_timeout() {
+    let config = ControllerConfig::default();
+    let timeout_us = config.sensor_timeout_us;
+    // the readings come, but no command gets through (a write path that is down)
+    let mut ctrl = Controller::new(config, TimetableGait::paper()).unwrap();
+    let mut faulted_at = None;
+    for k in 0..(2 * timeout_us / PERIOD) {
+        let t = k * PERIOD;
+        let o = ctrl.tick(t, Ok(&readings(t, [0.2; BAR_COUNT])));
+        if let State::Fault(reason) = o.state {
+            assert_eq!(
+                reason,
+                FaultReason::CommandRejected {
+                    kind: ErrorKind::Timeout
+                }
+            );
+            faulted_at = Some(t);
+            break;
+        }
+        assert!(o.command_valid, "tick {k}");
+        ctrl.command_failed(t, ErrorKind::Timeout);
+    }
+    // failing since t = 0: the failure at t > timeout faults, seen by the tick after it
+    assert_eq!(faulted_at, Some(timeout_us + 2 * PERIOD));
+
+    // one command in between that goes out restarts the count: no fault in 1 s
+    let mut ctrl = Controller::new(ControllerConfig::default(), TimetableGait::paper()).unwrap();
+    for k in 0..1000 {
+        let t = k * PERIOD;
+        let o = ctrl.tick(t, Ok(&readings(t, [0.2; BAR_COUNT])));
+        assert!(
+            !matches!(o.state, State::Fault(_)),
+            "tick {k}: {:?}",
+            o.state
+        );
+        if k % 8 != 7 {
+            ctrl.command_failed(t, ErrorKind::Communication);
+        }
+    }
+}
+
+#[test]
 fn a_fault_is_latched_and_the_first_reason_kept() {
     let mut ctrl = Controller::new(ControllerConfig::default(), TimetableGait::paper()).unwrap();
     ctrl.tick(0, Ok(&readings(0, [0.2; BAR_COUNT])));

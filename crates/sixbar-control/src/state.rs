@@ -105,7 +105,8 @@ pub enum FaultReason {
         /// What went wrong.
         kind: ErrorKind,
     },
-    /// The bank refused a command (non-transient error).
+    /// The bank refused a command with a non-transient error, or failed every command with a
+    /// transient one (timeout, communication) for longer than the sensor timeout.
     CommandRejected {
         /// What went wrong.
         kind: ErrorKind,

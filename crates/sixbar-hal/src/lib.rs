@@ -150,7 +150,11 @@ impl Status {
         }
     }
 
-    /// The fault this status reports, if any (over-force wins over an end stop).
+    /// The fault this status reports, if any. The cause is read from the other bits, in this
+    /// order: `OVER_FORCE` (over-force), `AT_MIN_STOP`/`AT_MAX_STOP` (end stop), not `HOMED`
+    /// (not homed), else `Other`. So a driver whose fault has another cause while its bar
+    /// rests on a stop (the retracted stop is home) is reported as an end stop; such a driver
+    /// clears the stop bit with `FAULT`, or fails the read with the kind instead.
     pub const fn fault(self) -> Option<ErrorKind> {
         if !self.has(Self::FAULT) {
             None
