@@ -8,7 +8,8 @@
 //! * [`Controller`]: the state machine (Idle, Homing, Ready, Running, Paused, Stopping, Fault)
 //!   around a gait, with a pure [`tick`](Controller::tick)`(now, readings) -> `[`TickOutput`]
 //!   that keeps every command inside the stroke and the rate limit; [`drive`] for the
-//!   imperative shell; [`run_on_mock`] the reference run on the mock bank.
+//!   imperative shell; [`run_on_mock`] the reference run on the mock bank, [`run_on_bank`] the
+//!   same loop on any bank.
 //! * [`digest_commands`] / [`Fnv1a`]: digests of commanded `f32` bit patterns, to compare runs
 //!   on the host and on the Cortex-M4F.
 //!
@@ -49,7 +50,7 @@ pub use profile::{Profile, StepError, UnknownProfile, step, step5};
 pub use rolling::{
     Confirmation, Goal, RollEvent, RollingConfig, RollingError, RollingGait, RollingStats,
 };
-pub use run::{RunError, RunReport, run_on_mock};
+pub use run::{RunError, RunReport, run_on_bank, run_on_mock};
 pub use schedule::{
     Action, MAX_WINDOWS, PAPER_TABLE4_TEXT, ParseError, ParseErrorKind, Schedule, ScheduleError,
     ScheduleParams, Window,

@@ -7,8 +7,8 @@ use crate::digest::CommandDigest;
 use crate::gait::Gait;
 use crate::state::{FaultReason, OperatorCommand, Refusal, State};
 use core::fmt;
-use sixbar_hal::BankCommand;
 use sixbar_hal::mock::MockBank;
+use sixbar_hal::{ActuatorBank, BankCommand};
 
 /// The outcome of a completed reference run.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -68,6 +68,27 @@ pub fn run_on_mock<G: Gait>(
     bank: &mut MockBank,
     period_us: u64,
     max_ticks: u64,
+    on_gait_tick: impl FnMut(u64, &BankCommand),
+) -> Result<RunReport, RunError> {
+    run_on_bank(
+        ctrl,
+        bank,
+        period_us,
+        max_ticks,
+        |b, t_us| b.now_us = t_us,
+        on_gait_tick,
+    )
+}
+
+/// [`run_on_mock`] on any [`ActuatorBank`] (a board's driver, a simulator): `before_tick(bank,
+/// t_us)` runs before each tick at controller time `t_us`, to set a simulated clock or, on
+/// hardware, to wait for the period's timer. Same loop, same digest for the same readings.
+pub fn run_on_bank<B: ActuatorBank, G: Gait>(
+    ctrl: &mut Controller<G>,
+    bank: &mut B,
+    period_us: u64,
+    max_ticks: u64,
+    mut before_tick: impl FnMut(&mut B, u64),
     mut on_gait_tick: impl FnMut(u64, &BankCommand),
 ) -> Result<RunReport, RunError> {
     if period_us == 0 {
@@ -80,7 +101,7 @@ pub fn run_on_mock<G: Gait>(
     let mut t: u64 = 0;
     let mut ticks: u64 = 0;
     while ticks < max_ticks {
-        bank.now_us = t;
+        before_tick(bank, t);
         let out = drive(ctrl, bank, t);
         ticks += 1;
         rate_limited_ticks += u64::from(out.rate_limited != 0);
@@ -106,4 +127,63 @@ pub fn run_on_mock<G: Gait>(
         t = t.saturating_add(period_us);
     }
     Err(RunError::TickLimit(max_ticks))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{ControllerConfig, TimetableGait};
+    use sixbar_hal::{BankReadings, ErrorType};
+
+    /// A bank of one's own: the mock behind a driver with its own clock.
+    struct Board {
+        chip: MockBank,
+        clock_us: u64,
+    }
+
+    impl ErrorType for Board {
+        type Error = <MockBank as ErrorType>::Error;
+    }
+
+    impl ActuatorBank for Board {
+        fn read(&mut self) -> Result<BankReadings, Self::Error> {
+            self.chip.now_us = self.clock_us;
+            self.chip.read()
+        }
+        fn command(&mut self, command: &BankCommand) -> Result<(), Self::Error> {
+            self.chip.command(command)
+        }
+    }
+
+    #[test]
+    fn the_reference_run_on_another_bank_gives_the_mocks_digest() {
+        let new = || Controller::new(ControllerConfig::default(), TimetableGait::paper()).unwrap();
+        let mock = run_on_mock(
+            &mut new(),
+            &mut MockBank::default(),
+            1_000,
+            100_000,
+            |_, _| {},
+        );
+        let mut board = Board {
+            chip: MockBank::default(),
+            clock_us: 0,
+        };
+        let mut gait_ticks = 0;
+        let own = run_on_bank(
+            &mut new(),
+            &mut board,
+            1_000,
+            100_000,
+            |b, t_us| b.clock_us = t_us,
+            |_, _| gait_ticks += 1,
+        );
+        let (mock, own) = (mock.unwrap(), own.unwrap());
+        assert_eq!(own, mock);
+        assert_eq!(gait_ticks, own.digest.count());
+        assert_eq!(
+            run_on_bank(&mut new(), &mut board, 0, 1, |_, _| {}, |_, _| {}),
+            Err(RunError::ZeroPeriod)
+        );
+    }
 }

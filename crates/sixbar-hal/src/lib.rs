@@ -115,6 +115,18 @@ impl<T: LinearActuator + ?Sized> LinearActuator for &mut T {
     }
 }
 
+impl<T: ForceSensor + ?Sized> ForceSensor for &mut T {
+    fn measured_force_n(&mut self) -> Result<f32, Self::Error> {
+        T::measured_force_n(self)
+    }
+}
+
+impl<T: StatusSensor + ?Sized> StatusSensor for &mut T {
+    fn status(&mut self) -> Result<Status, Self::Error> {
+        T::status(self)
+    }
+}
+
 /// Actuator status bits, as one byte so that it travels in a frame unchanged.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
@@ -202,7 +214,19 @@ pub struct ImuReading {
     pub specific_force_m_s2: [f32; 3],
 }
 
+impl ImuReading {
+    /// What a bank without an IMU reports: all zeros. The zero quaternion is not a unit one,
+    /// so a gait that needs the orientation (the rolling gait) sees none and faults when it
+    /// needs one (code 804) instead of taking the robot for level; Table 4 does not read it.
+    pub const NONE: Self = Self {
+        orientation_wxyz: [0.0; 4],
+        angular_rate_rad_s: [0.0; 3],
+        specific_force_m_s2: [0.0; 3],
+    };
+}
+
 impl Default for ImuReading {
+    /// Level and at rest (the identity orientation), as the ideal mock reports it.
     fn default() -> Self {
         Self {
             orientation_wxyz: [1.0, 0.0, 0.0, 0.0],
@@ -258,8 +282,10 @@ impl<T: ActuatorBank + ?Sized> ActuatorBank for &mut T {
     }
 }
 
-/// A bank made of six single actuators that each have length, force and status. Body sensors
-/// are not part of single actuators; they read as "no contact, level".
+/// A bank made of six single actuators that each have length, force and status (a driver
+/// whose actuators lack a force or status sensor returns 0 N and `HOMED`). Body sensors are
+/// not part of single actuators: they read as no ground contact and no IMU
+/// ([`ImuReading::NONE`]).
 pub struct ArrayBank<A> {
     /// The actuators `L1..L6`.
     pub actuators: [A; BAR_COUNT],
@@ -288,6 +314,7 @@ where
     fn read(&mut self) -> Result<BankReadings, Self::Error> {
         let mut r = BankReadings {
             time_us: self.now_us,
+            imu: ImuReading::NONE,
             ..BankReadings::default()
         };
         for (a, out) in self.actuators.iter_mut().zip(r.actuators.iter_mut()) {

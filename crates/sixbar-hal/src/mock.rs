@@ -2,7 +2,7 @@
 
 use crate::{
     ActuatorBank, BAR_COUNT, BankCommand, BankReadings, ErrorKind, ErrorType, ForceSensor,
-    LinearActuator, Status, StatusSensor,
+    ImuReading, LinearActuator, Status, StatusSensor,
 };
 
 /// An ideal actuator: the measured length is the last accepted target, instantly. Targets
@@ -122,6 +122,8 @@ impl ActuatorBank for MockBank {
         };
         let mut r = bank.read()?;
         r.ground_contact = self.ground_contact;
+        // the ideal robot has an ideal IMU: level and at rest
+        r.imu = ImuReading::default();
         Ok(r)
     }
 
@@ -141,6 +143,24 @@ impl ActuatorBank for MockBank {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_array_bank_can_borrow_its_actuators() {
+        // a driver keeps its axes and lends them to the bank (`&mut T` has every capability)
+        let mut axes = [IdealActuator::new(0.18, 0.26); BAR_COUNT];
+        let [a, b, c, d, e, f] = &mut axes;
+        let mut bank = crate::ArrayBank::new([a, b, c, d, e, f]);
+        bank.command(&BankCommand {
+            target_length_m: [0.2, 0.21, 0.22, 0.23, 0.24, 0.25],
+        })
+        .unwrap();
+        let r = bank.read().unwrap();
+        assert_eq!(r.actuators[5].length_m, 0.25);
+        assert!(r.actuators[0].status.has(Status::HOMED));
+        assert_eq!(r.imu, ImuReading::NONE, "single actuators have no IMU");
+        drop(bank);
+        assert_eq!(axes[2].measured_length_m(), Ok(0.22));
+    }
 
     #[test]
     fn ideal_actuator_follows_and_refuses_bad_targets() {
