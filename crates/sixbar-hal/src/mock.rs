@@ -148,17 +148,18 @@ mod tests {
     fn an_array_bank_can_borrow_its_actuators() {
         // a driver keeps its axes and lends them to the bank (`&mut T` has every capability)
         let mut axes = [IdealActuator::new(0.18, 0.26); BAR_COUNT];
-        let [a, b, c, d, e, f] = &mut axes;
-        let mut bank = crate::ArrayBank::new([a, b, c, d, e, f]);
-        bank.command(&BankCommand {
-            target_length_m: [0.2, 0.21, 0.22, 0.23, 0.24, 0.25],
-        })
-        .unwrap();
-        let r = bank.read().unwrap();
+        let r = {
+            let [a, b, c, d, e, f] = &mut axes;
+            let mut bank = crate::ArrayBank::new([a, b, c, d, e, f]);
+            bank.command(&BankCommand {
+                target_length_m: [0.2, 0.21, 0.22, 0.23, 0.24, 0.25],
+            })
+            .unwrap();
+            bank.read().unwrap()
+        };
         assert_eq!(r.actuators[5].length_m, 0.25);
         assert!(r.actuators[0].status.has(Status::HOMED));
         assert_eq!(r.imu, ImuReading::NONE, "single actuators have no IMU");
-        drop(bank);
         assert_eq!(axes[2].measured_length_m(), Ok(0.22));
     }
 
