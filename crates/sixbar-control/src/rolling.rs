@@ -187,6 +187,9 @@ pub enum RollingError {
     ZeroWindow,
     /// The jam force is not a positive number.
     BadJamForce,
+    /// The lengths differ from those the tip table was derived for (by more than 1 um): its
+    /// predictions would be of another robot's actions.
+    LengthsDifferFromTable,
 }
 
 impl core::fmt::Display for RollingError {
@@ -195,6 +198,10 @@ impl core::fmt::Display for RollingError {
             Self::BadLengths => "rolling gait lengths must be finite with 0 < retracted < extended",
             Self::ZeroWindow => "rolling gait window must be > 0",
             Self::BadJamForce => "rolling gait jam force must be a positive number of newtons",
+            Self::LengthsDifferFromTable => {
+                "rolling gait lengths differ from those its tip table was derived for (derive the \
+                 table for the same retracted and extended lengths)"
+            }
         })
     }
 }
@@ -349,6 +356,12 @@ impl<'t> RollingGait<'t> {
         }
         if !ok(cfg.jam_force_n) {
             return Err(RollingError::BadJamForce);
+        }
+        let (table_retracted_m, table_extended_m) = table.lengths_m();
+        let differs = |cfg_m: f32, table_m: f64| libm::fabs(f64::from(cfg_m) - table_m) > 1e-6;
+        if differs(cfg.retracted_m, table_retracted_m) || differs(cfg.extended_m, table_extended_m)
+        {
+            return Err(RollingError::LengthsDifferFromTable);
         }
         let mut g = Self {
             table,
@@ -1368,6 +1381,18 @@ mod tests {
             RollingGait::new(table(), bad, Goal::heading_deg(0.0).unwrap()).err(),
             Some(RollingError::ZeroWindow)
         );
+        // a table derived for other lengths (the paper's table is for 0.18-0.26 m)
+        for (retracted_m, extended_m) in [(0.18, 0.24), (0.19, 0.26)] {
+            let other = RollingConfig {
+                retracted_m,
+                extended_m,
+                ..Default::default()
+            };
+            assert_eq!(
+                RollingGait::new(table(), other, Goal::heading_deg(0.0).unwrap()).err(),
+                Some(RollingError::LengthsDifferFromTable)
+            );
+        }
         assert_eq!(Goal::heading_deg(f64::NAN), None);
         assert_eq!(Goal::point(0.0, 0.0, 0.0), None);
     }
