@@ -601,8 +601,16 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
         GaitChoice::Rolling(rs) => {
             let inputs = TableInputs::of(&robot, &plant);
             let table = rolling_table(&robot, &inputs)?;
-            let g =
-                RollingGait::new(&table, rs.config, rs.goal).map_err(|e| anyhow::anyhow!("{e}"))?;
+            let g = RollingGait::new(&table, rs.config, rs.goal).map_err(|e| {
+                anyhow::anyhow!(
+                    "{e}: the gait runs {}-{} m, the robot's table {}-{} m (the robot's stroke; \
+                     --min-length-m/--max-length-m must keep to it)",
+                    rs.config.retracted_m,
+                    rs.config.extended_m,
+                    robot_stroke.retracted_m,
+                    robot_stroke.extended_m
+                )
+            })?;
             let header = rolling_header(
                 source,
                 robot.params(),
@@ -1002,6 +1010,25 @@ mod tests {
     fn unstamped_or_future_frames_are_not_counted() {
         assert_eq!(sensor_data_age(0, 5_000_000_000), None);
         assert_eq!(sensor_data_age(5_000_000_001, 5_000_000_000), None);
+    }
+
+    #[test]
+    fn a_rolling_gait_beyond_the_robots_stroke_is_refused_before_connecting() {
+        let args = Args::try_parse_from([
+            "sixbar-firmware",
+            "--gait",
+            "rolling",
+            "--max-length-m",
+            "0.3",
+            "--instance",
+            "unit-wider-stroke",
+        ])
+        .unwrap();
+        let e = format!("{:#}", run(args).unwrap_err());
+        assert!(
+            e.contains("the gait runs 0.18-0.3 m, the robot's table 0.18-0.26 m"),
+            "{e}"
+        );
     }
 
     #[test]
