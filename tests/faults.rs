@@ -18,14 +18,15 @@ fn plant(s: &Scratch, name: &str, extra: &[&str]) -> Proc {
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 fn firmware_proc(s: &Scratch, name: &str, extra: &[&str]) -> Proc {
-    // 30 ms instead of the default 10 ms: a busy CI machine can stall a process for 10 ms and
-    // fault the controller before the test kills anything (the detection is what is tested)
+    // 100 ms instead of the default 10 ms: a busy 2-core machine can stall a process for tens
+    // of milliseconds (39 ms once, with 30 ms here) and fault the controller before the test
+    // kills anything; the detection is what is tested, within 1.5 s
     let mut args = vec![
         "--clock".to_string(),
         "realtime".into(),
         "--json".into(),
         "--sensor-timeout-ms".into(),
-        "30".into(),
+        "100".into(),
     ];
     args.extend(s.ipc_args());
     args.extend(extra.iter().map(|a| a.to_string()));
@@ -66,7 +67,7 @@ fn plant_killed_and_restarted() {
         "no sensor-timeout fault after the plant died\n{}",
         fw.output()
     );
-    // 10 ms sensor timeout at 1 kHz; generous bound for a loaded 2-core machine
+    // 100 ms sensor timeout at 1 kHz; generous bound for a loaded 2-core machine
     assert!(
         killed.elapsed() < Duration::from_millis(1500),
         "fault seen after {:?}",

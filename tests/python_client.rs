@@ -127,6 +127,13 @@ fn python_subscriber_sees_the_rust_telemetry_exactly() {
                 i + 1
             );
         }
+        let lengths: Vec<f64> = l["bar_length_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(lengths, f.bar_length_m, "frame #{seq}, bar lengths");
         compared += 1;
     }
     assert!(

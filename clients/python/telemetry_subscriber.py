@@ -80,6 +80,8 @@ def frame_record(f: TelemetryFrame) -> dict:
         "node_position_m": f.nodes(),
         "node_position_bits": [[f64_bits(c) for c in p] for p in f.node_position_m],
         "center_of_mass_m": list(f.center_of_mass_m),
+        "bar_length_m": list(f.bar_length_m),
+        "actuator_force_n": list(f.actuator_force_n),
         "string_tension_n": list(f.string_tension_n),
         "ground_contact": f.ground_contact,
         "flags": f.flags,
