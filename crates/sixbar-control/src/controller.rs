@@ -125,6 +125,11 @@ pub struct Controller<G: Gait> {
 /// from a foreign clock; taking it would make every later reading look stale.
 pub const READING_CLOCK_LEAD_US: u64 = 1_000_000;
 
+/// How far outside the stroke a measured length may be before it is implausible
+/// ([`FaultReason::ImplausibleReading`]): 10 mm, ten times the homing tolerance; the end stops
+/// hold a bar within the stroke, so a reading beyond it is an encoder or unit error.
+pub const READING_STROKE_MARGIN_M: f32 = 0.010;
+
 const fn transient(kind: ErrorKind) -> bool {
     matches!(kind, ErrorKind::Timeout | ErrorKind::Communication)
 }
@@ -418,6 +423,25 @@ impl<G: Gait> Controller<G> {
         }
         if let Some(ch) = non_finite(r) {
             self.fault(now_us, FaultReason::NonFiniteReading(ch));
+            return false;
+        }
+        let (lo, hi) = (
+            self.config.min_length_m - READING_STROKE_MARGIN_M,
+            self.config.max_length_m + READING_STROKE_MARGIN_M,
+        );
+        if let Some((bar, a)) = r
+            .actuators
+            .iter()
+            .enumerate()
+            .find(|(_, a)| !(lo..=hi).contains(&a.length_m))
+        {
+            self.fault(
+                now_us,
+                FaultReason::ImplausibleReading {
+                    bar: bar as u8,
+                    length_m: a.length_m,
+                },
+            );
             return false;
         }
         self.readings = Some(*r);

@@ -253,11 +253,24 @@ fn idle_follows_measured_lengths_without_moving_them() {
         (State::Idle, true, None)
     );
     assert_eq!(o.command.target_length_m, [0.2; BAR_COUNT]);
-    // outside the stroke: clamped, flagged neither as moved by the gait nor sent beyond the limits
+    // a little outside the stroke (within READING_STROKE_MARGIN_M): clamped, flagged neither
+    // as moved by the gait nor sent beyond the limits
     rig.bank.actuators[2].max_length_m = 0.3;
-    rig.bank.actuators[2].set_target_length_m(0.29).unwrap();
+    rig.bank.actuators[2].set_target_length_m(0.265).unwrap();
     let o = rig.tick();
     assert_eq!(o.command.target_length_m[2], 0.26);
+    assert_eq!(o.state, State::Idle);
+    // further out: no bar can be there, the reading is wrong
+    rig.bank.actuators[2].set_target_length_m(0.29).unwrap();
+    let o = rig.tick();
+    assert!(
+        matches!(
+            o.state,
+            State::Fault(FaultReason::ImplausibleReading { bar: 2, .. })
+        ),
+        "{:?}",
+        o.state
+    );
 }
 
 #[test]
@@ -630,6 +643,48 @@ fn non_finite_readings_fault() {
         assert_eq!(o.command.target_length_m, held);
         assert!(o.command.target_length_m.iter().all(|l| l.is_finite()));
     }
+}
+
+#[test]
+fn lengths_far_outside_the_stroke_fault_in_every_state() {
+    // Idle: nothing is commanded yet, so no tracking error would ever show a broken encoder
+    for bad in [-1.0, 0.0, 0.169, 0.271, 0.5, 1e30] {
+        let mut ctrl =
+            Controller::new(ControllerConfig::default(), TimetableGait::paper()).unwrap();
+        let mut lengths = [0.18; BAR_COUNT];
+        lengths[3] = bad;
+        let o = ctrl.tick(0, Ok(&readings(0, lengths)));
+        assert_eq!(
+            o.state,
+            State::Fault(FaultReason::ImplausibleReading {
+                bar: 3,
+                length_m: bad
+            }),
+            "{bad} m"
+        );
+        assert!(!o.fresh_readings);
+        // nothing known to hold: nothing is sent
+        assert!(!o.command_valid, "{bad} m");
+        assert!(std::format!("{}", o.state).contains("implausible length of L4"));
+    }
+    // within the margin (a stop a little beyond the nominal stroke, f32 rounding): taken
+    for fine in [0.171, 0.18, 0.26, 0.269] {
+        let mut ctrl =
+            Controller::new(ControllerConfig::default(), TimetableGait::paper()).unwrap();
+        let o = ctrl.tick(0, Ok(&readings(0, [fine; BAR_COUNT])));
+        assert_eq!(o.state, State::Idle, "{fine} m");
+    }
+    // while running
+    let t = 2_500 * PERIOD;
+    let (s, held, o) = fault_from(Ok(readings(t, [0.22, 0.18, 0.18, 0.18, 0.18, 2.2])));
+    assert_eq!(
+        s,
+        State::Fault(FaultReason::ImplausibleReading {
+            bar: 5,
+            length_m: 2.2
+        })
+    );
+    assert_eq!(o.command.target_length_m, held);
 }
 
 #[test]

@@ -43,7 +43,9 @@ pub mod tipmodel;
 mod controller_tests;
 
 pub use config::{ConfigError, ControllerConfig};
-pub use controller::{Controller, READING_CLOCK_LEAD_US, TickOutput, drive};
+pub use controller::{
+    Controller, READING_CLOCK_LEAD_US, READING_STROKE_MARGIN_M, TickOutput, drive,
+};
 pub use digest::{CommandDigest, Fnv1a, digest_commands};
 pub use gait::{Gait, GaitFault, GaitInput, GaitStep, Repeat, TimetableGait};
 pub use profile::{Profile, StepError, UnknownProfile, step, step5};

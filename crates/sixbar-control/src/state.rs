@@ -148,6 +148,16 @@ pub enum FaultReason {
     },
     /// The gait gave up.
     Gait(GaitFault),
+    /// A measured length further outside the stroke than
+    /// [`READING_STROKE_MARGIN_M`](crate::READING_STROKE_MARGIN_M) (10 mm): the end stops
+    /// keep a bar within it, so the encoder or the driver's units are wrong. Checked in every
+    /// state, Idle included, where no command would show it as a tracking error.
+    ImplausibleReading {
+        /// The bar.
+        bar: u8,
+        /// The measured length (metres).
+        length_m: f32,
+    },
 }
 
 impl fmt::Display for FaultReason {
@@ -187,6 +197,11 @@ impl fmt::Display for FaultReason {
                 write!(f, "clock went backwards from {last_us} us to {now_us} us")
             }
             Self::Gait(g) => fmt::Display::fmt(&g, f),
+            Self::ImplausibleReading { bar, length_m } => write!(
+                f,
+                "implausible length of L{}: {length_m} m, outside the stroke",
+                bar + 1
+            ),
         }
     }
 }

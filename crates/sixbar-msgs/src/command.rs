@@ -103,6 +103,8 @@ pub enum ControllerFault {
     RampTimeout = 7,
     /// The gait gave up.
     Gait = 8,
+    /// A measured length far outside the stroke (an encoder or unit error).
+    ImplausibleReading = 9,
     /// Any other fault.
     Other = 255,
 }
@@ -120,6 +122,7 @@ impl ControllerFault {
             6 => Self::NonFiniteReading,
             7 => Self::RampTimeout,
             8 => Self::Gait,
+            9 => Self::ImplausibleReading,
             _ => Self::Other,
         }
     }
@@ -136,6 +139,7 @@ impl ControllerFault {
             Self::NonFiniteReading => "non-finite-reading",
             Self::RampTimeout => "ramp-timeout",
             Self::Gait => "gait",
+            Self::ImplausibleReading => "implausible-reading",
             Self::Other => "other",
         }
     }

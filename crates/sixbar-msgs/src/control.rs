@@ -29,6 +29,7 @@ pub fn fault_code(state: &State) -> ControllerFault {
         Some(FaultReason::NonFiniteReading(_)) => ControllerFault::NonFiniteReading,
         Some(FaultReason::HomingTimeout | FaultReason::StopTimeout) => ControllerFault::RampTimeout,
         Some(FaultReason::Gait(_)) => ControllerFault::Gait,
+        Some(FaultReason::ImplausibleReading { .. }) => ControllerFault::ImplausibleReading,
         Some(FaultReason::ClockWentBackwards { .. } | FaultReason::ReadingClockAhead { .. }) => {
             ControllerFault::Other
         }
