@@ -317,13 +317,7 @@ where
             imu: ImuReading::NONE,
             ..BankReadings::default()
         };
-        for (a, out) in self.actuators.iter_mut().zip(r.actuators.iter_mut()) {
-            *out = ActuatorReading {
-                length_m: a.measured_length_m()?,
-                force_n: a.measured_force_n()?,
-                status: a.status()?,
-            };
-        }
+        read_each(&mut self.actuators, &mut r.actuators)?;
         Ok(r)
     }
 
@@ -337,6 +331,22 @@ where
         }
         Ok(())
     }
+}
+
+/// Length, force and status of each of six single actuators, into `out` (the first error
+/// ends the read).
+pub(crate) fn read_each<A: LinearActuator + ForceSensor + StatusSensor>(
+    actuators: &mut [A; BAR_COUNT],
+    out: &mut [ActuatorReading; BAR_COUNT],
+) -> Result<(), A::Error> {
+    for (a, out) in actuators.iter_mut().zip(out.iter_mut()) {
+        *out = ActuatorReading {
+            length_m: a.measured_length_m()?,
+            force_n: a.measured_force_n()?,
+            status: a.status()?,
+        };
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -2,7 +2,7 @@
 
 use crate::{
     ActuatorBank, BAR_COUNT, BankCommand, BankReadings, ErrorKind, ErrorType, ForceSensor,
-    ImuReading, LinearActuator, Status, StatusSensor,
+    LinearActuator, Status, StatusSensor,
 };
 
 /// An ideal actuator: the measured length is the last accepted target, instantly. Targets
@@ -116,14 +116,13 @@ impl ErrorType for MockBank {
 
 impl ActuatorBank for MockBank {
     fn read(&mut self) -> Result<BankReadings, ErrorKind> {
-        let mut bank = crate::ArrayBank {
-            actuators: self.actuators,
-            now_us: self.now_us,
+        // the ideal robot has an ideal IMU: level and at rest (`ImuReading::default()`)
+        let mut r = BankReadings {
+            time_us: self.now_us,
+            ground_contact: self.ground_contact,
+            ..BankReadings::default()
         };
-        let mut r = bank.read()?;
-        r.ground_contact = self.ground_contact;
-        // the ideal robot has an ideal IMU: level and at rest
-        r.imu = ImuReading::default();
+        crate::read_each(&mut self.actuators, &mut r.actuators)?;
         Ok(r)
     }
 
@@ -159,7 +158,11 @@ mod tests {
         };
         assert_eq!(r.actuators[5].length_m, 0.25);
         assert!(r.actuators[0].status.has(Status::HOMED));
-        assert_eq!(r.imu, ImuReading::NONE, "single actuators have no IMU");
+        assert_eq!(
+            r.imu,
+            crate::ImuReading::NONE,
+            "single actuators have no IMU"
+        );
         assert_eq!(axes[2].measured_length_m(), Ok(0.22));
     }
 
