@@ -16,9 +16,9 @@
 //!
 //! A `Hold` command (a firmware that shuts down) ends a lockstep run or engages the brakes in
 //! real time; the plant keeps serving and a restarted firmware takes over where the sequence
-//! numbers left off (with `--once` the plant ends there instead). While silent, the plant removes the resources of dead nodes. SIGINT or
-//! SIGTERM end it cleanly; the report (metrics of section 3.2, counters) goes to `--report`
-//! and, with `--json`, to stdout.
+//! numbers left off (with `--once` the plant ends there instead). While silent, the plant
+//! removes the resources of dead nodes. SIGINT or SIGTERM end it cleanly; the report (metrics
+//! of section 3.2, counters) goes to `--report` and, with `--json`, to stdout.
 
 use super::simulate::{self, Setup};
 use anyhow::{Context, bail};
