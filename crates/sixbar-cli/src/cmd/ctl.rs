@@ -88,7 +88,9 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
     let delivered = tx.send(&OperatorFrame::new(sixbar_ipc::new_session_id(), 1, code))?;
     if delivered == 0 {
         bail!(
-            "no firmware is listening on instance {:?} (prefix {:?})",
+            "no firmware is listening on instance {:?} (prefix {:?}): nothing subscribes to its \
+             operator commands (a controller of your own takes none unless it subscribes; \
+             `sixbar ctl status` shows what runs there)",
             args.instance,
             ipc.prefix()
         );
