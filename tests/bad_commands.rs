@@ -5,7 +5,7 @@
 use sixbar_e2e::{Observer, Proc, Scratch, sixbar};
 use sixbar_hal::BankCommand;
 use sixbar_ipc::Endpoint;
-use sixbar_msgs::{ActuatorCommandFrame, PROTOCOL_VERSION, PlantFlags};
+use sixbar_msgs::{ActuatorCommandFrame, PROTOCOL_VERSION, PlantFlags, RejectionReason};
 use std::time::Duration;
 
 #[test]
@@ -50,6 +50,11 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
     );
     assert_eq!(still.rejected_commands, 4);
     assert!(still.flags().has(PlantFlags::LAST_COMMAND_REJECTED));
+    // the frame says why the last one was rejected: its mode byte
+    assert_eq!(
+        still.flags().rejection(),
+        Some((RejectionReason::UnknownMode, None))
+    );
 
     tx.send(&frame(5)).unwrap();
     assert!(
@@ -73,6 +78,10 @@ fn bad_commands_are_rejected_counted_and_never_applied() {
         plant.output()
     );
     assert_eq!(obs.sensor.unwrap().answers_sequence, 5);
+    assert_eq!(
+        obs.sensor.unwrap().flags().rejection(),
+        Some((RejectionReason::StaleSequence, None))
+    );
 
     plant.terminate();
     plant.wait_success(Duration::from_secs(5));

@@ -211,7 +211,11 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
         fw.stderr()
             .contains("the plant answered no command for 1.0 s")
             && fw.stderr().contains("the plant is running")
-            && fw.stderr().contains("and rejects the commands"),
+            && fw.stderr().contains("and rejects the commands")
+            // the reason comes in the plant's frames, not only in its log
+            && fw
+                .stderr()
+                .contains("the last for another control period than the plant's"),
         "{}",
         fw.output()
     );

@@ -870,11 +870,18 @@ fn why_unanswered(latest: Option<(&SensorFrame, Duration)>, give_up: Duration) -
         Some((f, age))
             if age < give_up && PlantFlags(f.flags).has(PlantFlags::LAST_COMMAND_REJECTED) =>
         {
+            let last = match PlantFlags(f.flags).rejection() {
+                Some((reason, Some(bar))) => {
+                    format!(", the last for {} (L{})", reason.describe(), bar + 1)
+                }
+                Some((reason, None)) => format!(", the last for {}", reason.describe()),
+                None => String::new(),
+            };
             format!(
                 "the plant is running (its last frame came {:.1} s ago) and rejects the commands \
-                 ({} rejected since it started): do both sides have the same --period-us and \
-                 stroke (--min-length-m, --max-length-m, --robot)? The plant's log names each \
-                 refusal",
+                 ({} rejected since it started{last}): do both sides have the same --period-us \
+                 and stroke (--min-length-m, --max-length-m, --robot)? The plant's log names \
+                 each refusal",
                 age.as_secs_f64(),
                 f.rejected_commands
             )

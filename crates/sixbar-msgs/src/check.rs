@@ -112,6 +112,89 @@ impl fmt::Display for Rejection {
 
 impl core::error::Error for Rejection {}
 
+impl Rejection {
+    /// What it was, without its values.
+    pub const fn reason(&self) -> RejectionReason {
+        match self {
+            Self::UnknownVersion { .. } => RejectionReason::UnknownVersion,
+            Self::WrongKind { .. } => RejectionReason::WrongKind,
+            Self::UnknownMode { .. } => RejectionReason::UnknownMode,
+            Self::NonFinite { .. } => RejectionReason::NonFinite,
+            Self::OutOfStroke { .. } => RejectionReason::OutOfStroke,
+            Self::StaleSequence { .. } => RejectionReason::StaleSequence,
+            Self::ImplausibleSequence { .. } => RejectionReason::ImplausibleSequence,
+            Self::PeriodMismatch { .. } => RejectionReason::PeriodMismatch,
+            Self::UnknownOperatorCommand { .. } => RejectionReason::UnknownOperatorCommand,
+        }
+    }
+
+    /// The bar it names (0-based), if any.
+    pub const fn bar(&self) -> Option<u8> {
+        match self {
+            Self::NonFinite { bar } | Self::OutOfStroke { bar, .. } => Some(*bar),
+            _ => None,
+        }
+    }
+}
+
+/// What a [`Rejection`] was, as one byte: the reason a plant reports for the last command it
+/// rejected in its sensor frames ([`PlantFlags::rejection`](crate::PlantFlags::rejection)).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[repr(u8)]
+pub enum RejectionReason {
+    /// [`Rejection::UnknownVersion`].
+    UnknownVersion = 1,
+    /// [`Rejection::WrongKind`].
+    WrongKind = 2,
+    /// [`Rejection::UnknownMode`].
+    UnknownMode = 3,
+    /// [`Rejection::NonFinite`].
+    NonFinite = 4,
+    /// [`Rejection::OutOfStroke`].
+    OutOfStroke = 5,
+    /// [`Rejection::StaleSequence`].
+    StaleSequence = 6,
+    /// [`Rejection::ImplausibleSequence`].
+    ImplausibleSequence = 7,
+    /// [`Rejection::PeriodMismatch`].
+    PeriodMismatch = 8,
+    /// [`Rejection::UnknownOperatorCommand`].
+    UnknownOperatorCommand = 9,
+}
+
+impl RejectionReason {
+    /// The reason of a byte; `None` for 0 (no rejection) and unknown values.
+    pub const fn from_u8(v: u8) -> Option<Self> {
+        Some(match v {
+            1 => Self::UnknownVersion,
+            2 => Self::WrongKind,
+            3 => Self::UnknownMode,
+            4 => Self::NonFinite,
+            5 => Self::OutOfStroke,
+            6 => Self::StaleSequence,
+            7 => Self::ImplausibleSequence,
+            8 => Self::PeriodMismatch,
+            9 => Self::UnknownOperatorCommand,
+            _ => return None,
+        })
+    }
+
+    /// In words, for messages ("its target length was outside the stroke").
+    pub const fn describe(self) -> &'static str {
+        match self {
+            Self::UnknownVersion => "an unknown protocol version",
+            Self::WrongKind => "a wrong frame kind",
+            Self::UnknownMode => "an unknown command mode",
+            Self::NonFinite => "a non-finite target length",
+            Self::OutOfStroke => "a target length outside the plant's stroke",
+            Self::StaleSequence => "a stale sequence number",
+            Self::ImplausibleSequence => "an implausible sequence number",
+            Self::PeriodMismatch => "another control period than the plant's",
+            Self::UnknownOperatorCommand => "an unknown operator command",
+        }
+    }
+}
+
 /// The actuator stroke a command must stay within (metres, inclusive).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CommandLimits {

@@ -35,7 +35,7 @@ mod operator;
 mod sensor;
 mod telemetry;
 
-pub use check::{CommandLimits, Rejection, RejectionCounters, SequenceGuard};
+pub use check::{CommandLimits, Rejection, RejectionCounters, RejectionReason, SequenceGuard};
 pub use command::{
     ActuatorCommandFrame, CommandFlags, CommandMode, ControllerFault, ControllerStateCode,
 };

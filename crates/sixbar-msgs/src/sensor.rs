@@ -1,6 +1,6 @@
 //! The sensor frame: plant -> firmware, what the robot's sensors measured.
 
-use crate::{BAR_COUNT, Frame, FrameKind, Header, assert_layout};
+use crate::{BAR_COUNT, Frame, FrameKind, Header, Rejection, RejectionReason, assert_layout};
 use sixbar_hal::{ActuatorReading, BankReadings, ImuReading, Status};
 
 #[cfg(feature = "iceoryx2")]
@@ -19,6 +19,10 @@ impl PlantFlags {
     pub const LOCKSTEP: u32 = 1 << 2;
     /// The most recent command frame was rejected (see the rejection counters).
     pub const LAST_COMMAND_REJECTED: u32 = 1 << 3;
+    /// Bits 8-15: the [`RejectionReason`] of that frame (0 when the last frame was accepted).
+    pub const REJECTION_REASON: u32 = 0xff << 8;
+    /// Bits 16-19: the bar it named plus one (0: none).
+    pub const REJECTION_BAR: u32 = 0xf << 16;
 
     /// Whether all bits of `mask` are set.
     pub const fn has(self, mask: u32) -> bool {
@@ -32,6 +36,44 @@ impl PlantFlags {
         } else {
             Self(self.0 & !mask)
         }
+    }
+
+    /// `LAST_COMMAND_REJECTED` and the reason bits for the outcome of the newest command frame:
+    /// set for a rejection, cleared for `None` (accepted).
+    pub const fn with_rejection(self, rejection: Option<&Rejection>) -> Self {
+        let cleared = self.with(
+            Self::LAST_COMMAND_REJECTED | Self::REJECTION_REASON | Self::REJECTION_BAR,
+            false,
+        );
+        match rejection {
+            None => cleared,
+            Some(r) => {
+                let bar = match r.bar() {
+                    Some(b) if b < 15 => b as u32 + 1,
+                    _ => 0,
+                };
+                Self(
+                    cleared.0
+                        | Self::LAST_COMMAND_REJECTED
+                        | ((r.reason() as u32) << 8)
+                        | (bar << 16),
+                )
+            }
+        }
+    }
+
+    /// Why the newest command frame was rejected, and the bar (0-based) where the reason names
+    /// one; `None` when it was accepted or a plant of an older build did not say.
+    pub const fn rejection(self) -> Option<(RejectionReason, Option<u8>)> {
+        if !self.has(Self::LAST_COMMAND_REJECTED) {
+            return None;
+        }
+        let Some(reason) = RejectionReason::from_u8(((self.0 & Self::REJECTION_REASON) >> 8) as u8)
+        else {
+            return None;
+        };
+        let bar = ((self.0 & Self::REJECTION_BAR) >> 16) as u8;
+        Some((reason, if bar == 0 { None } else { Some(bar - 1) }))
     }
 }
 
@@ -151,6 +193,39 @@ impl Frame for SensorFrame {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_flags_carry_the_reason_of_the_last_rejection() {
+        let base = PlantFlags(PlantFlags::BRAKED | PlantFlags::LOCKSTEP);
+        assert_eq!(base.rejection(), None);
+        let far = Rejection::OutOfStroke {
+            bar: 5,
+            length_m: 0.3,
+        };
+        let f = base.with_rejection(Some(&far));
+        assert!(f.has(PlantFlags::LAST_COMMAND_REJECTED | PlantFlags::BRAKED));
+        assert_eq!(f.rejection(), Some((RejectionReason::OutOfStroke, Some(5))));
+        let period = Rejection::PeriodMismatch {
+            found: 2000,
+            expected: 1000,
+        };
+        let g = f.with_rejection(Some(&period));
+        assert_eq!(g.rejection(), Some((RejectionReason::PeriodMismatch, None)));
+        // accepted again: every rejection bit cleared, the others kept
+        assert_eq!(g.with_rejection(None), base);
+        // an older plant set only the flag: no reason to tell
+        assert_eq!(
+            base.with(PlantFlags::LAST_COMMAND_REJECTED, true)
+                .rejection(),
+            None
+        );
+        for v in 0..=255u8 {
+            if let Some(r) = RejectionReason::from_u8(v) {
+                assert_eq!(r as u8, v);
+                assert!(!r.describe().is_empty());
+            }
+        }
+    }
 
     fn sample() -> BankReadings {
         let mut r = BankReadings {

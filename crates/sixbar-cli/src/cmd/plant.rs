@@ -300,14 +300,14 @@ impl Link<'_> {
                         );
                     }
                     self.report.accepted += 1;
-                    self.flags = self.flags.with(PlantFlags::LAST_COMMAND_REJECTED, false);
+                    self.flags = self.flags.with_rejection(None);
                     if a.mode == CommandMode::Track && f.flags().has(CommandFlags::GAIT) {
                         self.start_window(t_us);
                     }
                     newest = Some((a.mode, a.command));
                 }
                 Err(r) => {
-                    self.flags = self.flags.with(PlantFlags::LAST_COMMAND_REJECTED, true);
+                    self.flags = self.flags.with_rejection(Some(&r));
                     // one line per second at most: a flood of bad frames must not flood stderr
                     if self
                         .last_rejection_log
