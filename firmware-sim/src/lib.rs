@@ -306,10 +306,9 @@ struct Summary {
     final_state: String,
     /// The state as `sixbar simulate` prints it (`Debug`).
     final_state_debug: String,
-    final_state_kind: &'static str,
-    /// The state's kind itself, which decides the exit status ([`RunEnd`]).
-    #[serde(skip)]
-    final_kind: StateKind,
+    /// The state's kind, written by name; it decides the exit status ([`RunEnd`]).
+    #[serde(serialize_with = "kind_name")]
+    final_state_kind: StateKind,
     gait_ticks: u64,
     gait_digest: String,
     plant_restarts: u64,
@@ -325,6 +324,11 @@ struct Summary {
     /// The log (`--record`).
     #[serde(skip_serializing_if = "Option::is_none")]
     record: Option<RecordReport>,
+}
+
+/// A state kind as its name (`"fault"`), as the summary has always written it.
+fn kind_name<S: serde::Serializer>(kind: &StateKind, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(kind.name())
 }
 
 /// When a run ends.
@@ -662,7 +666,7 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     {
         eprintln!("sixbar-firmware[{}]: {}", summary.instance, r.text);
     }
-    Ok(if summary.final_kind == StateKind::Fault {
+    Ok(if summary.final_state_kind == StateKind::Fault {
         RunEnd::Faulted {
             state: summary.final_state_debug,
         }
@@ -838,8 +842,7 @@ fn run_connected<G: Gait>(
         end_time_us: end_us,
         final_state: state.to_string(),
         final_state_debug: format!("{state:?}"),
-        final_state_kind: state.kind().name(),
-        final_kind: state.kind(),
+        final_state_kind: state.kind(),
         gait_ticks: fw.digest.count(),
         gait_digest: format!("{:#018x}", fw.digest.digest()),
         plant_restarts: fw.plant_restarts,
