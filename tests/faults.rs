@@ -171,9 +171,10 @@ fn firmware_killed_and_restarted() {
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }
 
-/// Lockstep: a firmware whose plant is gone, or refuses every command (here: a different
-/// control period), ends with an error after `--lockstep-give-up-s` instead of waiting the
-/// lockstep timeout once per tick for hours; its recording is complete up to there.
+/// Lockstep: a firmware whose settings do not fit the plant's (another control period, a wider
+/// stroke) refuses at once; one whose plant is gone ends with an error after
+/// `--lockstep-give-up-s` instead of waiting the lockstep timeout once per tick for hours, and
+/// its recording is complete up to there.
 #[test]
 fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
     let s = Scratch::new("lockstep-give-up");
@@ -183,7 +184,7 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
         args.extend(extra.iter().map(|a| a.to_string()));
         Proc::spawn(&s, name, &sixbar(), &args)
     };
-    let lockstep_firmware = |name: &str, log: &std::path::Path| {
+    let lockstep_firmware = |name: &str, log: &std::path::Path, extra: &[&str]| {
         let mut args: Vec<String> = [
             "--duration",
             "600",
@@ -198,40 +199,57 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
         .collect();
         args.push(log.display().to_string());
         args.extend(s.ipc_args());
+        args.extend(extra.iter().map(|a| a.to_string()));
         Proc::spawn(&s, name, &firmware(), &args)
     };
 
-    // a plant at another control period: every command refused, named in the plant's log
-    let mut p = lockstep_plant("plant-500us", &["--period-us", "500"]);
-    let log = s.path("refused.log");
-    let mut fw = lockstep_firmware("fw-refused", &log);
-    let status = fw.wait(Duration::from_secs(60));
-    assert_eq!(status.code(), Some(1), "{}", fw.output());
-    assert!(
-        fw.stderr()
-            .contains("the plant answered no command for 1.0 s")
-            && fw.stderr().contains("the plant is running")
-            && fw.stderr().contains("and rejects the commands")
-            // the reason comes in the plant's frames, not only in its log
-            && fw
-                .stderr()
-                .contains("the last for another control period than the plant's"),
-        "{}",
-        fw.output()
-    );
+    // a plant at another control period, or a firmware with a wider stroke than the plant's:
+    // the firmware reads the plant's configuration and refuses before its first command
+    let mut p = lockstep_plant("plant-500us", &["--period-us", "500", "--json"]);
+    for (name, extra, expect) in [
+        (
+            "fw-period",
+            &[][..],
+            "the plant runs a 500 us control period and this controller 1000 us",
+        ),
+        (
+            "fw-stroke",
+            &["--period-us", "500", "--max-length-m", "0.3"][..],
+            "the plant's bars stroke 0.1800-0.2600 m and this controller commands 0.1800-0.3000 m",
+        ),
+    ] {
+        let log = s.path(&format!("{name}.log"));
+        let mut fw = lockstep_firmware(name, &log, extra);
+        let started = Instant::now();
+        let status = fw.wait(Duration::from_secs(60));
+        assert_eq!(status.code(), Some(1), "{}", fw.output());
+        assert!(
+            fw.stderr().contains("does not fit this firmware") && fw.stderr().contains(expect),
+            "{}",
+            fw.output()
+        );
+        // at once, not after the give-up time
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "{:?}",
+            started.elapsed()
+        );
+    }
     p.terminate();
     p.wait(Duration::from_secs(10));
+    let report = p.json();
+    assert_eq!(report["commands"]["accepted"], 0, "{report}");
+    let rejected = report["commands"]["rejected"].as_object().unwrap();
     assert!(
-        p.stderr()
-            .contains("control period 1000 us, but this receiver runs at 500 us"),
-        "{}",
-        p.output()
+        rejected.values().all(|v| v == 0),
+        "no command was sent: {report}"
     );
+    assert_eq!(report["commands"]["refused_by_plant"], 0, "{report}");
 
     // a plant killed during the run
     let mut p = lockstep_plant("plant", &[]);
     let log = s.path("killed.log");
-    let mut fw = lockstep_firmware("fw-killed", &log);
+    let mut fw = lockstep_firmware("fw-killed", &log, &[]);
     let mut obs = Observer::new(&s);
     assert!(
         obs.until(Duration::from_secs(20), |o| o.command.is_some_and(|c| c

@@ -492,6 +492,16 @@ impl<G: Gait> Firmware<'_, G> {
         if bank.take_plant_restart() {
             self.plant_restarts += 1;
             self.log(now_us, format_args!("the plant restarted (new session)"));
+            // a new plant may run with other settings: the same check as at connect
+            if let Err(e) = bank.check_plant(&AtomicBool::new(false)) {
+                if matches!(e, IpcError::Mismatch(_)) {
+                    self.log(
+                        now_us,
+                        format_args!("the restarted plant does not fit: {e}"),
+                    );
+                }
+                return Err(e);
+            }
             if !self.args.no_recover {
                 self.recover(now_us);
             }
@@ -784,6 +794,10 @@ fn run_connected<G: Gait>(
         Ok(f) => f,
         Err(IpcError::Terminated) => return Ok(None),
         Err(IpcError::Timeout(t)) => bail!("no plant on instance {:?} within {t:?}", args.instance),
+        Err(IpcError::Mismatch(m)) => bail!(
+            "the plant on instance {:?} does not fit this firmware (no command sent): {m}",
+            args.instance
+        ),
         Err(e) => return Err(e.into()),
     };
     fw.log(
@@ -793,13 +807,22 @@ fn run_connected<G: Gait>(
             0
         },
         format_args!(
-            "connected to plant session {:08x} ({} clock, period {} us, first command #{}), gait {gait_name}{}",
+            "connected to plant session {:08x} ({} clock, period {} us{}, first command #{}), gait {gait_name}{}",
             first.header.session,
             match args.clock {
                 Clock::Lockstep => "lockstep",
                 Clock::Realtime => "real-time",
             },
             args.period_us,
+            match bank.plant_info() {
+                Some(i) => format!(
+                    "; the plant's step {} us, stroke {}-{} m",
+                    f64::from(i.physics_step_ns) * 1e-3,
+                    i.retracted_length_m,
+                    i.extended_length_m
+                ),
+                None => "; the plant publishes no configuration, not checked".to_string(),
+            },
             bank.next_sequence(),
             match &args.record {
                 Some(p) => format!(", recording to {}", p.display()),
@@ -1039,6 +1062,34 @@ mod tests {
             e.contains("the gait runs 0.18-0.3 m, the robot's table 0.18-0.26 m"),
             "{e}"
         );
+    }
+
+    /// A plant that publishes no configuration (an older build) is not checked at connect; its
+    /// rejections are explained from the sensor frame's reason bits at the give-up.
+    #[test]
+    fn a_refusing_plant_is_explained_from_its_frames() {
+        use sixbar_msgs::{Rejection, RejectionReason};
+        let mut f = SensorFrame::new(1, 2, 0, &sixbar_hal::BankReadings::default());
+        let stale = Rejection::StaleSequence {
+            sequence: 3,
+            last: 5,
+        };
+        assert_eq!(stale.reason(), RejectionReason::StaleSequence);
+        f.flags = PlantFlags::default().with_rejection(Some(&stale)).0;
+        f.rejected_commands = 12;
+        let give_up = Duration::from_secs(10);
+        let why = why_unanswered(Some((&f, Duration::from_millis(300))), give_up);
+        assert!(
+            why.contains("rejects the commands (12 rejected since it started, the last for")
+                && why.contains(stale.reason().describe()),
+            "{why}"
+        );
+        let quiet = SensorFrame::new(1, 2, 0, &sixbar_hal::BankReadings::default());
+        let why = why_unanswered(Some((&quiet, Duration::from_millis(300))), give_up);
+        assert!(why.contains("but answers none of the commands"), "{why}");
+        let why = why_unanswered(Some((&quiet, Duration::from_secs(11))), give_up);
+        assert!(why.contains("it died or hangs"), "{why}");
+        assert!(why_unanswered(None, give_up).contains("no sensor frame came"));
     }
 
     #[test]

@@ -43,7 +43,7 @@ use sixbar_ipc::bank::{BankOptions, FirmwarePorts, Pacing};
 use sixbar_ipc::cleanup::{leftover_files, remove_domain_if_idle, terminate, termination_flag};
 use sixbar_ipc::gate::CommandGate;
 use sixbar_ipc::{IpcConfig, PlantPorts, Service, WaitMode};
-use sixbar_msgs::{ActuatorCommandFrame, CommandLimits, CommandMode, SensorFrame};
+use sixbar_msgs::{ActuatorCommandFrame, CommandLimits, CommandMode, PlantInfoFrame, SensorFrame};
 use std::io::{self, BufRead, BufReader, Write};
 use std::net::UdpSocket;
 use std::os::unix::net::UnixDatagram;
@@ -403,6 +403,22 @@ fn echo_sixbar(
     let mut r = BankReadings::default();
     r.actuators.iter_mut().for_each(|a| a.length_m = 0.18);
     let mut seq = 1;
+    // the configuration the firmware side checks at connect (a lockstep plant, the paper's
+    // stroke); its step is the period: the echo has no physics
+    ports.publish_info(&PlantInfoFrame::new(
+        0,
+        1000,
+        1_000_000,
+        (
+            f64::from(CommandLimits::PAPER.min_length_m),
+            f64::from(CommandLimits::PAPER.max_length_m),
+        ),
+        0.0,
+        f64::INFINITY,
+        f64::INFINITY,
+        true,
+    ))?;
+    ports.serve_late_joiners()?;
     ports
         .state
         .send(&SensorFrame::new(ports.session(), seq, 0, &r))?;

@@ -44,7 +44,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         answer_timeout: Duration::from_secs(1),
         ..BankOptions::default()
     })?;
-    // the plant's newest frame; the sequence numbers continue from those it has seen
+    // the plant's newest frame; the sequence numbers continue from those it has seen. connect
+    // also checks the period, stroke and clock above against the plant's configuration
+    // (`IpcError::Mismatch` names what differs; `bank.plant_info()` has the plant's values)
     let first = bank.connect(Duration::from_secs(10), &stop)?;
     let home = first.length_m;
     let mut readings = bank.read()?;

@@ -21,9 +21,10 @@ use iceoryx2::prelude::WaitSet;
 use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, ErrorKind, ErrorType};
 use sixbar_msgs::{
     ActuatorCommandFrame, CommandFlags, CommandLimits, CommandMode, ControllerFault,
-    ControllerStateCode, FrameKind, OperatorCode, OperatorFrame, Rejection, SensorFrame,
-    SequenceGuard,
+    ControllerStateCode, FrameKind, OperatorCode, OperatorFrame, PlantInfoFrame, Rejection,
+    SensorFrame, SequenceGuard,
 };
+use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -114,6 +115,12 @@ pub struct BankStats {
 pub struct FirmwarePorts {
     endpoint: Endpoint,
     commands: Tx<ActuatorCommandFrame>,
+    // opened before `state`: a plant hands its configuration over before its state, so a
+    // firmware that has the plant's first sensor frame has its configuration too
+    info: Rx<PlantInfoFrame>,
+    // the newest configuration received: kept here, not in a bank, because the service hands
+    // each frame to this subscriber once
+    newest_info: Cell<Option<PlantInfoFrame>>,
     state: Rx<SensorFrame>,
     operator: Rx<OperatorFrame>,
     waitset: WaitSet<Service>,
@@ -130,8 +137,11 @@ impl FirmwarePorts {
         let endpoint = Endpoint::open(config, "sixbar-firmware")?;
         let commands: Tx<ActuatorCommandFrame> = endpoint.tx()?;
         commands.ensure_sole_publisher(config, "firmware")?;
+        let info = endpoint.rx()?;
         Ok(Self {
             commands,
+            info,
+            newest_info: Cell::new(None),
             state: endpoint.rx()?,
             operator: endpoint.rx()?,
             waitset: new_waitset()?,
@@ -148,6 +158,16 @@ impl FirmwarePorts {
     /// This process's session id (in every command frame header).
     pub fn session(&self) -> u32 {
         self.session
+    }
+
+    /// The newest plant configuration received, after taking any pending ones.
+    fn newest_info(&self) -> Result<Option<PlantInfoFrame>, IpcError> {
+        while let Some(i) = self.info.try_recv()? {
+            if i.header.check(FrameKind::PlantInfo).is_ok() {
+                self.newest_info.set(Some(i));
+            }
+        }
+        Ok(self.newest_info.get())
     }
 
     /// Drains the operator channel: each frame's command, or why it was refused.
@@ -214,9 +234,19 @@ pub struct IpcBank<'a> {
     stats: BankStats,
 }
 
+/// How long [`IpcBank::connect`] waits for the configuration of a plant that has a
+/// configuration publisher, after its first sensor frame (it normally comes before it).
+const PLANT_INFO_WAIT: Duration = Duration::from_millis(500);
+
 impl IpcBank<'_> {
     /// Waits up to `timeout` for the plant's first sensor frame (polling `stop`), and continues
     /// the command sequence the plant has seen, so that a restarted firmware takes over.
+    ///
+    /// Then checks this bank's period, stroke and pacing against the plant's configuration
+    /// ([`PlantInfoFrame`]) and refuses with [`IpcError::Mismatch`] where they do not fit, so
+    /// that a misconfigured controller stops before its first command instead of having every
+    /// command rejected. A plant without a configuration publisher (an older build, a test
+    /// double) is not checked ([`IpcBank::plant_info`] is then `None`).
     pub fn connect(
         &mut self,
         timeout: Duration,
@@ -229,6 +259,7 @@ impl IpcBank<'_> {
                 // drain() admits only answers up to SequenceGuard::MAX_SEQUENCE, so this never
                 // saturates; saturating all the same, a damaged frame must not panic here
                 self.next_sequence = self.next_sequence.max(f.answers_sequence.saturating_add(1));
+                self.check_plant(stop)?;
                 return Ok(f);
             }
             if stop.load(Ordering::Relaxed) {
@@ -244,6 +275,54 @@ impl IpcBank<'_> {
                 std::thread::yield_now();
             }
         }
+    }
+
+    /// Takes the configuration of the plant whose frames the bank takes now (waiting up to
+    /// half a second when the plant has a configuration publisher) and checks this bank's
+    /// options against it: [`IpcError::Mismatch`] names the first difference. [`connect`]
+    /// calls it; call it again after a plant restart ([`IpcBank::take_plant_restart`]), since
+    /// a new plant may run with other settings.
+    ///
+    /// [`connect`]: IpcBank::connect
+    pub fn check_plant(&mut self, stop: &AtomicBool) -> Result<(), IpcError> {
+        let Some(session) = self.plant_session else {
+            return Ok(());
+        };
+        let until = Instant::now() + PLANT_INFO_WAIT;
+        loop {
+            if let Some(i) = self
+                .ports
+                .newest_info()?
+                .filter(|i| i.header.session == session)
+            {
+                let o = &self.options;
+                return match i.mismatch(
+                    o.period_us,
+                    (o.limits.min_length_m, o.limits.max_length_m),
+                    o.pacing == Pacing::Lockstep,
+                ) {
+                    Some(m) => Err(IpcError::Mismatch(m)),
+                    None => Ok(()),
+                };
+            }
+            if self.ports.info.publishers() == 0
+                || Instant::now() >= until
+                || stop.load(Ordering::Relaxed)
+            {
+                return Ok(());
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    /// The configuration the plant published (period, stroke, actuator limits, clock), once
+    /// [`IpcBank::check_plant`] has taken it; `None` for a plant that publishes none.
+    pub fn plant_info(&self) -> Option<PlantInfoFrame> {
+        let session = self.plant_session?;
+        self.ports
+            .newest_info
+            .get()
+            .filter(|i| i.header.session == session)
     }
 
     /// Stamps the next command frame with the controller's tick index and clock.

@@ -10,7 +10,9 @@ use iceoryx2::prelude::{
     CallbackProgression, LogLevel, NodeName, ServiceName, SignalHandlingMode, ZeroCopySend,
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
-use sixbar_msgs::{ActuatorCommandFrame, Frame, OperatorFrame, SensorFrame, TelemetryFrame};
+use sixbar_msgs::{
+    ActuatorCommandFrame, Frame, OperatorFrame, PlantInfoFrame, SensorFrame, TelemetryFrame,
+};
 use std::fmt::Debug;
 use std::sync::Once;
 
@@ -73,6 +75,17 @@ impl Wire for OperatorFrame {
         history: 0,
         max_publishers: 8,
         max_subscribers: 4,
+    };
+}
+
+impl Wire for PlantInfoFrame {
+    const CHANNEL: Channel = Channel::PlantInfo;
+    // sent once; the history hands it to every subscriber that connects later
+    const QOS: Qos = Qos {
+        buffer: 2,
+        history: 1,
+        max_publishers: 4,
+        max_subscribers: 8,
     };
 }
 
@@ -316,6 +329,13 @@ pub struct Rx<T: Wire> {
 }
 
 impl<T: Wire> Rx<T> {
+    /// Publishers on this channel now (a crashed process keeps its slot until dead-node
+    /// cleanup).
+    pub fn publishers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory;
+        self._pubsub.dynamic_config().number_of_publishers()
+    }
+
     /// The oldest unread frame, if any (copied out of shared memory; every bit pattern of a
     /// frame is a valid value, so a corrupt sender cannot cause undefined behaviour here).
     pub fn try_recv(&self) -> Result<Option<T>, IpcError> {

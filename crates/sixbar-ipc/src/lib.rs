@@ -11,6 +11,7 @@
 //! | `sixbar/<instance>/state` | [`SensorFrame`] | plant -> firmware |
 //! | `sixbar/<instance>/telemetry` | [`TelemetryFrame`] | plant -> observers |
 //! | `sixbar/<instance>/operator` | [`OperatorFrame`] | `sixbar ctl` -> firmware |
+//! | `sixbar/<instance>/plant_info` | [`PlantInfoFrame`] | plant -> controllers (once, kept as history) |
 //!
 //! * [`IpcConfig`]: the instance name (every service name carries it) and the iceoryx2 file
 //!   prefix, so that parallel runs never see each other.
@@ -42,7 +43,9 @@ pub use wait::{HYBRID_SPIN, WaitMode, Waiter, new_waitset};
 
 pub use iceoryx2;
 pub use sixbar_hal::{ActuatorBank, BankCommand, BankReadings};
-pub use sixbar_msgs::{ActuatorCommandFrame, OperatorFrame, SensorFrame, TelemetryFrame};
+pub use sixbar_msgs::{
+    ActuatorCommandFrame, OperatorFrame, PlantInfoFrame, PlantMismatch, SensorFrame, TelemetryFrame,
+};
 
 /// The iceoryx2 service flavour used throughout: inter-process, single-threaded ports.
 pub type Service = iceoryx2::service::ipc::Service;
@@ -58,11 +61,19 @@ pub enum Channel {
     Telemetry,
     /// Operator commands -> firmware.
     Operator,
+    /// The plant's configuration, plant -> controllers.
+    PlantInfo,
 }
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Self; 4] = [Self::Command, Self::State, Self::Telemetry, Self::Operator];
+    pub const ALL: [Self; 5] = [
+        Self::Command,
+        Self::State,
+        Self::Telemetry,
+        Self::Operator,
+        Self::PlantInfo,
+    ];
 
     /// The last element of the service name.
     pub const fn name(self) -> &'static str {
@@ -71,6 +82,7 @@ impl Channel {
             Self::State => "state",
             Self::Telemetry => "telemetry",
             Self::Operator => "operator",
+            Self::PlantInfo => "plant_info",
         }
     }
 }
@@ -95,6 +107,9 @@ pub enum IpcError {
     /// SIGINT or SIGTERM arrived while waiting.
     #[error("interrupted by a termination request")]
     Terminated,
+    /// The controller's settings do not fit the plant's (from its [`PlantInfoFrame`]).
+    #[error("{0}")]
+    Mismatch(PlantMismatch),
     /// Another live process already serves this role on the instance (a second plant).
     #[error(
         "instance {instance:?} already has a {role} (another live process publishes its frames): \

@@ -3,7 +3,7 @@
 use crate::wait::new_waitset;
 use crate::{Endpoint, IpcConfig, IpcError, Rx, Service, Tx, WaitMode, Waiter};
 use iceoryx2::prelude::WaitSet;
-use sixbar_msgs::{ActuatorCommandFrame, SensorFrame, TelemetryFrame};
+use sixbar_msgs::{ActuatorCommandFrame, PlantInfoFrame, SensorFrame, TelemetryFrame};
 
 /// The plant process's ports.
 pub struct PlantPorts {
@@ -14,6 +14,8 @@ pub struct PlantPorts {
     pub state: Tx<SensorFrame>,
     /// Ground truth to observers.
     pub telemetry: Tx<TelemetryFrame>,
+    /// The plant's configuration, sent once ([`PlantPorts::publish_info`]).
+    info: Tx<PlantInfoFrame>,
     waitset: WaitSet<Service>,
     session: u32,
 }
@@ -31,6 +33,7 @@ impl PlantPorts {
             commands: endpoint.rx()?,
             state,
             telemetry: endpoint.tx()?,
+            info: endpoint.tx()?,
             waitset: new_waitset()?,
             session: crate::new_session_id(),
             endpoint,
@@ -47,12 +50,29 @@ impl PlantPorts {
         self.session
     }
 
-    /// Delivers the last sensor and telemetry frame (history) to subscribers that connected
-    /// since the last send: a plant that waits for commands calls this while it waits, so that
-    /// a (re)started firmware gets the plant's state at once.
+    /// Publishes the plant's configuration (its header gets this session). Call it once,
+    /// before the first sensor frame: the service keeps it as history for every controller
+    /// that connects later ([`PlantPorts::serve_late_joiners`] hands it over).
+    pub fn publish_info(&self, info: &PlantInfoFrame) -> Result<(), IpcError> {
+        let mut f = *info;
+        f.header.session = self.session;
+        self.info.send(&f).map(|_| ())
+    }
+
+    /// Delivers the configuration and the last sensor and telemetry frame (history) to
+    /// subscribers that connected since the last send: a plant that waits for commands calls
+    /// this while it waits, so that a (re)started firmware gets the plant's state at once. The
+    /// configuration goes first, so a controller that has the plant's state has it too.
     pub fn serve_late_joiners(&self) -> Result<(), IpcError> {
+        self.info.update_connections()?;
         self.state.update_connections()?;
         self.telemetry.update_connections()
+    }
+
+    /// Delivers the configuration to controllers that connected since the last call (cheap
+    /// when none did): a plant on its real-time clock calls this before each sensor frame.
+    pub fn serve_info(&self) -> Result<(), IpcError> {
+        self.info.update_connections()
     }
 
     /// A waiter for command frames.

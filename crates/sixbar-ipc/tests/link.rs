@@ -6,8 +6,11 @@ use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, Error as _, ErrorKind}
 use sixbar_ipc::bank::{BankOptions, FirmwarePorts, Pacing};
 use sixbar_ipc::cleanup::{leftover_files, remove_domain_if_idle};
 use sixbar_ipc::gate::CommandGate;
-use sixbar_ipc::{Endpoint, IpcConfig, PlantPorts, WaitMode};
-use sixbar_msgs::{CommandLimits, CommandMode, OperatorCode, OperatorFrame, SensorFrame};
+use sixbar_ipc::{Endpoint, IpcConfig, IpcError, PlantPorts, WaitMode};
+use sixbar_msgs::{
+    CommandLimits, CommandMode, OperatorCode, OperatorFrame, PlantInfoFrame, PlantMismatch,
+    SensorFrame,
+};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, mpsc};
 use std::thread;
@@ -375,5 +378,120 @@ fn busy_poll_and_operator_frames() {
     }
     stop.store(true, Ordering::Relaxed);
     plant.join().unwrap();
+    assert_clean(&cfg);
+}
+
+/// `connect` checks the bank's period, stroke and pacing against the plant's configuration
+/// frame, and again after a plant restart (`check_plant`); a plant without a configuration
+/// publisher is not checked.
+#[test]
+fn connect_checks_the_plants_configuration() {
+    let cfg = config("plantinfo");
+    let ports = FirmwarePorts::open(&cfg).unwrap();
+    let stop = AtomicBool::new(false);
+    let info = |period_us, lockstep| {
+        PlantInfoFrame::new(
+            0,
+            period_us,
+            125_000,
+            (0.18, 0.26),
+            1e-6,
+            0.05,
+            400.0,
+            lockstep,
+        )
+    };
+    let plant = PlantPorts::open(&cfg).unwrap();
+    plant.publish_info(&info(1000, true)).unwrap();
+    plant.serve_late_joiners().unwrap();
+    let first = |plant: &PlantPorts| {
+        plant
+            .state
+            .send(&SensorFrame::new(
+                plant.session(),
+                1,
+                0,
+                &BankReadings::default(),
+            ))
+            .unwrap();
+    };
+    first(&plant);
+
+    // the same settings: connected, the plant's values at hand
+    let mut bank = ports.bank(BankOptions::default()).unwrap();
+    bank.connect(Duration::from_secs(2), &stop).unwrap();
+    let got = bank.plant_info().expect("the plant's configuration");
+    assert_eq!((got.period_us, got.header.session), (1000, plant.session()));
+    drop(bank);
+
+    // another period, a wider stroke, lockstep against a real-time plant: refused
+    let refused = |options: BankOptions| {
+        // each bank takes the frames from here on
+        first(&plant);
+        let mut bank = ports.bank(options).unwrap();
+        match bank.connect(Duration::from_secs(2), &stop) {
+            Err(IpcError::Mismatch(m)) => m,
+            other => panic!("{other:?}"),
+        }
+    };
+    assert_eq!(
+        refused(BankOptions {
+            period_us: 500,
+            ..BankOptions::default()
+        }),
+        PlantMismatch::Period {
+            plant_us: 1000,
+            controller_us: 500
+        }
+    );
+    let wide = refused(BankOptions {
+        limits: CommandLimits {
+            min_length_m: 0.18,
+            max_length_m: 0.30,
+        },
+        ..BankOptions::default()
+    });
+    assert!(matches!(wide, PlantMismatch::Stroke { .. }), "{wide:?}");
+
+    // a restarted plant on its real-time clock: the lockstep bank refuses it after the restart
+    first(&plant);
+    let mut bank = ports.bank(BankOptions::default()).unwrap();
+    bank.connect(Duration::from_secs(2), &stop).unwrap();
+    drop(plant);
+    let plant = PlantPorts::open(&cfg).unwrap();
+    plant.publish_info(&info(1000, false)).unwrap();
+    plant.serve_late_joiners().unwrap();
+    first(&plant);
+    let started = Instant::now();
+    while !bank.take_plant_restart() {
+        let _ = bank.read();
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "no restart seen"
+        );
+    }
+    assert!(matches!(
+        bank.check_plant(&stop),
+        Err(IpcError::Mismatch(PlantMismatch::LockstepAgainstRealtime))
+    ));
+    drop(bank);
+
+    // a plant without a configuration publisher: connected, unchecked
+    drop(plant);
+    let bare = Endpoint::open(&cfg, "bare-plant").unwrap();
+    let state = bare.tx::<SensorFrame>().unwrap();
+    state
+        .send(&SensorFrame::new(99, 1, 0, &BankReadings::default()))
+        .unwrap();
+    let mut bank = ports
+        .bank(BankOptions {
+            period_us: 500,
+            ..BankOptions::default()
+        })
+        .unwrap();
+    bank.connect(Duration::from_secs(2), &stop).unwrap();
+    assert!(bank.plant_info().is_none());
+    drop(bank);
+    drop((state, bare, ports));
     assert_clean(&cfg);
 }

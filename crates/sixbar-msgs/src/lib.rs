@@ -18,6 +18,7 @@
 //! | [`SensorFrame`] | plant -> firmware | `sixbar::SensorFrame` |
 //! | [`TelemetryFrame`] | plant -> observers | `sixbar::TelemetryFrame` |
 //! | [`OperatorFrame`] | operator -> firmware | `sixbar::OperatorFrame` |
+//! | [`PlantInfoFrame`] | plant -> controllers, once (history) | `sixbar::PlantInfoFrame` |
 //!
 //! Incoming actuator commands are checked with [`ActuatorCommandFrame::check`] and
 //! [`SequenceGuard`]; a [`Rejection`] is counted in [`RejectionCounters`] and never applied.
@@ -31,6 +32,7 @@ mod check;
 mod command;
 #[cfg(feature = "control")]
 pub mod control;
+mod info;
 mod operator;
 mod sensor;
 mod telemetry;
@@ -39,6 +41,7 @@ pub use check::{CommandLimits, Rejection, RejectionCounters, RejectionReason, Se
 pub use command::{
     ActuatorCommandFrame, CommandFlags, CommandMode, ControllerFault, ControllerStateCode,
 };
+pub use info::{PlantInfoFrame, PlantMismatch};
 pub use operator::{OperatorCode, OperatorFrame};
 pub use sensor::{PlantFlags, SensorFrame};
 pub use telemetry::TelemetryFrame;
@@ -53,6 +56,8 @@ pub const STRING_COUNT: usize = 24;
 /// connect mismatched peers).
 ///
 /// History: 1, the first layouts; 2, `SensorFrame::publish_monotonic_ns` (136 -> 144 bytes).
+/// [`PlantInfoFrame`] (kind 5) came later within version 2: it changes no other layout, and a
+/// peer that does not know it simply never opens its service.
 pub const PROTOCOL_VERSION: u16 = 2;
 
 #[cfg(feature = "iceoryx2")]
@@ -70,6 +75,8 @@ pub enum FrameKind {
     Telemetry = 3,
     /// [`OperatorFrame`].
     Operator = 4,
+    /// [`PlantInfoFrame`].
+    PlantInfo = 5,
 }
 
 impl FrameKind {
@@ -80,6 +87,7 @@ impl FrameKind {
             2 => Some(Self::Sensor),
             3 => Some(Self::Telemetry),
             4 => Some(Self::Operator),
+            5 => Some(Self::PlantInfo),
             _ => None,
         }
     }
@@ -197,11 +205,12 @@ mod tests {
             FrameKind::Sensor,
             FrameKind::Telemetry,
             FrameKind::Operator,
+            FrameKind::PlantInfo,
         ] {
             assert_eq!(FrameKind::from_u8(k as u8), Some(k));
         }
         assert_eq!(FrameKind::from_u8(0), None);
-        assert_eq!(FrameKind::from_u8(5), None);
+        assert_eq!(FrameKind::from_u8(6), None);
     }
 
     fn telemetry() -> TelemetryFrame {
@@ -266,6 +275,9 @@ mod tests {
 
         let o = OperatorFrame::new(1, 2, OperatorCode::EmergencyStop);
         assert_eq!(postcard_round_trip(&o).0, o);
+
+        let i = PlantInfoFrame::new(3, 1000, 125_000, (0.18, 0.26), 1e-4, 0.05, 400.0, true);
+        assert_eq!(postcard_round_trip(&i).0, i);
     }
 
     #[test]
@@ -290,6 +302,7 @@ mod tests {
         assert_eq!(name::<SensorFrame>(), SensorFrame::TYPE_NAME);
         assert_eq!(name::<TelemetryFrame>(), TelemetryFrame::TYPE_NAME);
         assert_eq!(name::<OperatorFrame>(), OperatorFrame::TYPE_NAME);
+        assert_eq!(name::<PlantInfoFrame>(), PlantInfoFrame::TYPE_NAME);
         assert_eq!(name::<Header>(), "sixbar::Header");
     }
 }

@@ -9,8 +9,8 @@
 use anyhow::bail;
 use sixbar_ipc::cleanup::{cleanup_dead_nodes, leftover_files, remove_domain_if_idle};
 use sixbar_ipc::{
-    ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, SensorFrame, TelemetryFrame,
-    count_nodes,
+    ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, PlantInfoFrame, SensorFrame,
+    TelemetryFrame, count_nodes,
 };
 use sixbar_msgs::{CommandFlags, ControllerFault, ControllerStateCode, OperatorCode, PlantFlags};
 use std::time::{Duration, Instant};
@@ -185,22 +185,24 @@ fn after(code: OperatorCode) -> &'static [ControllerStateCode] {
 
 fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()> {
     let node = Endpoint::open(ipc, "sixbar-ctl")?;
-    let (commands, state, telemetry) = (
+    let (commands, state, telemetry, info) = (
         node.rx::<ActuatorCommandFrame>()?,
         node.rx::<SensorFrame>()?,
         node.rx::<TelemetryFrame>()?,
+        node.rx::<PlantInfoFrame>()?,
     );
     let deadline = Instant::now() + timeout;
-    let (mut c, mut s, mut t) = (None, None, None);
-    while Instant::now() < deadline && (c.is_none() || s.is_none() || t.is_none()) {
+    let (mut c, mut s, mut t, mut i) = (None, None, None, None);
+    while Instant::now() < deadline && (c.is_none() || s.is_none() || t.is_none() || i.is_none()) {
         c = commands.latest()?.or(c);
         s = state.latest()?.or(s);
         t = telemetry.latest()?.or(t);
+        i = info.latest()?.or(i);
         std::thread::sleep(Duration::from_millis(2));
     }
     let nothing = c.is_none() && s.is_none() && t.is_none();
     // counted without this command's own node
-    drop((commands, state, telemetry, node));
+    drop((commands, state, telemetry, info, node));
     let (alive, dead) = count_nodes(ipc)?;
     if args.json {
         let j = serde_json::json!({
@@ -215,6 +217,11 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
                 "command_timeout": f.flags().has(PlantFlags::COMMAND_TIMEOUT), "rejected_commands": f.rejected_commands,
                 "length_m": f.length_m})),
             "telemetry": t.map(|f| serde_json::json!({"time_us": f.time_us, "center_of_mass_m": f.center_of_mass_m, "rejections": f.rejections})),
+            "plant_config": i.map(|f| serde_json::json!({
+                "period_us": f.period_us, "physics_step_ns": f.physics_step_ns,
+                "stroke_m": [f.retracted_length_m, f.extended_length_m],
+                "command_tolerance_m": f.command_tolerance_m, "max_speed_m_per_s": f.max_speed_m_per_s,
+                "max_force_n": f.max_force_n, "lockstep": f.lockstep()})),
         });
         println!("{j}");
         return nothing_running(args, nothing, timeout);
@@ -255,6 +262,22 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
             f.length_m
         ),
         None => println!("  plant     no sensor frame within {timeout:?}"),
+    }
+    if let Some(f) = i {
+        println!(
+            "  config    period {} us, step {} us, stroke {}-{} m, {} m/s, {} N, {} clock",
+            f.period_us,
+            f64::from(f.physics_step_ns) * 1e-3,
+            f.retracted_length_m,
+            f.extended_length_m,
+            f.max_speed_m_per_s,
+            f.max_force_n,
+            if f.lockstep() {
+                "lockstep"
+            } else {
+                "real-time"
+            }
+        );
     }
     if let Some(f) = t {
         let [x, y, z] = f.center_of_mass_m;

@@ -31,8 +31,8 @@ use sixbar_ipc::rt::{
 };
 use sixbar_ipc::{IpcConfig, IpcError, PlantPorts, WaitMode, cleanup::termination_flag};
 use sixbar_msgs::{
-    CommandFlags, CommandLimits, CommandMode, PlantFlags, RejectionCounters, SensorFrame,
-    TelemetryFrame,
+    CommandFlags, CommandLimits, CommandMode, PlantFlags, PlantInfoFrame, RejectionCounters,
+    SensorFrame, TelemetryFrame,
 };
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder};
 use sixbar_plant::trajectory::TrajectoryWriter;
@@ -268,6 +268,8 @@ impl Link<'_> {
         // last, so that the firmware's sensor data age spans publish -> command; latency
         // metadata only, the readings (and so the lockstep trajectory) do not depend on it
         f.publish_monotonic_ns = monotonic_ns();
+        // the configuration first: a controller that has the plant's state has it too
+        self.ports.serve_info()?;
         self.ports.state.send(&f)?;
         Ok(())
     }
@@ -449,6 +451,23 @@ pub fn telemetry_frame(
     t
 }
 
+/// What the plant tells every controller about itself ([`PlantInfoFrame`]): the period and
+/// stroke its gate checks commands against, its step and actuator limits, its clock.
+fn plant_info(plant: &Plant, period_us: u32, lockstep: bool) -> PlantInfoFrame {
+    let p = plant.robot().params();
+    let a = &plant.config().actuator;
+    PlantInfoFrame::new(
+        0,
+        period_us,
+        (plant.config().dt_s * 1e9).round() as u32,
+        (p.bar_length_m, p.bar_max_length_m),
+        a.command_tolerance_m,
+        a.max_speed_m_s,
+        a.max_force_n,
+        lockstep,
+    )
+}
+
 /// The gate's stroke: the plant's own, widened by its command tolerance.
 fn limits(plant: &Plant) -> CommandLimits {
     let p = plant.robot().params();
@@ -510,6 +529,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let settle = plant.settle();
     simulate::check_settled(&plant, setup.plant.dt_s)?;
+    ports
+        .publish_info(&plant_info(
+            &plant,
+            period_u32,
+            args.clock == PlantClock::Lockstep,
+        ))
+        .context("publishing the plant's configuration")?;
     let mut link = Link {
         args: &args,
         ports: &ports,
