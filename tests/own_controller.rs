@@ -58,3 +58,34 @@ fn an_own_controller_drives_the_plant_which_ends_at_its_hold() {
     assert!((at(2.5)[l1] - at(0.0)[l1]).abs() < 1e-5);
     assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
 }
+
+/// A plant that keeps serving after a controller's Hold has written that run's CSV rows and
+/// its report by then: killed afterwards (no chance to clean up), it loses nothing of it.
+#[test]
+fn a_run_is_on_disk_at_its_hold_before_the_plant_ends() {
+    let s = Scratch::new("own-controller-kill");
+    let (csv, report) = (s.path("run.csv"), s.path("plant.json"));
+    let mut args = vec!["plant".to_string(), "--out".into()];
+    args.extend([csv.display().to_string(), "--report".into()]);
+    args.push(report.display().to_string());
+    args.extend(s.ipc_args());
+    let mut plant = Proc::spawn(&s, "plant", &sixbar(), &args);
+    let mut ctl = Proc::spawn(&s, "own", &own_controller(), &s.ipc_args());
+    ctl.wait_success(Duration::from_secs(60));
+    // the plant serves on (no --once); the Hold has put the run on disk
+    assert!(
+        sixbar_e2e::wait_until(Duration::from_secs(10), || report.exists()),
+        "no report after the Hold\n{}",
+        plant.output()
+    );
+    plant.kill9();
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["trajectory_rows"], 501, "5 s every 10 ms: {r}");
+    assert_eq!(r["commands"]["accepted"], 5001, "{r}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(text.lines().count(), 502, "the header and every row");
+    assert!(
+        text.lines().last().unwrap().starts_with("5,"),
+        "ends at t = 5 s"
+    );
+}

@@ -44,6 +44,11 @@ pub const PAPER_CLAIMS: PaperClaims = PaperClaims {
     duration_s: 60.0,
 };
 
+/// An `f64` that JSON writes as `null` when it is infinite (serde_json has no infinity).
+fn null_is_infinite<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::INFINITY))
+}
+
 /// Measured locomotion metrics of one run.
 #[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
 pub struct LocomotionMetrics {
@@ -67,7 +72,9 @@ pub struct LocomotionMetrics {
     pub bar_lengths_per_s: f64,
     /// Sum over bars of the measured length changes `sum |dL|` (m).
     pub total_stroke_m: f64,
-    /// Stroke per distance (m/m); infinite if the robot did not move.
+    /// Stroke per distance (m/m); infinite if the robot did not move (`null` in JSON, which
+    /// reads back as infinite).
+    #[serde(deserialize_with = "null_is_infinite")]
     pub stroke_per_distance: f64,
     /// Changes of the resting face (the three lowest nodes), each held at least 100 ms.
     pub tip_overs: u32,
@@ -377,6 +384,11 @@ mod tests {
         let m = r.finish();
         assert_eq!(m.distance_m, 0.0);
         assert!(m.stroke_per_distance.is_infinite());
+        // a plant report says so in JSON (`null`), and the demo reads it back
+        let json = serde_json::to_value(&m).unwrap();
+        assert!(json["stroke_per_distance"].is_null());
+        let back: LocomotionMetrics = serde_json::from_value(json).unwrap();
+        assert!(back.stroke_per_distance.is_infinite());
     }
 
     #[test]

@@ -98,6 +98,12 @@ impl<W: Write> TrajectoryWriter<W> {
         self.rows
     }
 
+    /// Flushes the rows written so far to the underlying writer (a run that ends later in a
+    /// crash keeps them).
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
+
     /// Flushes and returns the writer.
     pub fn finish(mut self) -> io::Result<W> {
         self.out.flush()?;

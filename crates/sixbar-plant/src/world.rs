@@ -1079,11 +1079,15 @@ impl World {
                     // step: across the slip it acts as a damper `mu N / |v|` (implicit, like the
                     // strings' damping; the explicit direction resolves it only for
                     // h < 2 m |v| / (mu N), a fraction of a ms at the slip speeds of Table 4)
-                    let drag = (fr.implicit_direction && stick.is_none()).then(|| {
-                        let across = V3::new(-vt.y, vt.x, 0.0) / speed;
-                        let c = mu * (hf0 / h) / speed.max(fr.stiction_velocity_m_s);
-                        (across, self.node_resp(i, across), h * c)
-                    });
+                    // (none without friction: with mu_d = 0 a fast slide has mu = 0, and a
+                    // damper of zero gain would enter the block with an infinite compliance)
+                    let drag = (fr.implicit_direction && stick.is_none())
+                        .then(|| {
+                            let across = V3::new(-vt.y, vt.x, 0.0) / speed;
+                            let c = mu * (hf0 / h) / speed.max(fr.stiction_velocity_m_s);
+                            (across, self.node_resp(i, across), h * c)
+                        })
+                        .filter(|&(_, _, b)| b > 0.0);
                     self.frows.push(FrictionRow {
                         normal: ni,
                         t1: V3::x(),

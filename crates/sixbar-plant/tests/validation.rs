@@ -323,6 +323,33 @@ fn bar_slides_above_the_friction_angle_with_dynamic_friction() {
     }
 }
 
+/// Without dynamic friction (`mu_d` = 0, a valid robot file) a bar that breaks away slides
+/// freely, `a = g sin(t)`, and the state stays finite: the implicit friction direction adds no
+/// damper of zero gain (it once made the block singular and every slide NaN).
+#[test]
+fn a_bar_without_dynamic_friction_slides_freely() {
+    let th = f64::to_radians(50.0);
+    let mut w = bar_on_slope(0.0);
+    w.config_mut().dynamic_mu = 0.0;
+    assert!(w.config().friction.implicit_direction);
+    tilt(&mut w, th, V3::x());
+    for _ in 0..300 {
+        w.step_period(1e-3, 1);
+    }
+    let (t1, v1) = (w.time_s(), w.com_velocity().x);
+    for _ in 0..500 {
+        w.step_period(1e-3, 1);
+    }
+    let (t2, v2) = (w.time_s(), w.com_velocity().x);
+    assert!(v2.is_finite() && w.com().iter().all(|c| c.is_finite()));
+    let a = (v2 - v1) / (t2 - t1);
+    let expect = G * th.sin();
+    assert!(
+        (a / expect - 1.0).abs() < 0.01,
+        "a = {a}, expected {expect}"
+    );
+}
+
 /// The substep in which a sticking contact breaks away reports (and counts) its Coulomb
 /// friction like any other: tilting past the friction angle, the friction at each foot never
 /// drops out while the bar is loaded downhill.

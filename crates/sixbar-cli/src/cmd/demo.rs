@@ -357,14 +357,28 @@ fn run_in(
         bail!("the plant did not stop within 10 s of SIGTERM");
     };
     children.plant = None;
-    if !plant_status.success() {
+    let wall = started.elapsed();
+    let plant_report: serde_json::Value = match std::fs::read_to_string(&report_path) {
+        Ok(text) => serde_json::from_str(&text).context("parsing the plant report")?,
+        Err(_) if !plant_status.success() => bail!("the plant process failed ({plant_status})"),
+        Err(e) => {
+            return Err(e).with_context(|| format!("reading {}", report_path.display()));
+        }
+    };
+    // a plant whose state stopped being finite reports the run up to there, then fails: the
+    // run is reported (the firmware faulted on the readings), and ends as an error
+    let diverged_us = plant_report["diverged_at_us"].as_u64();
+    if !plant_status.success() && diverged_us.is_none() {
         bail!("the plant process failed ({plant_status})");
     }
-    let wall = started.elapsed();
-    let text = std::fs::read_to_string(&report_path)
-        .with_context(|| format!("reading {}", report_path.display()))?;
-    let plant_report: serde_json::Value =
-        serde_json::from_str(&text).context("parsing the plant report")?;
+    let diverged = diverged_us.map(|t| {
+        format!(
+            "the plant's state stopped being finite at t = {:.3} s ({}); the metrics and the \
+             trajectory end there",
+            t as f64 * 1e-6,
+            simulate::diverged(setup.plant.dt_s)
+        )
+    });
     let fw: serde_json::Value =
         serde_json::from_str(fw_out.trim()).context("parsing the firmware summary")?;
     let metrics: LocomotionMetrics = serde_json::from_value(plant_report["metrics"].clone())
@@ -397,7 +411,7 @@ fn run_in(
             firmware: &fw,
         };
         println!("{}", serde_json::to_string_pretty(&out)?);
-        return ended(faulted, &fw);
+        return ended(faulted, &fw, diverged);
     }
     println!(
         "sixbar demo: {} ({}), {:.1} s of gait, plant and firmware processes over iceoryx2 ({}, instance {instance:?})",
@@ -466,7 +480,10 @@ fn run_in(
             setup.every_us as f64 / 1e3
         );
     }
-    ended(faulted, &fw)
+    if let Some(d) = &diverged {
+        println!("plant: {d}");
+    }
+    ended(faulted, &fw, diverged)
 }
 
 /// A demo that ran to its end with the firmware's controller in `Fault`: everything was printed
@@ -490,7 +507,7 @@ impl std::fmt::Display for EndedFaulted {
 
 impl std::error::Error for EndedFaulted {}
 
-fn ended(faulted: bool, fw: &serde_json::Value) -> anyhow::Result<()> {
+fn ended(faulted: bool, fw: &serde_json::Value, diverged: Option<String>) -> anyhow::Result<()> {
     if faulted {
         let state = fw["final_state_debug"].as_str().unwrap_or("a fault");
         return Err(EndedFaulted {
@@ -498,5 +515,8 @@ fn ended(faulted: bool, fw: &serde_json::Value) -> anyhow::Result<()> {
         }
         .into());
     }
-    Ok(())
+    match diverged {
+        Some(d) => bail!("{d}"),
+        None => Ok(()),
+    }
 }

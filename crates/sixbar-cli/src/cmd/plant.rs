@@ -195,6 +195,9 @@ pub struct PlantReport {
     pub realtime: Option<RealtimeReport>,
     /// Ended by SIGINT/SIGTERM.
     pub terminated_by_signal: bool,
+    /// Plant time at which the state stopped being finite (the integration diverged): the
+    /// recording stops there, and the run ends at the next Hold with an error.
+    pub diverged_at_us: Option<u64>,
 }
 
 /// Why the serving loop ended early.
@@ -230,11 +233,101 @@ struct Link<'a> {
     last_readings: BankReadings,
     last_rejection_log: Option<Instant>,
     last_snapshot: Option<Snapshot>,
+    diverged_at_us: Option<u64>,
     gait_start_us: Option<u64>,
     record_us: Option<u64>,
 }
 
+impl<'a> Link<'a> {
+    /// The link of a settled `plant` behind `ports`, recording into `trajectory` (and the
+    /// metrics) for `record_us` from the gait start (`None`: until the end).
+    fn new(
+        args: &'a Args,
+        ports: &'a PlantPorts,
+        plant: &Plant,
+        trajectory: Option<TrajectoryWriter<BufWriter<File>>>,
+        record_us: Option<u64>,
+    ) -> anyhow::Result<Self> {
+        let period_u32 = u32::try_from(args.period_us).with_context(|| {
+            format!(
+                "--period-us {} does not fit a command frame",
+                args.period_us
+            )
+        })?;
+        Ok(Link {
+            args,
+            ports,
+            gate: CommandGate::new(limits(plant)).with_period(period_u32),
+            report: CommandReport::default(),
+            flags: PlantFlags::default()
+                .with(PlantFlags::LOCKSTEP, args.clock == PlantClock::Lockstep),
+            last_firmware: None,
+            state_seq: 0,
+            telemetry_seq: 0,
+            metrics: match args.heading_rad {
+                Some(h) if h.is_finite() => {
+                    MetricsRecorder::new(plant.robot().params()).with_heading(h)
+                }
+                Some(h) => bail!("--heading-rad must be a finite number of radians, got {h}"),
+                None => MetricsRecorder::new(plant.robot().params()),
+            },
+            trajectory,
+            io_error: None,
+            observed: 0,
+            last_observed_us: None,
+            last_readings: plant.readings(),
+            last_rejection_log: None,
+            last_snapshot: None,
+            diverged_at_us: None,
+            gait_start_us: None,
+            record_us,
+        })
+    }
+}
+
 impl Link<'_> {
+    /// The report of the run so far.
+    fn report(
+        &self,
+        plant: &Plant,
+        realtime: Option<RealtimeReport>,
+        terminated_by_signal: bool,
+    ) -> PlantReport {
+        PlantReport {
+            instance: self.args.instance.clone(),
+            clock: self.args.clock,
+            session: format!("{:08x}", self.ports.session()),
+            time_us: plant.time_us(),
+            periods: plant.time_us() / self.args.period_us,
+            commands: self.report,
+            gait_start_us: self.gait_start_us,
+            metrics: self.metrics.finish(),
+            trajectory_rows: self.trajectory.as_ref().map_or(0, |w| w.rows()),
+            realtime,
+            terminated_by_signal,
+            diverged_at_us: self.diverged_at_us,
+        }
+    }
+
+    /// At a Hold (a firmware finished): the CSV rows so far go to the file, and `--report`
+    /// describes the run up to here, so that a plant that dies later loses nothing of it.
+    fn checkpoint(&mut self, plant: &Plant) {
+        if let Some(w) = self.trajectory.as_mut()
+            && self.io_error.is_none()
+            && let Err(e) = w.flush()
+        {
+            self.io_error = Some(e);
+        }
+        if let Some(p) = &self.args.report
+            && let Err(e) = write_report(p, &self.report(plant, None, false))
+        {
+            self.log(
+                plant.time_us(),
+                format_args!("writing the report failed: {e:#}"),
+            );
+        }
+    }
+
     fn log(&self, t_us: u64, msg: std::fmt::Arguments<'_>) {
         if !self.args.quiet {
             eprintln!(
@@ -393,8 +486,23 @@ impl Link<'_> {
             return;
         }
         self.last_observed_us = Some(snap.time_us);
-        self.last_snapshot = Some(snap);
-        self.record(&snap);
+        if self.diverged_at_us.is_none() && !plant.is_finite() {
+            self.diverged_at_us = Some(snap.time_us);
+            self.log(
+                snap.time_us,
+                format_args!(
+                    "error: {}; the recording (CSV, metrics) stops here, and the run ends at \
+                     the next Hold or silence",
+                    simulate::diverged(plant.config().dt_s)
+                ),
+            );
+        }
+        // the sensor frames still go out (a firmware faults on their non-finite readings),
+        // but nothing non-finite is recorded
+        if self.diverged_at_us.is_none() {
+            self.last_snapshot = Some(snap);
+            self.record(&snap);
+        }
         if self
             .observed
             .is_multiple_of(self.args.telemetry_every.max(1))
@@ -536,32 +644,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.clock == PlantClock::Lockstep,
         ))
         .context("publishing the plant's configuration")?;
-    let mut link = Link {
-        args: &args,
-        ports: &ports,
-        gate: CommandGate::new(limits(&plant)).with_period(period_u32),
-        report: CommandReport::default(),
-        flags: PlantFlags::default().with(PlantFlags::LOCKSTEP, args.clock == PlantClock::Lockstep),
-        last_firmware: None,
-        state_seq: 0,
-        telemetry_seq: 0,
-        metrics: match args.heading_rad {
-            Some(h) if h.is_finite() => {
-                MetricsRecorder::new(plant.robot().params()).with_heading(h)
-            }
-            Some(h) => bail!("--heading-rad must be a finite number of radians, got {h}"),
-            None => MetricsRecorder::new(plant.robot().params()),
-        },
-        trajectory,
-        io_error: None,
-        observed: 0,
-        last_observed_us: None,
-        last_readings: plant.readings(),
-        last_rejection_log: None,
-        last_snapshot: None,
-        gait_start_us: None,
-        record_us,
-    };
+    let mut link = Link::new(&args, &ports, &plant, trajectory, record_us)?;
     link.log(
         0,
         format_args!(
@@ -603,30 +686,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let path = args.out.as_deref().unwrap_or(Path::new("--out"));
         format!("writing the trajectory CSV {}", path.display())
     };
-    let trajectory_rows = match link.trajectory.take() {
-        Some(w) => {
-            let rows = w.rows();
-            w.finish().with_context(csv_context)?;
-            rows
-        }
-        None => 0,
-    };
+    let report = link.report(&plant, realtime, matches!(halt, Some(Halt::Terminated)));
+    if let Some(w) = link.trajectory.take() {
+        w.finish().with_context(csv_context)?;
+    }
     if let Some(e) = link.io_error.take() {
         return Err(e).with_context(csv_context);
     }
-    let report = PlantReport {
-        instance: args.instance.clone(),
-        clock: args.clock,
-        session: format!("{:08x}", ports.session()),
-        time_us: plant.time_us(),
-        periods: plant.time_us() / args.period_us,
-        commands: link.report,
-        gait_start_us: link.gait_start_us,
-        metrics: link.metrics.finish(),
-        trajectory_rows,
-        realtime,
-        terminated_by_signal: matches!(halt, Some(Halt::Terminated)),
-    };
     if let Some(p) = &args.report {
         write_report(p, &report)?;
     }
@@ -655,8 +721,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             report.commands.firmware_sessions
         ),
     );
-    match halt {
-        Some(Halt::Ipc(e)) => Err(e.into()),
+    match (halt, report.diverged_at_us) {
+        (Some(Halt::Ipc(e)), _) => Err(e.into()),
+        (_, Some(t)) => bail!(
+            "{} (at t = {:.3} s); the report and the CSV hold the run up to there",
+            simulate::diverged(plant.config().dt_s),
+            t as f64 * 1e-6
+        ),
         _ => Ok(()),
     }
 }
@@ -712,6 +783,10 @@ fn serve_lockstep(
                         return Err(Halt::Terminated);
                     }
                     let silent = since.elapsed();
+                    if silent >= command_timeout && l.diverged_at_us.is_some() {
+                        // the firmware has stopped (or died) on the diverged state
+                        return Ok(None);
+                    }
                     if silent >= command_timeout {
                         if !l.flags.has(PlantFlags::COMMAND_TIMEOUT) {
                             l.set_braked(t_us, true, true, "no commands: simulated time waits");
@@ -736,8 +811,9 @@ fn serve_lockstep(
             },
             |p| link.borrow_mut().observe(p),
         );
+        link.borrow_mut().checkpoint(plant);
         match result {
-            Ok(_) if args.once => return None,
+            Ok(_) if args.once || link.borrow().diverged_at_us.is_some() => return None,
             Ok(_) => continue,
             Err(h) => return Some(h),
         }
@@ -794,11 +870,15 @@ fn serve_realtime(
                 last_command = Some(woke);
                 plant.set_brakes(true);
                 link.set_braked(t, true, false, "Hold command");
-                held = args.once;
+                link.checkpoint(plant);
+                held = args.once || link.diverged_at_us.is_some();
             }
             None => {
                 let silent =
                     last_command.is_none_or(|at| woke.duration_since(at) >= command_timeout);
+                if silent && link.diverged_at_us.is_some() {
+                    break None;
+                }
                 if silent {
                     if last_command.is_some() && !link.flags.has(PlantFlags::COMMAND_TIMEOUT) {
                         plant.set_brakes(true);
@@ -846,6 +926,51 @@ mod tests {
 
     fn parse(args: &[String]) -> Args {
         try_parse(args).unwrap()
+    }
+
+    /// A plant whose state stops being finite records nothing from there on (no NaN rows, the
+    /// metrics of the finite part) and says when it happened; the run then ends with an error.
+    #[test]
+    fn a_diverged_state_stops_the_recording() {
+        let prefix = format!("sxdiv{}_", std::process::id());
+        let args = parse(&[
+            "--instance".into(),
+            "unit-diverge".into(),
+            "--prefix".into(),
+            prefix,
+            "-q".into(),
+        ]);
+        let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref()).unwrap();
+        let ports = PlantPorts::open(&ipc).unwrap();
+        let mut plant = Plant::paper();
+        plant.settle();
+        let mut link = Link::new(&args, &ports, &plant, None, None).unwrap();
+        link.observe(&plant);
+        link.start_window(plant.time_us());
+        for _ in 0..20 {
+            plant.advance(1000);
+            link.observe(&plant);
+        }
+        let before = link.metrics.finish();
+        assert!(link.diverged_at_us.is_none() && before.duration_s > 0.0);
+        // a state no integration survives
+        let s = plant.snapshot();
+        plant.set_state(&s.nodes_m, &[[1e300; 3]; 12]).unwrap();
+        plant.advance(1000);
+        plant.advance(1000);
+        assert!(!plant.is_finite());
+        link.observe(&plant);
+        assert_eq!(link.diverged_at_us, Some(plant.time_us()));
+        let after = link.metrics.finish();
+        assert_eq!(
+            after.duration_s, before.duration_s,
+            "nothing recorded after it"
+        );
+        assert!(after.distance_m.is_finite());
+        assert!(
+            link.last_snapshot
+                .is_some_and(|s| s.nodes_m.iter().flatten().all(|c| c.is_finite()))
+        );
     }
 
     #[test]

@@ -105,7 +105,7 @@ pub(super) fn spd_text(spd: f64) -> String {
 }
 
 /// What a diverged integration says: the step and the way out.
-fn diverged(dt_s: f64) -> String {
+pub(super) fn diverged(dt_s: f64) -> String {
     format!(
         "the plant's state is no longer finite: its physics step, {dt_s} s, is too coarse for \
          this robot, e.g. stiff strings on light bars; try a smaller --dt"
