@@ -56,6 +56,60 @@ fn demo_is_bit_identical_to_simulate() {
     );
 }
 
+/// A run whose controller faults (cables that go slack at the coarse step: Table 4 asks more
+/// than the servo's 400 N at 4.37 s) goes on to its end with the bars held, in one process as
+/// over iceoryx2: the same CSV byte for byte, the same metrics, and exit 3 from both.
+#[test]
+fn a_faulted_run_is_reported_whole_and_alike_by_demo_and_simulate() {
+    let s = Scratch::new("demo-faulted");
+    let run_args = [
+        "--duration",
+        "5",
+        "--dt",
+        "1e-3",
+        "--string-law",
+        "tension-only",
+        "--json",
+    ];
+    let faulted = |name: &str, args: Vec<String>| {
+        let csv = s.path(&format!("{name}.csv"));
+        let mut a = args;
+        a.extend(["--out".into(), csv.display().to_string()]);
+        let mut p = Proc::spawn(&s, name, &sixbar(), &a);
+        let status = p.wait(Duration::from_secs(120));
+        assert_eq!(status.code(), Some(3), "{}", p.output());
+        assert!(
+            p.stderr()
+                .contains("the run ended with the controller in Fault(Actuator"),
+            "{}",
+            p.output()
+        );
+        (p.json(), std::fs::read(&csv).expect("the CSV"))
+    };
+    let strings = |a: &[&str]| a.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+    let (sim, sim_csv) = faulted(
+        "simulate",
+        strings(&[&["simulate"][..], &run_args].concat()),
+    );
+    assert!(
+        sim["fault"]
+            .as_str()
+            .is_some_and(|f| f.starts_with("controller fault at 4.372 s: actuator L1")),
+        "{sim}"
+    );
+    let mut demo_args = strings(&[&["demo"][..], &run_args].concat());
+    demo_args.extend(s.ipc_args());
+    let (demo, demo_csv) = faulted("demo", demo_args);
+    assert_eq!(sim["metrics"]["duration_s"], 5.0, "the whole run");
+    assert_eq!(sim_csv.iter().filter(|&&b| b == b'\n').count(), 502);
+    assert!(
+        demo_csv == sim_csv,
+        "the demo's trajectory differs from simulate's"
+    );
+    assert_eq!(demo["metrics"], sim["metrics"], "metrics differ");
+    assert_eq!(demo["controller_state"], sim["controller_state"]);
+}
+
 /// The closed-loop rolling gait over iceoryx2 (issue 8): the same trajectory, metrics and
 /// account of its actions as in one process, and both runs' logs replay bit for bit (the
 /// header carries the gait's setup; replay derives its face/action table again).

@@ -376,7 +376,7 @@ fn run_in(
             "the plant's state stopped being finite at t = {:.3} s ({}); the metrics and the \
              trajectory end there",
             t as f64 * 1e-6,
-            simulate::diverged(setup.plant.dt_s)
+            simulate::diverged_text(setup.plant.dt_s)
         )
     });
     let fw: serde_json::Value =

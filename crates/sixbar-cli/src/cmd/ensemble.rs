@@ -88,7 +88,12 @@ pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
                             robot: robot.clone(),
                             ..setup.clone()
                         };
+                        // a member whose controller faulted has no result to average
                         let outcome = simulate(&member, None, None)
+                            .and_then(|o| match &o.fault {
+                                Some(f) => Err(anyhow::anyhow!("{f}")),
+                                None => Ok(o),
+                            })
                             .with_context(|| format!("ensemble member `{name}`"));
                         ran.push((i, outcome));
                     }

@@ -493,7 +493,7 @@ impl Link<'_> {
                 format_args!(
                     "error: {}; the recording (CSV, metrics) stops here, and the run ends at \
                      the next Hold or silence",
-                    simulate::diverged(plant.config().dt_s)
+                    simulate::diverged_text(plant.config().dt_s)
                 ),
             );
         }
@@ -725,7 +725,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (Some(Halt::Ipc(e)), _) => Err(e.into()),
         (_, Some(t)) => bail!(
             "{} (at t = {:.3} s); the report and the CSV hold the run up to there",
-            simulate::diverged(plant.config().dt_s),
+            simulate::diverged_text(plant.config().dt_s),
             t as f64 * 1e-6
         ),
         _ => Ok(()),

@@ -15,7 +15,7 @@ use sixbar_firmware::options::{
 };
 use sixbar_firmware::rolling_report::RollingLog;
 pub use sixbar_firmware::rolling_report::RollingReport;
-use sixbar_hal::BankReadings;
+use sixbar_hal::{BankCommand, BankReadings};
 use sixbar_model::Robot;
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder, PAPER_CLAIMS, PaperClaims};
 use sixbar_plant::trajectory::TrajectoryWriter;
@@ -105,7 +105,7 @@ pub(super) fn spd_text(spd: f64) -> String {
 }
 
 /// What a diverged integration says: the step and the way out.
-pub(super) fn diverged(dt_s: f64) -> String {
+pub(super) fn diverged_text(dt_s: f64) -> String {
     format!(
         "the plant's state is no longer finite: its physics step, {dt_s} s, is too coarse for \
          this robot, e.g. stiff strings on light bars; try a smaller --dt"
@@ -115,7 +115,7 @@ pub(super) fn diverged(dt_s: f64) -> String {
 /// Refuses to start a gait on a plant whose settling diverged.
 pub fn check_settled(plant: &Plant, dt_s: f64) -> anyhow::Result<()> {
     if !plant.is_finite() {
-        bail!("settling the robot failed: {}", diverged(dt_s));
+        bail!("settling the robot failed: {}", diverged_text(dt_s));
     }
     Ok(())
 }
@@ -341,6 +341,13 @@ pub struct Outcome {
     pub lockstep: LockstepSummary,
     /// Controller state at the end.
     pub controller_state: String,
+    /// The first controller fault, when and why (`None`: none). The run goes on to its end
+    /// with the bars held, as the firmware's does in the demo; a diverged plant (a non-finite
+    /// reading) ends it there.
+    pub fault: Option<String>,
+    /// That fault was a non-finite reading: the plant's integration diverged.
+    #[serde(skip)]
+    pub diverged: bool,
     /// Measured metrics.
     pub metrics: LocomotionMetrics,
     /// The paper's claims.
@@ -450,12 +457,14 @@ fn simulate_with<G: sixbar_control::Gait>(
     // homing first: allow up to 10 s of it on top of the gait
     let max_periods = (setup.duration_us + 10_000_000) / period + 1;
     let mut io_error: Option<anyhow::Error> = None;
+    let mut fault: Option<String> = None;
+    let mut diverged = false;
     let duration = setup.duration_us;
     let t0 = Instant::now();
     let lockstep = run_lockstep(
         &mut plant,
         max_periods,
-        |t, r: &BankReadings| {
+        |t, r: &BankReadings| -> Result<Option<BankCommand>, String> {
             if rec.borrow().done(t) {
                 return Ok(None);
             }
@@ -464,17 +473,24 @@ fn simulate_with<G: sixbar_control::Gait>(
                 c.tick(t, Ok(r), &out);
             }
             inspect(ctrl.gait());
-            if let State::Fault(reason) = out.state {
-                // a non-finite reading of this in-process plant means its integration diverged
-                let hint = if matches!(reason, FaultReason::NonFiniteReading(_)) {
-                    format!(" ({})", diverged(setup.plant.dt_s))
+            if let State::Fault(reason) = out.state
+                && fault.is_none()
+            {
+                // a non-finite reading of this in-process plant means its integration diverged:
+                // nothing after it means anything, the run ends here
+                diverged = matches!(reason, FaultReason::NonFiniteReading(_));
+                let hint = if diverged {
+                    format!(" ({})", diverged_text(setup.plant.dt_s))
                 } else {
                     String::new()
                 };
-                return Err(format!(
+                fault = Some(format!(
                     "controller fault at {:.3} s: {reason}{hint}",
                     t as f64 * 1e-6
                 ));
+                if diverged {
+                    return Ok(None);
+                }
             }
             if out.gait_time_us.is_some() {
                 rec.borrow_mut()
@@ -487,7 +503,9 @@ fn simulate_with<G: sixbar_control::Gait>(
             if let Some(c) = capture {
                 c.plant(p);
             }
+            // a diverged state is not recorded (the next tick ends the run on it)
             if io_error.is_none()
+                && p.is_finite()
                 && let Err(e) = rec.borrow_mut().observe(p)
             {
                 io_error = Some(e);
@@ -515,6 +533,8 @@ fn simulate_with<G: sixbar_control::Gait>(
         gait_start_us,
         lockstep,
         controller_state: format!("{:?}", ctrl.state()),
+        fault,
+        diverged,
         metrics,
         paper: PAPER_CLAIMS,
         csv_rows,
@@ -846,7 +866,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 "  threads (docs/benchmarks.md: what limits it, and MuJoCo on the same model)."
             );
         }
-        return Ok(());
+        return ended(&o);
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&o)?);
@@ -861,7 +881,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             );
         }
     }
-    Ok(())
+    ended(&o)
+}
+
+/// A run whose controller faulted is reported like any other, and then ends as an error: exit
+/// 3 ([`EndedFaulted`], as `sixbar demo` and the firmware), or 2 for a diverged plant, whose
+/// results end where it diverged.
+fn ended(o: &Outcome) -> anyhow::Result<()> {
+    match &o.fault {
+        None => Ok(()),
+        Some(f) if o.diverged => bail!("{f}; the results above are of the run up to there"),
+        Some(f) => Err(super::demo::EndedFaulted {
+            state: format!("{} after the {f}", o.controller_state),
+        }
+        .into()),
+    }
 }
 
 #[cfg(test)]
