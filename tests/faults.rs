@@ -292,3 +292,55 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
         replay.output()
     );
 }
+
+/// `sixbar plant --once` (lockstep) whose firmware dies without a Hold ends by itself once it
+/// has cleaned up the dead node: an error, and the report and CSV of the run up to there.
+#[test]
+fn a_once_plant_ends_when_its_firmware_dies() {
+    let s = Scratch::new("once-firmware-dies");
+    let (csv, report) = (s.path("run.csv"), s.path("plant.json"));
+    let mut args: Vec<String> = ["plant", "--once", "--out"]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    args.extend([csv.display().to_string(), "--report".into()]);
+    args.push(report.display().to_string());
+    args.extend(s.ipc_args());
+    let mut p = Proc::spawn(&s, "plant", &sixbar(), &args);
+    let mut fw_args: Vec<String> = vec!["--duration".into(), "600".into()];
+    fw_args.extend(s.ipc_args());
+    let mut fw = Proc::spawn(&s, "fw", &firmware(), &fw_args);
+    let mut obs = Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(20), |o| o
+            .sensor
+            .is_some_and(|f| f.time_us > 300_000)),
+        "the run did not get going\n{}",
+        fw.output()
+    );
+    drop(obs);
+    fw.kill9();
+    let killed = Instant::now();
+    let status = p.wait(Duration::from_secs(30));
+    assert_eq!(status.code(), Some(2), "{}", p.output());
+    assert!(
+        killed.elapsed() < Duration::from_secs(10),
+        "{:?}",
+        killed.elapsed()
+    );
+    assert!(
+        p.stderr()
+            .contains("--once: the firmware died without a Hold"),
+        "{}",
+        p.output()
+    );
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let rows = r["trajectory_rows"].as_u64().unwrap();
+    assert!(rows > 20, "{r}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(
+        text.lines().count() as u64,
+        rows + 1,
+        "the header and every row"
+    );
+}

@@ -16,7 +16,9 @@
 //!
 //! A `Hold` command (a firmware that shuts down) ends a lockstep run or engages the brakes in
 //! real time; the plant keeps serving and a restarted firmware takes over where the sequence
-//! numbers left off (with `--once` the plant ends there instead). While silent, the plant
+//! numbers left off (with `--once` the plant ends there instead, or with an error when the
+//! firmware dies without a Hold). At every Hold the CSV is flushed and `--report` written
+//! (the run so far). While silent, the plant
 //! removes the resources of dead nodes. SIGINT or SIGTERM end it cleanly; the report (metrics
 //! of section 3.2, counters) goes to `--report` and, with `--json`, to stdout.
 
@@ -94,7 +96,8 @@ pub struct Args {
     #[arg(long, default_value_t = 1000, value_name = "US")]
     pub period_us: u64,
     /// Serve one run only: end (report, CSV, exit 0) at the first `Hold` command instead of
-    /// waiting for the next firmware. For scripts that start a plant per controller run.
+    /// waiting for the next firmware. For scripts that start a plant per controller run. A
+    /// firmware that dies without a Hold ends it too (report, CSV, and an error).
     #[arg(long)]
     pub once: bool,
     /// The plant model.
@@ -205,6 +208,8 @@ pub struct PlantReport {
 enum Halt {
     /// SIGINT/SIGTERM.
     Terminated,
+    /// `--once`: the firmware died (its node is gone) without sending a Hold.
+    FirmwareGone,
     /// The transport failed.
     Ipc(IpcError),
 }
@@ -526,6 +531,12 @@ impl Link<'_> {
         self.observed += 1;
     }
 
+    /// `--once` and a firmware had connected, but nobody publishes commands any more: it died
+    /// without a Hold (its node was cleaned up while the plant was silent).
+    fn once_and_firmware_gone(&self) -> bool {
+        self.args.once && self.last_firmware.is_some() && self.ports.commands.publishers() == 0
+    }
+
     /// While waiting for commands: serve late subscribers, and remove dead nodes' resources.
     fn while_silent(&mut self, t_us: u64, last_cleanup: &mut Option<Instant>) {
         let _ = self.ports.serve_late_joiners();
@@ -723,6 +734,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     match (halt, report.diverged_at_us) {
         (Some(Halt::Ipc(e)), _) => Err(e.into()),
+        (Some(Halt::FirmwareGone), _) => bail!(
+            "--once: the firmware died without a Hold (its node is gone) at t = {:.3} s; the \
+             report and the CSV hold the run up to there",
+            report.time_us as f64 * 1e-6
+        ),
         (_, Some(t)) => bail!(
             "{} (at t = {:.3} s); the report and the CSV hold the run up to there",
             simulate::diverged_text(plant.config().dt_s),
@@ -798,6 +814,9 @@ fn serve_lockstep(
                             last_beat = Instant::now();
                         }
                         l.while_silent(t_us, &mut last_cleanup);
+                        if l.once_and_firmware_gone() {
+                            return Err(Halt::FirmwareGone);
+                        }
                     } else {
                         let _ = l.ports.serve_late_joiners();
                     }
@@ -885,6 +904,9 @@ fn serve_realtime(
                         link.set_braked(t, true, true, "no commands within the command timeout");
                     }
                     link.while_silent(t, &mut last_cleanup);
+                    if link.once_and_firmware_gone() {
+                        break Some(Halt::FirmwareGone);
+                    }
                 }
             }
         }
