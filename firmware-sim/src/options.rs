@@ -260,7 +260,8 @@ pub fn parse_preload_pose(s: &str) -> Result<PreloadPose, String> {
     s.parse::<PreloadPose>().map_err(|e| format!("`{s}`: {e}"))
 }
 
-/// `I,J,K` (1-based, distinct, 1..=12) to 0-based node indices.
+/// `I,J,K` (1-based, distinct, 1..=12; each may be written `nI`, as the messages name the
+/// nodes) to 0-based node indices.
 pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if parts.len() != 3 {
@@ -268,7 +269,8 @@ pub fn parse_face(s: &str) -> Result<[usize; 3], String> {
     }
     let mut f = [0usize; 3];
     for (i, p) in parts.iter().enumerate() {
-        let n: usize = p
+        let digits = p.strip_prefix(['n', 'N']).unwrap_or(p);
+        let n: usize = digits
             .parse()
             .map_err(|_| format!("`{p}` is not a node number"))?;
         if !(1..=12).contains(&n) {
@@ -880,6 +882,9 @@ mod tests {
     #[test]
     fn faces_and_points_parse_strictly() {
         assert_eq!(parse_face("5,11,12").unwrap(), [4, 10, 11]);
+        // as the messages name them
+        assert_eq!(parse_face("n5,n11,N12").unwrap(), [4, 10, 11]);
+        assert!(parse_face("nn5,11,12").is_err());
         assert!(parse_face("5,5,12").is_err());
         assert!(parse_face("0,1,2").is_err());
         assert!(parse_face("1,2").is_err());

@@ -65,6 +65,19 @@ pub enum PlantError {
         /// The hull's faces (0-based, each sorted).
         valid: Vec<[usize; 3]>,
     },
+    /// The requested resting face is a face of the Table 2 hull but not of the self-stressed
+    /// form that cables prestressed in it contract the robot to before it is put down, so the
+    /// robot could not rest on it.
+    #[error("{} is not a face of the self-stressed form the cables contract the robot to before \
+             it is put down (tension-only strings, --preload-pose self-stressed); its faces: {}",
+        face_name(.face),
+        .valid.iter().map(face_name).collect::<Vec<_>>().join(" "))]
+    RestFaceNotOnRelaxedForm {
+        /// The requested nodes (0-based).
+        face: [usize; 3],
+        /// The self-stressed form's faces (0-based, each sorted).
+        valid: Vec<[usize; 3]>,
+    },
     /// The node set has no proper convex hull (degenerate geometry).
     #[error("the robot's nodes have no proper convex hull (degenerate geometry)")]
     DegenerateHull,

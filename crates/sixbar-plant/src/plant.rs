@@ -221,12 +221,12 @@ impl Plant {
         let known =
             hull.find(want).is_some() || relaxed_hull.is_some_and(|h| h.find(want).is_some());
         if !known {
-            let mut valid: Vec<[usize; 3]> = hull
-                .faces()
-                .iter()
-                .chain(relaxed_hull.iter().flat_map(|h| h.faces()))
-                .map(|f| f.sorted())
-                .collect();
+            // the faces it can rest on: the self-stressed form's where cables contract it
+            let faces = match &relaxed_hull {
+                Some(h) => h.faces(),
+                None => hull.faces(),
+            };
+            let mut valid: Vec<[usize; 3]> = faces.iter().map(|f| f.sorted()).collect();
             valid.sort_unstable();
             valid.dedup();
             return Err(PlantError::UnknownRestFace {
@@ -234,6 +234,15 @@ impl Plant {
                 default: config.rest_face.is_none(),
                 valid,
             });
+        }
+        // a face asked for must be one the robot can rest on: with prestressed cables, one of
+        // the form it contracts to (the default is replaced by the nearest, see `settle`)
+        if let (Some(face), Some(h)) = (config.rest_face, relaxed_hull)
+            && h.find(face).is_none()
+        {
+            let mut valid: Vec<[usize; 3]> = h.faces().iter().map(|f| f.sorted()).collect();
+            valid.sort_unstable();
+            return Err(PlantError::RestFaceNotOnRelaxedForm { face, valid });
         }
         let reference = columns(robot.nodes());
         let positions = place_on_face(&reference, placement_face(&reference, want), p.bar_radius_m);

@@ -810,10 +810,26 @@ fn bad_parameters_are_refused_with_clear_errors() {
         ),
         Err(PlantError::UnknownRestFace { .. })
     ));
-    assert!(matches!(
-        Plant::new(Robot::paper(), cables([0, 1, 2])),
-        Err(PlantError::UnknownRestFace { ref valid, .. }) if valid.len() > 20
-    ));
+    // the faces they list are the form's, the only ones such a robot can rest on
+    let e = Plant::new(Robot::paper(), cables([0, 1, 2])).unwrap_err();
+    assert!(
+        matches!(e, PlantError::UnknownRestFace { ref valid, .. } if valid.len() == 20),
+        "{e}"
+    );
+    assert!(e.to_string().contains("n1,n3,n5"), "{e}");
+    // and a Table 2 face that is not one of the form's is refused as such, not replaced
+    // silently by the form's nearest (which only the default face is)
+    let e = Plant::new(Robot::paper(), cables([0, 1, 8])).unwrap_err();
+    assert!(
+        matches!(e, PlantError::RestFaceNotOnRelaxedForm { face: [0, 1, 8], ref valid } if valid.len() == 20),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("n1,n2,n9 is not a face of the self-stressed form"),
+        "{e}"
+    );
+    assert!(Plant::new(Robot::paper(), cables([4, 10, 11])).is_err());
     assert!(
         cfg_err(|c| c.rest_face = Some([0, 1, 12]))
             .to_string()
