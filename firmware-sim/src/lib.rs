@@ -108,11 +108,11 @@ pub struct Args {
     duration: Option<f64>,
     /// Retracted end of the stroke, also the homing length and the gait's `-` length (m);
     /// default: the robot's bar length (0.18).
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", value_parser = options::parse_length_m)]
     min_length_m: Option<f32>,
     /// Extended end of the stroke, the gait's `+` length (m); default: the robot's longest
     /// extension (0.26).
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", value_parser = options::parse_length_m)]
     max_length_m: Option<f32>,
     /// Silence of the plant after which the controller faults (milliseconds). In real time
     /// this is also how old the newest sensor frame may be.
@@ -586,14 +586,18 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     };
     let gait = args.gait.build(stroke)?;
     let period_us = u64::from(args.period_us);
-    // the plant as the log header describes it (checked only when there is a log: the plant
-    // process checks its own model)
-    let plant = match &args.record {
-        Some(_) => args.model.plant_config(period_us).context(
-            "the plant model for the log header (--robot, --dt, --string-law, --preload-pose, --rest-face)",
-        )?,
-        None => args.model.config(period_us),
-    };
+    // the plant as the log header describes it and the rolling gait's table assumes: checked
+    // like the plant process checks it (a robot built on the rest face), so that an option
+    // this process takes is never silently ignored
+    let plant = args
+        .model
+        .plant_config(period_us)
+        .context("the plant model (--robot, --dt, --string-law, --preload-pose, --rest-face)")?;
+    sixbar_plant::Plant::new(robot.clone(), plant).map_err(|e| {
+        anyhow::anyhow!(
+            "the plant model (--robot, --dt, --string-law, --preload-pose, --rest-face): {e}"
+        )
+    })?;
     let config = ControllerConfig {
         sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
         ..controller_config(stroke, period_us, gait.max_rate_m_per_s)
@@ -886,7 +890,13 @@ fn lockstep_give_up(args: &Args) -> anyhow::Result<Duration> {
     Duration::try_from_secs_f64(s)
         .ok()
         .filter(|d| !d.is_zero())
-        .with_context(|| format!("--lockstep-give-up-s must be > 0 s, got {s}"))
+        .with_context(|| {
+            format!(
+                "--lockstep-give-up-s must be a positive number of seconds (at most {:e}), got {}",
+                u64::MAX as f64,
+                sixbar_model::MessageNumber(s)
+            )
+        })
 }
 
 /// Why a lockstep plant answers no command, from its newest sensor frame (`latest`: the frame
@@ -1090,6 +1100,26 @@ mod tests {
         let why = why_unanswered(Some((&quiet, Duration::from_secs(11))), give_up);
         assert!(why.contains("it died or hangs"), "{why}");
         assert!(why_unanswered(None, give_up).contains("no sensor frame came"));
+    }
+
+    /// The plant-model options are checked whether or not there is a log to describe them in.
+    #[test]
+    fn plant_model_options_are_checked_without_a_log() {
+        for (flag, value, expect) in [
+            ("--dt", "3e-4", "dt_s"),
+            ("--rest-face", "1,2,3", "is not a face"),
+        ] {
+            let args = Args::try_parse_from([
+                "sixbar-firmware",
+                flag,
+                value,
+                "--instance",
+                "unit-model-options",
+            ])
+            .unwrap();
+            let e = format!("{:#}", run(args).unwrap_err());
+            assert!(e.contains("the plant model") && e.contains(expect), "{e}");
+        }
     }
 
     #[test]

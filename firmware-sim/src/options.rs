@@ -243,8 +243,27 @@ pub fn parse_rate(s: &str) -> Result<f32, String> {
     let narrowed = rate as f32;
     if !(rate.is_finite() && rate > 0.0 && narrowed.is_finite() && narrowed > 0.0) {
         return Err(format!(
-            "must be a positive number of m/s, got {}",
+            "must be a positive number of m/s that a 32-bit float holds ({:e} .. {:e}), got {}",
+            f32::MIN_POSITIVE,
+            f32::MAX,
             sixbar_model::MessageNumber(rate)
+        ));
+    }
+    Ok(narrowed)
+}
+
+/// A length in metres for a 32-bit controller: finite, positive, and held by an `f32` (it
+/// would otherwise become infinite, or zero, on the way in).
+pub fn parse_length_m(s: &str) -> Result<f32, String> {
+    let l: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}` is not a number of metres"))?;
+    let narrowed = l as f32;
+    if !(l.is_finite() && l > 0.0 && narrowed.is_finite() && narrowed > 0.0) {
+        return Err(format!(
+            "must be a positive number of metres that a 32-bit float holds, got {}",
+            sixbar_model::MessageNumber(l)
         ));
     }
     Ok(narrowed)
@@ -552,10 +571,19 @@ impl RollingArgs {
     fn goal(&self) -> anyhow::Result<Goal> {
         match self.goto {
             Some([x, y]) => Goal::point(x, y, self.goto_tolerance).ok_or_else(|| {
-                anyhow::anyhow!(
-                    "--goto-tolerance must be a positive number of metres, got {}",
-                    self.goto_tolerance
-                )
+                let max = Goal::MAX_POINT_M;
+                if x.abs() > max || y.abs() > max {
+                    anyhow::anyhow!(
+                        "--goto must lie within {max:e} m of the start along x and y, got \
+                         {x:e},{y:e}"
+                    )
+                } else {
+                    anyhow::anyhow!(
+                        "--goto-tolerance must be a positive number of metres up to {max:e}, \
+                         got {}",
+                        self.goto_tolerance
+                    )
+                }
             }),
             None => Goal::heading_deg(self.heading.unwrap_or(45.0))
                 .ok_or_else(|| anyhow::anyhow!("invalid --heading")),
@@ -575,12 +603,18 @@ impl GaitOptions {
         if let Some(h) = r.heading
             && !(h.is_finite() && h.abs() <= 360.0)
         {
-            bail!("--heading must be a finite number of degrees within -360..360, got {h}");
+            bail!(
+                "--heading must be a finite number of degrees within -360..360, got {}",
+                sixbar_model::MessageNumber(h)
+            );
         }
         if let Some(rate) = b.max_rate
             && !(rate.is_finite() && rate > 0.0)
         {
-            bail!("--max-rate must be a positive number of m/s, got {rate}");
+            bail!(
+                "--max-rate must be a positive number of m/s, got {}",
+                sixbar_model::MessageNumber(f64::from(rate))
+            );
         }
         let (choice, name) = if b.is_rolling() {
             let config = RollingConfig {
@@ -877,6 +911,23 @@ mod tests {
         assert_eq!(micros("duration", 1e6).unwrap(), 1_000_000_000_000);
         let e = micros("duration", 1e7).unwrap_err().to_string();
         assert!(e.contains("at most 1e6 s"), "{e}");
+    }
+
+    #[test]
+    fn lengths_and_rates_fit_a_32_bit_controller() {
+        assert_eq!(parse_length_m("0.3"), Ok(0.3));
+        for bad in ["0", "-0.1", "nan", "inf", "1e300", "1e-300", "x"] {
+            let e = parse_length_m(bad).unwrap_err();
+            assert!(e.contains("metres"), "{bad}: {e}");
+        }
+        // named as given, not as the f32 it would have become
+        assert!(parse_length_m("1e300").unwrap_err().ends_with("got 1e300"));
+        assert!(
+            parse_rate("1e300")
+                .unwrap_err()
+                .contains("32-bit float holds")
+        );
+        assert_eq!(parse_rate("0.05"), Ok(0.05));
     }
 
     #[test]

@@ -146,7 +146,7 @@ impl fmt::Display for ConfigError {
                 max_m_per_s,
             } => write!(
                 f,
-                "the gait needs {:.1} mm/s, above the rate limit of {:.1} mm/s",
+                "the gait needs {:.3} mm/s, above the rate limit of {:.3} mm/s",
                 peak_m_per_s * 1000.0,
                 max_m_per_s * 1000.0
             ),

@@ -103,13 +103,21 @@ impl Goal {
         })
     }
 
-    /// A point (m, relative to the start); `None` for non-finite values or a tolerance <= 0.
+    /// The farthest a point goal may lie from the start along either axis, and the largest
+    /// tolerance (m): 1000 km, far beyond any run, and far below where the squared distances
+    /// of the heading control would overflow (1e154 m).
+    pub const MAX_POINT_M: f64 = 1e6;
+
+    /// A point (m, relative to the start); `None` for non-finite values, a coordinate beyond
+    /// [`Self::MAX_POINT_M`], or a tolerance <= 0 or beyond it.
     pub fn point(x_m: f64, y_m: f64, tolerance_m: f64) -> Option<Self> {
-        (x_m.is_finite() && y_m.is_finite() && tolerance_m.is_finite() && tolerance_m > 0.0)
-            .then_some(Self::Point {
+        let within = |v: f64| v.abs() <= Self::MAX_POINT_M; // false for NaN
+        (within(x_m) && within(y_m) && within(tolerance_m) && tolerance_m > 0.0).then_some(
+            Self::Point {
                 xy_m: [x_m, y_m],
                 tolerance_m,
-            })
+            },
+        )
     }
 }
 
@@ -1395,6 +1403,12 @@ mod tests {
         }
         assert_eq!(Goal::heading_deg(f64::NAN), None);
         assert_eq!(Goal::point(0.0, 0.0, 0.0), None);
+        // a goal so far that the squared distances would overflow is refused, not mis-steered
+        assert_eq!(Goal::point(-1e155, 1e155, 0.1), None);
+        assert_eq!(Goal::point(1e6 + 1.0, 0.0, 0.1), None);
+        assert_eq!(Goal::point(0.0, f64::NAN, 0.1), None);
+        assert_eq!(Goal::point(1.0, 1.0, f64::INFINITY), None);
+        assert!(Goal::point(-1e6, 1e6, 0.1).is_some());
     }
 
     #[test]

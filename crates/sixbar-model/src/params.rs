@@ -205,7 +205,9 @@ impl fmt::Display for ParamError {
                 dynamic_mu,
             } => write!(
                 f,
-                "dynamic_friction ({dynamic_mu}) must not exceed static_friction ({static_mu})"
+                "dynamic_friction ({}) must not exceed static_friction ({})",
+                N(dynamic_mu),
+                N(static_mu)
             ),
             Self::PreloadTooLarge { preload_n, max_n } => write!(
                 f,
