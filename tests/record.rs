@@ -51,7 +51,8 @@ fn telemetry_times(log: &RunLog) -> Vec<u64> {
 fn demo_record_is_simulate_record_and_replays_exports_and_reports() {
     let s = Scratch::new("demo-record");
     let (sim_log, demo_log) = (s.path("sim.log"), s.path("demo.log"));
-    let run = ["--duration", "5"];
+    // a timetable run with a reference heading for its metrics: both logs carry it
+    let run = ["--duration", "5", "--heading", "30"];
     let mut a = strings(&["simulate", "--json", "--record"]);
     a.push(sim_log.display().to_string());
     a.extend(strings(&run));
@@ -66,6 +67,11 @@ fn demo_record_is_simulate_record_and_replays_exports_and_reports() {
     let (sim, rec) = (log_of(&sim_log), log_of(&demo_log));
     assert!(rec.is_complete(), "{:?}", rec.problems());
     assert_eq!(rec.header.source, "demo");
+    assert_eq!(rec.header.metrics_heading_rad, Some(30f64.to_radians()));
+    assert_eq!(
+        sim.header.metrics_heading_rad,
+        rec.header.metrics_heading_rad
+    );
     assert_eq!(rec.header.tool, sim.header.tool);
     assert_eq!(rec.header.robot, sim.header.robot);
     assert_eq!(rec.header.gait_table, sim.header.gait_table);

@@ -601,7 +601,9 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     let source = args.record_source.as_str();
     let summary = match gait.choice {
         GaitChoice::Timetable(g) => {
-            let header = run_header(source, robot.params(), &plant, &config, &g);
+            let mut header = run_header(source, robot.params(), &plant, &config, &g);
+            // the reference of the metrics, so that `sixbar report` measures as the run did
+            header.metrics_heading_rad = gait.heading_rad;
             serve(
                 &args,
                 &gait.name,
@@ -625,7 +627,7 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
                     robot_stroke.extended_m
                 )
             })?;
-            let header = rolling_header(
+            let mut header = rolling_header(
                 source,
                 robot.params(),
                 &plant,
@@ -634,6 +636,7 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
                 rs.goal,
                 inputs,
             );
+            header.metrics_heading_rad = gait.heading_rad;
             let mut log = RollingLog::new(&table);
             let summary = serve(
                 &args,

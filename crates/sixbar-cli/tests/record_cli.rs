@@ -168,6 +168,56 @@ fn files_that_are_not_logs_are_refused_clearly() {
     );
 }
 
+/// The markdown row `| name | value |` of a metrics.md.
+fn metrics_row(md: &str, name: &str) -> String {
+    md.lines()
+        .find_map(|l| l.strip_prefix(&format!("| {name} | ")))
+        .unwrap_or_else(|| panic!("no row {name:?} in {md}"))
+        .trim_end_matches(" |")
+        .to_owned()
+}
+
+#[test]
+fn report_measures_the_drift_against_the_runs_heading_as_simulate_does() {
+    let dir = tempfile::tempdir().unwrap();
+    for gait in [&[][..], &["--gait", "rolling"][..]] {
+        let log = dir.path().join("hd.log");
+        let mut a = vec!["simulate", "--duration", "2", "--heading", "90", "--json"];
+        a.extend_from_slice(gait);
+        a.extend_from_slice(&["--record", log.to_str().unwrap()]);
+        let sim = sixbar(&a);
+        assert!(sim.status.success(), "{}", text(&sim.stderr));
+        let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+        let m = &sim["metrics"];
+        assert_eq!(m["reference_heading_deg"], 90.0, "{sim}");
+        let out = dir.path().join("rep");
+        let rep = sixbar(&[
+            "report",
+            log.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--no-animation",
+        ]);
+        assert!(rep.status.success(), "{}", text(&rep.stderr));
+        let md = std::fs::read_to_string(out.join("metrics.md")).unwrap();
+        assert_eq!(
+            metrics_row(&md, "Drift reference heading (deg)"),
+            "90.0 (the run's heading)",
+            "{gait:?}"
+        );
+        let drift = |k: &str| m[k].as_f64().unwrap();
+        assert_eq!(
+            metrics_row(&md, "Lateral drift, largest / final (m)"),
+            format!(
+                "{:.4} / {:+.4}",
+                drift("lateral_drift_max_m"),
+                drift("lateral_drift_final_m")
+            ),
+            "{gait:?}"
+        );
+    }
+}
+
 #[test]
 fn simulate_record_then_replay_is_bit_identical() {
     let dir = tempfile::tempdir().unwrap();

@@ -522,6 +522,26 @@ mod tests {
         )
     }
 
+    #[test]
+    fn a_rolling_log_without_a_recorded_heading_measures_against_its_goal() {
+        use crate::metrics::DriftReference;
+        let h = reread(&rolling_log_header(Goal::heading_deg(90.0).unwrap()));
+        assert_eq!(h.metrics_heading_rad, None);
+        let (from, rad) = DriftReference::of(&h);
+        assert_eq!(from, DriftReference::RollingGoal);
+        assert!((rad.unwrap() - 90f64.to_radians()).abs() < 1e-12);
+        let h = reread(&rolling_log_header(Goal::point(0.0, -2.0, 0.1).unwrap()));
+        assert_eq!(DriftReference::of(&h).1, Some(-90f64.to_radians()));
+        // a recorded heading wins, and survives the JSON bit for bit
+        let mut h = rolling_log_header(Goal::heading_deg(90.0).unwrap());
+        h.metrics_heading_rad = Some(0.1f64.atan2(0.3));
+        let h = reread(&h);
+        assert_eq!(
+            DriftReference::of(&h),
+            (DriftReference::Recorded, Some(0.1f64.atan2(0.3)))
+        );
+    }
+
     /// The header as a reader gets it: through its JSON text.
     fn reread(h: &Header) -> Header {
         serde_json::from_str(&serde_json::to_string(h).unwrap()).unwrap()

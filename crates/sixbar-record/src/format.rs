@@ -56,6 +56,13 @@ pub struct Header {
     pub control_period_us: u64,
     /// The convex-hull face the robot was put down on (0-based node indices), if chosen.
     pub rest_face: Option<[usize; 3]>,
+    /// Reference heading of the run's metrics (rad from +x towards +y): the line that "along
+    /// heading" and the lateral drift are measured against (`--heading`, or the rolling gait's
+    /// goal direction). Absent when the run had none (the metrics then use the net direction of
+    /// travel) and in logs written before it was recorded; not written when absent, so such
+    /// headers are unchanged.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub metrics_heading_rad: Option<f64>,
     /// Anything else a writer wants to keep with the run (controller configuration, instance
     /// name, command line, ...). Readers ignore keys they do not know.
     pub extra: BTreeMap<String, serde_json::Value>,
@@ -96,6 +103,13 @@ impl Header {
                 "the header's rest face {f:?} is not three distinct nodes 0..12"
             ));
         }
+        if let Some(h) = self.metrics_heading_rad
+            && !h.is_finite()
+        {
+            return Err(format!(
+                "the header's metrics heading {h} rad is not a finite number"
+            ));
+        }
         Ok(())
     }
 }
@@ -112,6 +126,7 @@ impl Default for Header {
             dt_s: 0.0,
             control_period_us: 0,
             rest_face: None,
+            metrics_heading_rad: None,
             extra: BTreeMap::new(),
         }
     }
@@ -219,6 +234,27 @@ pub fn decode_frame(body: &mut [u8]) -> Result<&[u8], FrameFault> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_metrics_heading_is_optional_and_absent_headers_are_unchanged() {
+        let h = Header::default();
+        let text = serde_json::to_string(&h).unwrap();
+        assert!(!text.contains("metrics_heading_rad"), "{text}");
+        // a header written before the field existed reads as "no heading"
+        let old: Header = serde_json::from_str(&text).unwrap();
+        assert_eq!(old.metrics_heading_rad, None);
+        let with = Header {
+            metrics_heading_rad: Some(std::f64::consts::FRAC_PI_2),
+            ..Header::default()
+        };
+        let back: Header = serde_json::from_str(&serde_json::to_string(&with).unwrap()).unwrap();
+        assert_eq!(back, with);
+        let bad = Header {
+            metrics_heading_rad: Some(f64::NAN),
+            ..Header::default()
+        };
+        assert!(bad.validate().unwrap_err().contains("metrics heading"));
+    }
 
     #[test]
     fn frames_have_no_inner_zero_and_round_trip() {

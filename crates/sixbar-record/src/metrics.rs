@@ -5,6 +5,8 @@
 //! this module adds the figures that need the commands (the commanded stroke of eq. 31) and
 //! renders the section 3.2 table beside the paper's claims.
 
+use crate::capture::{LoggedGoal, RollingLogSetup};
+use crate::format::Header;
 use crate::series::RunSeries;
 use serde::Serialize;
 use sixbar_model::{BAR_COUNT, RobotParams, STRING_COUNT};
@@ -42,6 +44,51 @@ pub fn snapshot_from_telemetry(t: &TelemetryFrame) -> Snapshot {
     }
 }
 
+/// Where the reference line of the lateral drift (and "along heading") comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DriftReference {
+    /// The heading recorded in the header ([`Header::metrics_heading_rad`]): what `sixbar
+    /// simulate` measured against.
+    Recorded,
+    /// The rolling gait's goal in a log written before the heading was recorded: the same
+    /// heading that `sixbar simulate` derived from it.
+    RollingGoal,
+    /// No heading in the log: the net direction of travel (as `sixbar simulate` without
+    /// `--heading`; a log written before the heading was recorded may have had one).
+    NetDirection,
+}
+
+impl DriftReference {
+    /// Where the reference of a log's metrics comes from and its heading (rad), as `sixbar
+    /// simulate` chose it: the recorded heading, else the direction of the rolling gait's goal,
+    /// else none (the net direction of travel).
+    pub fn of(h: &Header) -> (Self, Option<f64>) {
+        if let Some(rad) = h.metrics_heading_rad {
+            return (Self::Recorded, Some(rad));
+        }
+        match RollingLogSetup::from_header(h) {
+            Ok(Some(setup)) => {
+                let rad = match setup.goal {
+                    LoggedGoal::Heading { unit } => unit[1].atan2(unit[0]),
+                    LoggedGoal::Point { xy_m, .. } => xy_m[1].atan2(xy_m[0]),
+                };
+                (Self::RollingGoal, Some(rad))
+            }
+            _ => (Self::NetDirection, None),
+        }
+    }
+
+    /// The reference in words, for `metrics.md`.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Recorded => "the run's heading",
+            Self::RollingGoal => "the rolling gait's goal",
+            Self::NetDirection => "net direction of travel: the log records no heading",
+        }
+    }
+}
+
 /// Section 3.2 measured from a run, from the start of the gait to the last telemetry frame.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Metrics {
@@ -60,6 +107,8 @@ pub struct Metrics {
     pub telemetry_interval_s: f64,
     /// Largest |actuator force| over the sensor frames of the gait (N), at the control rate.
     pub peak_actuator_force_sensed_n: f64,
+    /// Where the drift's reference heading (`locomotion.reference_heading_deg`) comes from.
+    pub drift_reference: DriftReference,
 }
 
 fn stroke<I: Iterator<Item = [f32; BAR_COUNT]>>(mut it: I) -> f64 {
@@ -85,7 +134,11 @@ impl Metrics {
         if tel.len() < 2 {
             return None;
         }
+        let (drift_reference, heading_rad) = DriftReference::of(&s.header);
         let mut rec = MetricsRecorder::new(&s.header.robot);
+        if let Some(h) = heading_rad {
+            rec = rec.with_heading(h);
+        }
         for t in tel {
             rec.record(&snapshot_from_telemetry(t));
         }
@@ -122,6 +175,7 @@ impl Metrics {
             locomotion,
             telemetry_interval_s,
             peak_actuator_force_sensed_n,
+            drift_reference,
         })
     }
 
@@ -217,7 +271,11 @@ impl Metrics {
             ),
             (
                 "Drift reference heading (deg)",
-                format!("{:.1}", m.reference_heading_deg),
+                format!(
+                    "{:.1} ({})",
+                    m.reference_heading_deg,
+                    self.drift_reference.describe()
+                ),
             ),
             (
                 "Peak ground normal force on a node (N, telemetry samples)",
@@ -272,5 +330,55 @@ impl Metrics {
             self.spd_commanded,
             c.stroke_per_distance
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::{Record, RunLog};
+    use crate::{LogWriter, OnDamage, read_log, synthetic};
+
+    /// A synthetic run (rolls along +x, drifts 2 mm/s towards +y) written with `header_edit`
+    /// applied and read back from the file.
+    fn measured(edit: impl FnOnce(&mut Header)) -> Metrics {
+        let (mut header, records) = synthetic::rolling_run(10.0, 10_000, 2);
+        edit(&mut header);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("run.log");
+        let mut w = LogWriter::new(std::fs::File::create(&path).unwrap(), &header).unwrap();
+        for r in &records {
+            w.record(r).unwrap();
+        }
+        w.finish().unwrap();
+        let log: RunLog = read_log::<Record>(&path, OnDamage::Stop).unwrap();
+        Metrics::measure(&RunSeries::from_log(&log)).unwrap()
+    }
+
+    #[test]
+    fn the_drift_is_measured_against_the_recorded_heading() {
+        let net = measured(|_| {});
+        assert_eq!(net.drift_reference, DriftReference::NetDirection);
+        let along_x = measured(|h| h.metrics_heading_rad = Some(0.0));
+        assert_eq!(along_x.drift_reference, DriftReference::Recorded);
+        let l = &along_x.locomotion;
+        assert_eq!(l.reference_heading_deg, 0.0);
+        // against +x the drift is the 2 mm/s sideways motion: 20 mm over 10 s
+        assert!(
+            (l.lateral_drift_final_m - 0.02).abs() < 1e-6,
+            "{}",
+            l.lateral_drift_final_m
+        );
+        assert!(net.locomotion.reference_heading_deg > 0.1);
+        assert!(net.locomotion.lateral_drift_final_m.abs() < 1e-3);
+        let md = along_x.markdown();
+        assert!(
+            md.contains("| Drift reference heading (deg) | 0.0 (the run's heading) |"),
+            "{md}"
+        );
+        assert!(
+            net.markdown()
+                .contains("(net direction of travel: the log records no heading)")
+        );
     }
 }

@@ -369,7 +369,7 @@ pub fn simulate(
         Some(path) => {
             let (r, pl) = (setup.robot.params(), &setup.plant);
             let c = &setup.controller;
-            let header = match setup.rolling {
+            let mut header = match setup.rolling {
                 None => run_header("simulate", r, pl, c, &setup.gait),
                 Some(rs) => rolling_header(
                     "simulate",
@@ -381,6 +381,8 @@ pub fn simulate(
                     TableInputs::of(&setup.robot, pl),
                 ),
             };
+            // the reference of the metrics, so that `sixbar report` measures as this run
+            header.metrics_heading_rad = setup.heading_rad;
             Some(
                 RunCapture::start(path, &header)
                     .with_context(|| format!("starting the recorder at {}", path.display()))?,
