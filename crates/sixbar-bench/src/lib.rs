@@ -164,8 +164,95 @@ pub struct BenchRun {
     pub histograms: Vec<(String, Histogram<u64>)>,
 }
 
-/// Runs the selected sections; `progress` is told what starts next.
-pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<BenchRun, BenchError> {
+/// A run that failed part-way: the error and everything measured before it.
+#[derive(Debug)]
+pub struct BenchFailure {
+    /// Why the run stopped.
+    pub error: BenchError,
+    /// The sections measured before it (`report.incomplete` says what stopped the run); no
+    /// entries when it failed before measuring anything.
+    pub partial: BenchRun,
+}
+
+impl std::fmt::Display for BenchFailure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.error.fmt(f)
+    }
+}
+
+impl std::error::Error for BenchFailure {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.error.source()
+    }
+}
+
+/// What the sections measured so far.
+#[derive(Default)]
+struct Measured {
+    entries: Vec<Entry>,
+    histograms: Vec<(String, Histogram<u64>)>,
+    leftover: Vec<String>,
+    realtime_results: Vec<realtime::RealtimeResult>,
+    frame_sizes: Vec<serialization::FrameSize>,
+}
+
+/// Runs the selected sections; `progress` is told what starts next. When a section fails, the
+/// error comes with the report of the sections measured before it ([`BenchFailure`]).
+pub fn run(
+    config: &BenchConfig,
+    progress: &mut dyn FnMut(&str),
+) -> Result<BenchRun, Box<BenchFailure>> {
+    let machine = machine::MachineInfo::collect();
+    let started_unix_s = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let mut m = Measured::default();
+    let outcome = measure(config, progress, &mut m);
+    let mut report = BenchReport {
+        schema: report::SCHEMA,
+        command: config.command.clone(),
+        started_unix_s,
+        machine,
+        load_average_end: machine::load_average(),
+        settings: report::Settings {
+            quick: config.quick,
+            warmup: config.warmup,
+            samples: config.samples,
+            cpu_ping: config.cpu_ping,
+            cpu_echo: config.cpu_echo,
+            payload_out_bytes: roundtrip::PING_BYTES,
+            payload_back_bytes: roundtrip::PONG_BYTES,
+            realtime_duration_s: config.realtime_duration_s,
+            realtime_priority: config.realtime_priority,
+            build: config.build,
+        },
+        entries: m.entries,
+        ratios: Vec::new(),
+        realtime: m.realtime_results,
+        frame_sizes: m.frame_sizes,
+        leftover_files: m.leftover,
+        incomplete: outcome.as_ref().err().map(ToString::to_string),
+    };
+    report.compute_ratios();
+    let run = BenchRun {
+        report,
+        histograms: m.histograms,
+    };
+    match outcome {
+        Ok(()) => Ok(run),
+        Err(error) => Err(Box::new(BenchFailure {
+            error,
+            partial: run,
+        })),
+    }
+}
+
+fn measure(
+    config: &BenchConfig,
+    progress: &mut dyn FnMut(&str),
+    m: &mut Measured,
+) -> Result<(), BenchError> {
     let stop = sixbar_ipc::cleanup::termination_flag()?;
     let check = || {
         if stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -174,17 +261,6 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
             Ok(())
         }
     };
-    let machine = machine::MachineInfo::collect();
-    let started_unix_s = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let mut entries = Vec::new();
-    let mut histograms = Vec::new();
-    let mut leftover = Vec::new();
-    let mut realtime_results = Vec::new();
-    let mut frame_sizes = Vec::new();
-
     if config.sections.controller {
         progress("controller cost");
         let bench = if config.quick {
@@ -192,7 +268,7 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
         } else {
             controller::ControllerBench::FULL
         };
-        entries.extend(controller::measure(&bench)?);
+        m.entries.extend(controller::measure(&bench)?);
         check()?;
     }
     if config.sections.serialization {
@@ -203,8 +279,8 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
             (20_000, 64)
         };
         let (e, sizes) = serialization::measure(batches, len)?;
-        entries.extend(e);
-        frame_sizes = sizes;
+        m.entries.extend(e);
+        m.frame_sizes = sizes;
         check()?;
     }
     if config.sections.roundtrip {
@@ -221,13 +297,14 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
             progress(&format!("round trip {}", case.name()));
             let index = Case::ALL.iter().position(|c| c == case).unwrap_or(0);
             let r = roundtrip::run_case(*case, index, &rt, &config.launcher)?;
-            entries.push(Entry::from_histogram(
+            m.entries.push(Entry::from_histogram(
                 case.name(),
                 Kind::RoundTrip,
                 &r.histogram,
             ));
-            leftover.extend(r.leftover_files.iter().map(|p| p.display().to_string()));
-            histograms.push((case.name(), r.histogram));
+            m.leftover
+                .extend(r.leftover_files.iter().map(|p| p.display().to_string()));
+            m.histograms.push((case.name(), r.histogram));
             check()?;
         }
     }
@@ -247,35 +324,66 @@ pub fn run(config: &BenchConfig, progress: &mut dyn FnMut(&str)) -> Result<Bench
                 prefix: format!("{}rt{period_us}_", config.prefix_base),
                 work_dir: config.work_dir.join("realtime"),
             })?;
-            entries.extend(r.entries.iter().cloned());
-            realtime_results.push(r);
+            m.entries.extend(r.entries.iter().cloned());
+            m.realtime_results.push(r);
             check()?;
         }
     }
-    let mut report = BenchReport {
-        schema: report::SCHEMA,
-        command: config.command.clone(),
-        started_unix_s,
-        machine,
-        load_average_end: machine::load_average(),
-        settings: report::Settings {
-            quick: config.quick,
-            warmup: config.warmup,
-            samples: config.samples,
-            cpu_ping: config.cpu_ping,
-            cpu_echo: config.cpu_echo,
-            payload_out_bytes: roundtrip::PING_BYTES,
-            payload_back_bytes: roundtrip::PONG_BYTES,
-            realtime_duration_s: config.realtime_duration_s,
-            realtime_priority: config.realtime_priority,
-            build: config.build,
-        },
-        entries,
-        ratios: Vec::new(),
-        realtime: realtime_results,
-        frame_sizes,
-        leftover_files: leftover,
-    };
-    report.compute_ratios();
-    Ok(BenchRun { report, histograms })
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failing_section_keeps_what_was_measured_before_it() {
+        let work = tempfile::tempdir().unwrap();
+        let missing = work.path().join("no-such-sixbar");
+        let config = BenchConfig {
+            command: "test".into(),
+            quick: true,
+            sections: Sections {
+                controller: false,
+                roundtrip: false,
+                realtime: true,
+                serialization: true,
+            },
+            cases: Vec::new(),
+            warmup: 1,
+            samples: 1,
+            cpu_ping: None,
+            cpu_echo: None,
+            realtime_periods_us: vec![1000],
+            realtime_duration_s: 0.1,
+            realtime_priority: None,
+            launcher: Launcher {
+                exe: missing.clone(),
+                args: Vec::new(),
+            },
+            sixbar_exe: missing,
+            prefix_base: format!("sxbt{}", std::process::id()),
+            work_dir: work.path().to_owned(),
+            build: "debug",
+        };
+        let failure = run(&config, &mut |_| {}).unwrap_err();
+        assert!(
+            failure
+                .error
+                .to_string()
+                .contains("starting the plant process"),
+            "{}",
+            failure.error
+        );
+        let report = &failure.partial.report;
+        assert!(
+            report.entries.iter().any(|e| e.kind == Kind::Serialization),
+            "the postcard figures measured before the failure are kept"
+        );
+        let why = report.incomplete.as_deref().unwrap();
+        assert!(why.contains("starting the plant process"), "{why}");
+        assert!(report.markdown().contains("**Incomplete run**"));
+        let json = serde_json::to_value(report).unwrap();
+        assert!(json["incomplete"].is_string());
+    }
 }

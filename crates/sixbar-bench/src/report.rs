@@ -77,6 +77,10 @@ pub struct BenchReport {
     pub frame_sizes: Vec<FrameSize>,
     /// iceoryx2 files of this run that were left behind (should be none).
     pub leftover_files: Vec<String>,
+    /// Set when a section failed: the error that stopped the run. The report then holds only
+    /// the sections measured before it. Absent from the JSON of a complete run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub incomplete: Option<String>,
 }
 
 impl BenchReport {
@@ -128,6 +132,13 @@ impl BenchReport {
         let m = &self.machine;
         let st = &self.settings;
         let _ = writeln!(s, "Command: `{}` ({} build)\n", self.command, st.build);
+        if let Some(e) = &self.incomplete {
+            let _ = writeln!(
+                s,
+                "**Incomplete run**: stopped by an error ({e}); only the sections below were \
+                 measured.\n"
+            );
+        }
         let _ = writeln!(s, "Machine: {}", m.summary());
         let _ = writeln!(
             s,
@@ -373,6 +384,7 @@ mod tests {
             realtime: Vec::new(),
             frame_sizes: Vec::new(),
             leftover_files: Vec::new(),
+            incomplete: None,
         }
     }
 

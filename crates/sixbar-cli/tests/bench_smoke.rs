@@ -204,6 +204,21 @@ fn bad_arguments_are_clear_errors() {
         (&["--samples", "0"][..], "--samples must be > 0"),
         (&["--realtime-duration=-1"][..], "--realtime-duration"),
         (&["--cpu-ping", "4096"][..], "--cpu-ping 4096"),
+        // the output directory and the options forwarded to the plant and the firmware are
+        // checked before anything is measured
+        (&["--out", "/proc/foo/x"][..], "--out /proc/foo/x"),
+        (
+            &["--realtime-periods-us", "1000,1000000"][..],
+            "--realtime-periods-us: 1000000 us is outside 1..=10000",
+        ),
+        (
+            &["--realtime-duration", "1e-7"][..],
+            "--realtime-duration must be a whole number of microseconds",
+        ),
+        (
+            &["--realtime-duration", "1e9"][..],
+            "--realtime-duration must be at most 1e6 s",
+        ),
         (&["--role", "echo"][..], "--echo-spec"),
         (
             &["--role", "echo", "--echo-spec", "{"][..],
@@ -223,5 +238,10 @@ fn bad_arguments_are_clear_errors() {
         assert!(!out.status.success(), "{args:?} succeeded");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(msg), "{args:?}: {err}");
+        assert!(
+            !err.contains("sixbar bench:"),
+            "{args:?} measured first: {err}"
+        );
+        assert!(out.stdout.is_empty(), "{args:?}");
     }
 }

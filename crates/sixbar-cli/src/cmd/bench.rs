@@ -111,6 +111,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let config = config(&args)?;
+    // everything that can be checked is checked before measuring: the output directory too
+    if let Some(dir) = &args.out {
+        check_writable(dir)?;
+    }
     let result = (|| {
         std::fs::create_dir_all(&config.work_dir)
             .with_context(|| format!("creating {}", config.work_dir.display()))?;
@@ -120,25 +124,85 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 eprintln!("sixbar bench: {what}");
             }
         };
-        let run = sixbar_bench::run(&config, &mut progress)?;
-        if let Some(dir) = &args.out {
-            write_out(dir, &run)?;
-        }
-        if args.json {
-            println!("{}", serde_json::to_string_pretty(&run.report)?);
-        } else {
-            print!("{}", run.report.markdown());
-            if let Some(dir) = &args.out {
-                println!(
-                    "Wrote {0}/bench.json, {0}/bench.md and {0}/latency-cdf.png",
-                    dir.display()
-                );
+        match sixbar_bench::run(&config, &mut progress) {
+            Ok(run) => output(&args, &run),
+            Err(failure) => {
+                // what was measured before the failure is printed and saved, then the error
+                if !failure.partial.report.entries.is_empty() {
+                    eprintln!(
+                        "sixbar bench: {}; the sections measured before it follow",
+                        failure.error
+                    );
+                    output(&args, &failure.partial)?;
+                }
+                Err(anyhow::Error::new(failure.error))
             }
         }
-        anyhow::Ok(())
     })();
     let _ = std::fs::remove_dir_all(&config.work_dir);
     result
+}
+
+/// Writes `--out` (if given) and prints the report.
+fn output(args: &Args, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
+    if let Some(dir) = &args.out {
+        write_out(dir, run)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&run.report)?);
+    } else {
+        print!("{}", run.report.markdown());
+        if let Some(dir) = &args.out {
+            println!(
+                "Wrote {0}/bench.json, {0}/bench.md and {0}/latency-cdf.png",
+                dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Creates `--out` and checks that a file can be written into it, before anything is measured.
+fn check_writable(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("--out {}: cannot create the directory", dir.display()))?;
+    let probe = dir.join(format!(".sixbar-bench-probe-{}", std::process::id()));
+    std::fs::File::create(&probe)
+        .with_context(|| format!("--out {}: cannot write into the directory", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// The firmware's `--sensor-timeout-ms` default, which the real-time loop runs with: a longer
+/// control period always times out.
+const FIRMWARE_SENSOR_TIMEOUT_US: u64 = 10_000;
+
+/// Checks the options the real-time loop forwards to `sixbar plant` and `sixbar firmware` as
+/// those processes check them, so that a bad one is refused before anything is measured.
+fn check_realtime(periods_us: &[u32], duration_s: f64) -> anyhow::Result<()> {
+    sixbar_firmware::options::micros("realtime-duration", duration_s)?;
+    for &p in periods_us {
+        if p == 0 || u64::from(p) > FIRMWARE_SENSOR_TIMEOUT_US {
+            bail!(
+                "--realtime-periods-us: {p} us is outside 1..={FIRMWARE_SENSOR_TIMEOUT_US} (the \
+                 firmware's sensor timeout is {} ms: a longer period would always time out)",
+                FIRMWARE_SENSOR_TIMEOUT_US / 1000
+            );
+        }
+        let period_us = u64::from(p);
+        sixbar_firmware::options::check_spin_us(0, period_us, "firmware")?;
+        super::plant::check_period(period_us)
+            .with_context(|| format!("--realtime-periods-us: the plant refuses {p} us"))?;
+        let stroke = sixbar_firmware::options::Stroke::of(&sixbar_model::RobotParams::default());
+        let controller = sixbar_control::ControllerConfig {
+            sensor_timeout_us: FIRMWARE_SENSOR_TIMEOUT_US,
+            ..sixbar_firmware::options::controller_config(stroke, period_us, None)
+        };
+        controller.validate().map_err(|e| {
+            anyhow::anyhow!("--realtime-periods-us: the firmware refuses {p} us: {e}")
+        })?;
+    }
+    Ok(())
 }
 
 fn config(args: &Args) -> anyhow::Result<BenchConfig> {
@@ -152,15 +216,8 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
     let realtime_duration_s = args
         .realtime_duration
         .unwrap_or(if args.quick { 1.0 } else { 10.0 });
-    if !(realtime_duration_s.is_finite() && realtime_duration_s > 0.0) {
-        bail!("--realtime-duration must be a positive number of seconds");
-    }
-    if let Some(p) = args
-        .realtime_periods_us
-        .iter()
-        .find(|&&p| p == 0 || p > 1_000_000)
-    {
-        bail!("real-time period {p} us is outside 1..=1000000");
+    if !args.no_realtime {
+        check_realtime(&args.realtime_periods_us, realtime_duration_s)?;
     }
     let cases = if args.paths.is_empty() {
         Case::ALL.to_vec()

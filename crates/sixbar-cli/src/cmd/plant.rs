@@ -78,6 +78,17 @@ fn simulate_setup(
     Setup::at_period(&args, period_us)
 }
 
+/// Checks a control period as `sixbar plant --period-us` with the default model does (for
+/// `sixbar bench`, which runs the plant at its real-time periods).
+pub(super) fn check_period(period_us: u64) -> anyhow::Result<()> {
+    if period_us == 0 {
+        bail!("--period-us must be > 0");
+    }
+    u32::try_from(period_us)
+        .with_context(|| format!("--period-us {period_us} does not fit a command frame"))?;
+    simulate_setup(&PlantModelArgs::default(), period_us, 60.0, None).map(|_| ())
+}
+
 /// Arguments of `sixbar plant`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
