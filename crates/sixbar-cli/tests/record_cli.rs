@@ -97,6 +97,72 @@ fn report_renders_the_figures_and_the_metrics() {
     );
 }
 
+/// The last frame of a log (its end frame), delimiter included.
+fn last_frame(bytes: &[u8]) -> &[u8] {
+    let start = bytes[..bytes.len() - 1]
+        .iter()
+        .rposition(|&b| b == 0)
+        .unwrap()
+        + 1;
+    &bytes[start..]
+}
+
+#[test]
+fn an_end_frame_that_disagrees_with_the_records_is_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read(synthetic_log(dir.path())).unwrap();
+    let (header, records) = synthetic::rolling_run(12.0, 10_000, 1);
+    // the end frames of other writes: three records more, and 7 records lost without a marker
+    // in the log it is put on
+    let end_of = |extra: usize, lost: u64| {
+        let mut w = LogWriter::new(Vec::new(), &header).unwrap();
+        for r in records.iter().chain(records.iter().take(extra)) {
+            w.record::<Record>(r).unwrap();
+        }
+        w.lost(lost).unwrap();
+        last_frame(&w.finish().unwrap().0).to_vec()
+    };
+    let body = &good[..good.len() - last_frame(&good).len()];
+    let n = records.len();
+    for (end, says) in [
+        (
+            end_of(3, 0),
+            format!(
+                "the end frame counts {} records but the log holds {n}",
+                n + 3
+            ),
+        ),
+        (
+            end_of(0, 7),
+            "the end frame counts 7 lost records but the log's lost markers add up to 0".into(),
+        ),
+    ] {
+        let log = dir.path().join("end.log");
+        std::fs::write(&log, [body, &end[..]].concat()).unwrap();
+        let l = log.to_str().unwrap();
+        let csv = dir.path().join("csv");
+        let rep = dir.path().join("rep");
+        for args in [
+            vec!["export", l, "--csv", csv.to_str().unwrap()],
+            vec![
+                "report",
+                l,
+                "--out",
+                rep.to_str().unwrap(),
+                "--no-animation",
+            ],
+        ] {
+            let out = sixbar(&args);
+            assert!(out.status.success(), "{args:?}: {}", text(&out.stderr));
+            let err = text(&out.stderr);
+            assert!(
+                err.contains("warning") && err.contains(&says),
+                "{args:?}: {err}"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_truncated_log_is_read_up_to_the_damage_with_a_warning() {
     let dir = tempfile::tempdir().unwrap();

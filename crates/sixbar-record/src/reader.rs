@@ -237,9 +237,39 @@ pub struct Log<T> {
 }
 
 impl<T> Log<T> {
-    /// Whether the log was closed cleanly, has no damage and no lost records.
+    /// Whether the log was closed cleanly, has no damage and no lost records, and its end
+    /// frame counts what was read.
     pub fn is_complete(&self) -> bool {
-        self.end.is_some() && self.damage.is_empty() && self.gaps.is_empty()
+        self.end.is_some()
+            && self.damage.is_empty()
+            && self.gaps.is_empty()
+            && self.end_mismatch().is_none()
+    }
+
+    /// Where the end frame's counts disagree with what was read, in words; `None` without an
+    /// end frame or with damaged frames (whose content is unknown, so the counts cannot be
+    /// compared).
+    pub fn end_mismatch(&self) -> Option<String> {
+        let end = self.end?;
+        if !self.damage.is_empty() {
+            return None;
+        }
+        let mut lines = Vec::new();
+        let read = self.records.len() as u64;
+        if end.records != read {
+            lines.push(format!(
+                "the end frame counts {} records but the log holds {read}",
+                end.records
+            ));
+        }
+        let lost = self.lost_records();
+        if end.lost != lost {
+            lines.push(format!(
+                "the end frame counts {} lost records but the log's lost markers add up to {lost}",
+                end.lost
+            ));
+        }
+        (!lines.is_empty()).then(|| lines.join("; "))
     }
 
     /// Records lost by the recorder (excluding damaged frames, whose content is unknown).
@@ -268,6 +298,9 @@ impl<T> Log<T> {
             lines.push(format!(
                 "{lost} records were lost by the recorder (queue full) in {places} places"
             ));
+        }
+        if let Some(m) = self.end_mismatch() {
+            lines.push(m);
         }
         let truncated = self
             .damage
@@ -362,4 +395,73 @@ pub fn read_log_from<R: BufRead, T: DeserializeOwned>(
     }
     log.bytes = reader.offset();
     Ok(log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::format::encode_frame;
+
+    /// A log of `records` u32 records, `lost` markers as given, and `end` as its end frame.
+    fn log_bytes(records: u32, lost: &[u64], end: Summary) -> Vec<u8> {
+        let mut out = MAGIC.to_vec();
+        encode_frame(&serde_json::to_vec(&Header::default()).unwrap(), &mut out);
+        let mut entries: Vec<Entry<u32>> = (0..records).map(Entry::Record).collect();
+        entries.extend(lost.iter().map(|&count| Entry::Lost { count }));
+        entries.push(Entry::End(end));
+        for e in &entries {
+            encode_frame(&postcard::to_allocvec(e).unwrap(), &mut out);
+        }
+        out
+    }
+
+    fn read(bytes: &[u8]) -> Log<u32> {
+        read_log_from(LogReader::new(bytes).unwrap(), OnDamage::Stop).unwrap()
+    }
+
+    #[test]
+    fn an_end_frame_that_disagrees_with_the_log_is_reported() {
+        let good = read(&log_bytes(
+            4,
+            &[3],
+            Summary {
+                records: 4,
+                lost: 3,
+            },
+        ));
+        assert_eq!(good.end_mismatch(), None);
+        assert!(good.problems().unwrap().contains("3 records were lost"));
+
+        let more = read(&log_bytes(
+            4,
+            &[],
+            Summary {
+                records: 5000,
+                lost: 0,
+            },
+        ));
+        assert!(!more.is_complete());
+        let p = more.problems().unwrap();
+        assert!(
+            p.contains("the end frame counts 5000 records but the log holds 4"),
+            "{p}"
+        );
+
+        let lost = read(&log_bytes(
+            4,
+            &[],
+            Summary {
+                records: 4,
+                lost: 7,
+            },
+        ));
+        assert!(!lost.is_complete());
+        let p = lost.problems().unwrap();
+        assert!(
+            p.contains(
+                "the end frame counts 7 lost records but the log's lost markers add up to 0"
+            ),
+            "{p}"
+        );
+    }
 }
