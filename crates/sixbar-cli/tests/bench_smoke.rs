@@ -245,3 +245,37 @@ fn bad_arguments_are_clear_errors() {
         assert!(out.stdout.is_empty(), "{args:?}");
     }
 }
+
+#[test]
+fn out_lists_the_files_written_and_removes_a_stale_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("latency-cdf.png");
+    std::fs::write(&png, b"an earlier run's plot").unwrap();
+    let out = sixbar()
+        .args([
+            "bench",
+            "--quick",
+            "--no-roundtrip",
+            "--no-realtime",
+            "--no-controller",
+        ])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "stderr: {err}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let d = dir.path().display();
+    assert!(
+        stdout.contains(&format!("Wrote {d}/bench.json and {d}/bench.md\n")),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("latency-cdf.png"), "{stdout}");
+    assert!(!png.exists(), "the stale plot is left in place");
+    assert!(
+        err.contains("removed") && err.contains("latency-cdf.png"),
+        "{err}"
+    );
+    assert!(dir.path().join("bench.json").exists());
+}

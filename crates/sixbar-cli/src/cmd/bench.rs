@@ -31,7 +31,8 @@ pub struct Args {
     /// Print the report as JSON on stdout instead of the tables.
     #[arg(long)]
     json: bool,
-    /// Write `bench.json`, `bench.md` and `latency-cdf.png` into this directory.
+    /// Write `bench.json`, `bench.md` and (with round trips) `latency-cdf.png` into this
+    /// directory.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Recorded round trips per path [default: 100000; --quick: 5000].
@@ -145,18 +146,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 /// Writes `--out` (if given) and prints the report.
 fn output(args: &Args, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
-    if let Some(dir) = &args.out {
-        write_out(dir, run)?;
-    }
+    let written = match &args.out {
+        Some(dir) => write_out(dir, run)?,
+        None => Vec::new(),
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&run.report)?);
     } else {
         print!("{}", run.report.markdown());
-        if let Some(dir) = &args.out {
-            println!(
-                "Wrote {0}/bench.json, {0}/bench.md and {0}/latency-cdf.png",
-                dir.display()
-            );
+        if !written.is_empty() {
+            let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+            let list = match names.split_last() {
+                Some((last, rest)) if !rest.is_empty() => format!("{} and {last}", rest.join(", ")),
+                _ => names.join(""),
+            };
+            println!("Wrote {list}");
         }
     }
     Ok(())
@@ -284,7 +288,10 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
     })
 }
 
-fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
+/// Writes `bench.json`, `bench.md` and, when round trips were measured, `latency-cdf.png`
+/// into `dir`; returns the files written. A `latency-cdf.png` of an earlier run is removed when
+/// this run has no round trips to plot, so that the directory holds one run's results.
+fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let json = dir.join("bench.json");
     let mut f =
@@ -294,6 +301,7 @@ fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
     let md = dir.join("bench.md");
     std::fs::write(&md, run.report.markdown())
         .with_context(|| format!("writing {}", md.display()))?;
+    let mut written = vec![json, md];
     if !run.histograms.is_empty() {
         let m = &run.report.machine;
         let title = format!(
@@ -306,7 +314,22 @@ fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
             m.load_average[0]
         );
         let curves: Vec<_> = run.histograms.iter().map(|(n, h)| (n.clone(), h)).collect();
-        sixbar_bench::plot::latency_cdf(&dir.join("latency-cdf.png"), &title, &curves)?;
+        let png = dir.join("latency-cdf.png");
+        sixbar_bench::plot::latency_cdf(&png, &title, &curves)?;
+        written.push(png);
+    } else {
+        let stale = dir.join("latency-cdf.png");
+        match std::fs::remove_file(&stale) {
+            Ok(()) => eprintln!(
+                "sixbar bench: removed {} of an earlier run (no round trips measured in this one)",
+                stale.display()
+            ),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => {
+                return Err(e)
+                    .with_context(|| format!("removing {} of an earlier run", stale.display()));
+            }
+        }
     }
-    Ok(())
+    Ok(written)
 }
