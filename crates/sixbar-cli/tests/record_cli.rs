@@ -285,6 +285,59 @@ fn report_measures_the_drift_against_the_runs_heading_as_simulate_does() {
 }
 
 #[test]
+fn report_refuses_a_speedup_the_telemetry_cannot_give_and_says_what_the_gif_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("s2.log");
+    let sim = sixbar(&[
+        "simulate",
+        "--duration",
+        "2",
+        "--record",
+        log.to_str().unwrap(),
+    ]);
+    assert!(sim.status.success(), "{}", text(&sim.stderr));
+    let out = dir.path().join("r");
+    let report = |extra: &[&str]| {
+        let mut a = vec![
+            "report",
+            log.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--gif-size",
+            "160x100",
+        ];
+        a.extend_from_slice(extra);
+        sixbar(&a)
+    };
+    for slow in ["0.05", "1e-9"] {
+        let r = report(&["--speedup", slow]);
+        assert_eq!(r.status.code(), Some(2), "{slow}");
+        let err = text(&r.stderr);
+        assert!(
+            err.contains("telemetry frame every 0.01 s")
+                && err.contains("the slowest is --speedup 0.1"),
+            "{err}"
+        );
+        assert!(!out.exists(), "refused before writing anything");
+    }
+    let r = report(&["--speedup", "0.1"]);
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    assert!(
+        text(&r.stdout).contains("animation: 201 frames, 20.10 s at 10.0 fps, 0.1x speed"),
+        "{}",
+        text(&r.stdout)
+    );
+    // 30 fps: delays of 3 and 4 cs, 1 s of playback per second of the run
+    let r = report(&["--speedup", "1", "--fps", "30"]);
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    assert!(
+        text(&r.stdout).contains("animation: 61 frames, 2.03 s at 30.0 fps, 1x speed"),
+        "{}",
+        text(&r.stdout)
+    );
+}
+
+#[test]
 fn simulate_record_then_replay_is_bit_identical() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("sim.log");

@@ -12,7 +12,12 @@ use sixbar_record::{LogWriter, OnDamage, read_log, synthetic};
 use std::path::{Path, PathBuf};
 
 fn recorded(dir: &Path, duration_s: f64) -> RunLog {
-    let (header, records) = synthetic::rolling_run(duration_s, 10_000, 2);
+    recorded_every(dir, duration_s, 2)
+}
+
+/// A synthetic run with a telemetry frame every `telemetry_every` 10 ms ticks.
+fn recorded_every(dir: &Path, duration_s: f64, telemetry_every: u64) -> RunLog {
+    let (header, records) = synthetic::rolling_run(duration_s, 10_000, telemetry_every);
     let path = dir.join("run.log");
     let mut w = LogWriter::new(std::fs::File::create(&path).unwrap(), &header).unwrap();
     for r in &records {
@@ -143,8 +148,10 @@ fn figures_animation_and_metrics_are_written() {
         speedup: 4.0,
         ..AnimationOptions::default()
     };
-    let n = render_gif(&s, &gif, &o, &mut |_, _| {}).unwrap();
+    let g = render_gif(&s, &gif, &o, &mut |_, _| {}).unwrap();
+    let n = g.frames;
     assert_eq!(n, 51, "20 s at 4x speed, 10 fps, plus the first frame");
+    assert_eq!((g.fps, g.speedup, g.duration_s), (10.0, 4.0, 5.1));
     let bytes = std::fs::read(&gif).unwrap();
     assert_eq!(&bytes[..6], b"GIF89a");
     // It decodes, with every delta frame inside the picture.
@@ -170,6 +177,66 @@ fn figures_animation_and_metrics_are_written() {
     assert!(m.is_some());
     let md = std::fs::read_to_string(metrics_path).unwrap();
     assert!(md.contains("Stroke per distance SPD"));
+}
+
+/// The frame delays of a GIF (centiseconds).
+fn gif_delays(path: &Path) -> Vec<u16> {
+    let bytes = std::fs::read(path).unwrap();
+    let mut decoder = gif::DecodeOptions::new()
+        .read_info(std::io::Cursor::new(&bytes))
+        .unwrap();
+    let mut out = Vec::new();
+    while let Some(f) = decoder.read_next_frame().unwrap() {
+        out.push(f.delay);
+    }
+    out
+}
+
+#[test]
+fn the_animation_keeps_the_pace_it_reports_and_refuses_what_the_telemetry_cannot_give() {
+    let tmp = tempfile::tempdir().unwrap();
+    // telemetry every 10 ms
+    let s = RunSeries::from_log(&recorded_every(tmp.path(), 3.0, 1));
+    let gif = tmp.path().join("a.gif");
+    let small = AnimationOptions {
+        size: (160, 100),
+        ..AnimationOptions::default()
+    };
+    // 30 fps: delays of 3 and 4 cs that keep the run's pace (3 s at 1x: 3 s of playback)
+    let o = AnimationOptions {
+        fps: 30,
+        speedup: 1.0,
+        ..small
+    };
+    let g = render_gif(&s, &gif, &o, &mut |_, _| {}).unwrap();
+    let d = gif_delays(&gif);
+    assert_eq!(d.len(), g.frames);
+    assert!(d.iter().all(|&c| c == 3 || c == 4), "{d:?}");
+    let shown: u32 = d[..d.len() - 1].iter().map(|&c| u32::from(c)).sum();
+    // the first to the last frame span (nearly) the 3 s of the run, at 1x
+    assert!((295..=300).contains(&shown), "{shown}");
+    assert!((g.speedup - 1.0).abs() < 1e-9, "{g:?}");
+    assert!((g.fps - 30.0).abs() < 0.5, "{g:?}");
+    // telemetry every 20 ms: 10 fps needs a frame of it per playback frame at 0.2x; slower
+    // is refused, naming 0.2x
+    let s = RunSeries::from_log(&recorded(tmp.path(), 3.0));
+    let slow = AnimationOptions {
+        speedup: 0.1,
+        ..small
+    };
+    let e = render_gif(&s, &gif, &slow, &mut |_, _| {}).unwrap_err();
+    assert!(e.to_string().contains("the slowest is 0.2x"), "{e}");
+    assert_eq!(
+        sixbar_record::report::slowest_speedup(&s.telemetry, 10),
+        Some(0.2)
+    );
+    let ok = AnimationOptions {
+        speedup: 0.2,
+        ..small
+    };
+    let g = render_gif(&s, &gif, &ok, &mut |_, _| {}).unwrap();
+    assert!((g.speedup - 0.2).abs() < 1e-9, "{g:?}");
+    assert!((g.duration_s - 15.1).abs() < 1e-9, "{g:?}");
 }
 
 #[test]

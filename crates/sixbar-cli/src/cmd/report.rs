@@ -4,7 +4,8 @@
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use sixbar_record::report::{
-    AnimationOptions, FIGURES, render_figures, render_gif, render_snapshots, write_metrics,
+    AnimationOptions, FIGURES, render_figures, render_gif, render_snapshots, slowest_speedup,
+    write_metrics,
 };
 use sixbar_record::run::Record;
 use sixbar_record::series::RunSeries;
@@ -24,10 +25,11 @@ pub struct Args {
     /// Do not render the animation (the slowest part).
     #[arg(long)]
     no_animation: bool,
-    /// Simulated seconds per second of animation.
+    /// Simulated seconds per second of animation; at least `--fps` x the telemetry interval
+    /// (0.1 at 10 fps with telemetry every 10 ms), else there are no frames to show.
     #[arg(long, default_value_t = 2.0, value_name = "FACTOR")]
     speedup: f64,
-    /// Frames per second of the animation.
+    /// Frames per second of the animation (on average: GIF delays are whole centiseconds).
     #[arg(long, default_value_t = 10, value_name = "FPS")]
     fps: u32,
     /// Size of the animation (pixels).
@@ -46,6 +48,26 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         return Err(bad());
     }
     Ok((w, h))
+}
+
+/// A number with three significant digits and no trailing zeros (`0.1`, `2`, `0.333`).
+struct Sig3(f64);
+
+impl std::fmt::Display for Sig3 {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        if v == 0.0 || !v.is_finite() {
+            return write!(f, "{v}");
+        }
+        let digits = (2 - v.abs().log10().floor() as i32).max(0) as usize;
+        let s = format!("{v:.digits$}");
+        let s = if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.')
+        } else {
+            &s
+        };
+        f.write_str(s)
+    }
 }
 
 /// A progress bar on a terminal, nothing otherwise.
@@ -89,6 +111,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.log.display()
         );
     }
+    if !args.no_animation
+        && let Some(slowest) = slowest_speedup(&series.telemetry, args.fps)
+        && args.speedup < slowest * (1.0 - 1e-9)
+    {
+        anyhow::bail!(
+            "--speedup {} is slower than the recorded telemetry gives at {} fps: with a \
+             telemetry frame every {} s of the run, the slowest is --speedup {} (or \
+             lower --fps)",
+            args.speedup,
+            args.fps,
+            Sig3(slowest / f64::from(args.fps)),
+            Sig3(slowest)
+        );
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
 
@@ -121,14 +157,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !args.no_animation && !series.telemetry.is_empty() {
         let path = args.out.join("animation.gif");
         let bar = progress(0, "animation");
-        let n = render_gif(&series, &path, &options, &mut |done, total| {
+        let g = render_gif(&series, &path, &options, &mut |done, total| {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
         })?;
         bar.finish_and_clear();
+        // what the GIF holds: its delays are whole centiseconds
         println!(
-            "animation: {n} frames at {} fps, {}x speed",
-            args.fps, args.speedup
+            "animation: {} frames, {:.2} s at {:.1} fps, {}x speed",
+            g.frames,
+            g.duration_s,
+            g.fps,
+            Sig3(g.speedup)
         );
         files.push(path);
     }

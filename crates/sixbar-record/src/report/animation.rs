@@ -210,21 +210,80 @@ fn sample(frames: &[TelemetryFrame], o: &AnimationOptions) -> Vec<usize> {
     picks
 }
 
+/// Median interval between the telemetry frames (us), `None` with fewer than two.
+fn telemetry_interval_us(frames: &[TelemetryFrame]) -> Option<u64> {
+    let mut d: Vec<u64> = frames
+        .windows(2)
+        .map(|w| w[1].time_us.saturating_sub(w[0].time_us))
+        .collect();
+    d.sort_unstable();
+    d.get(d.len() / 2).copied()
+}
+
+/// The slowest `--speedup` the recorded telemetry gives at `fps` frames per second: one
+/// telemetry frame per playback frame (`fps` x the median telemetry interval). `None` with
+/// fewer than two telemetry frames.
+pub fn slowest_speedup(frames: &[TelemetryFrame], fps: u32) -> Option<f64> {
+    telemetry_interval_us(frames).map(|us| us as f64 * 1e-6 * f64::from(fps))
+}
+
+/// What [`render_gif`] produced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GifStats {
+    /// Frames in the GIF.
+    pub frames: usize,
+    /// Playback time (s): the sum of the frame delays.
+    pub duration_s: f64,
+    /// Frames per second of playback, on average (the delays are whole centiseconds).
+    pub fps: f64,
+    /// Simulated seconds per second of playback, from the first frame to the last.
+    pub speedup: f64,
+}
+
+/// The delay of each frame (centiseconds): frame `k` is shown from its simulated time over
+/// the speedup, rounded on the cumulative time so that the playback keeps the run's pace
+/// (e.g. 3, 4, 3 cs at 30 fps); the last one for one playback period.
+fn delays_cs(times_us: &[u64], o: &AnimationOptions) -> Vec<u16> {
+    let Some(&t0) = times_us.first() else {
+        return Vec::new();
+    };
+    let at_cs = |t: u64| ((t - t0) as f64 * 1e-4 / o.speedup).round();
+    let mut out: Vec<u16> = times_us
+        .windows(2)
+        .map(|w| (at_cs(w[1]) - at_cs(w[0])).clamp(2.0, f64::from(u16::MAX)) as u16)
+        .collect();
+    out.push((100.0 / f64::from(o.fps.max(1))).round().max(2.0) as u16);
+    out
+}
+
 /// Renders `animation.gif`-style output of the run to `path`; `progress(done, total)` per frame.
-/// Returns the number of frames.
+/// Refuses a speedup slower than the telemetry gives ([`slowest_speedup`]).
 pub fn render_gif(
     s: &RunSeries,
     path: &Path,
     o: &AnimationOptions,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<usize, ReportError> {
+) -> Result<GifStats, ReportError> {
     let frames = &s.telemetry;
+    if let Some(slowest) = slowest_speedup(frames, o.fps)
+        && o.speedup < slowest * (1.0 - 1e-9)
+    {
+        return Err(ReportError::NoData(format!(
+            "speedup {} is slower than the recorded telemetry gives at {} fps: with a frame \
+             every {} s of the run the slowest is {slowest}x (a larger speedup or fewer fps)",
+            o.speedup,
+            o.fps,
+            slowest / f64::from(o.fps)
+        )));
+    }
     let picks = sample(frames, o);
     if picks.is_empty() {
         return Err(ReportError::NoData(
             "the log has no telemetry frames to animate".into(),
         ));
     }
+    let times: Vec<u64> = picks.iter().map(|&i| frames[i].time_us).collect();
+    let delays = delays_cs(&times, o);
     register_font();
     let (w, h) = o.size;
     let err = |message: String| ReportError::Draw {
@@ -280,7 +339,6 @@ pub fn render_gif(
         .map_err(|e| err(e.to_string()))?;
     enc.set_repeat(gif::Repeat::Infinite)
         .map_err(|e| err(e.to_string()))?;
-    let delay_cs = (100 / o.fps.max(1)).max(2) as u16;
 
     let mut rgb = vec![255u8; (w * h * 3) as usize];
     let mut prev: Option<Vec<u8>> = None;
@@ -333,7 +391,7 @@ pub fn render_gif(
         for (p, px) in idx.iter_mut().zip(rgb.chunks_exact(3)) {
             *p = palette_index(px[0], px[1], px[2]);
         }
-        write_delta(&mut enc, &idx, prev.as_deref(), (w, h), delay_cs)
+        write_delta(&mut enc, &idx, prev.as_deref(), (w, h), delays[k])
             .map_err(|e| err(e.to_string()))?;
         match &mut prev {
             Some(p) => p.copy_from_slice(&idx),
@@ -345,7 +403,20 @@ pub fn render_gif(
         .map_err(|e| err(e.to_string()))?
         .into_inner()
         .map_err(|e| io_err(e.into_error()))?;
-    Ok(picks.len())
+    let total_cs: u64 = delays.iter().map(|&d| u64::from(d)).sum();
+    let duration_s = total_cs as f64 / 100.0;
+    let shown_cs = total_cs - u64::from(*delays.last().unwrap_or(&0));
+    let run_s = (times[times.len() - 1] - times[0]) as f64 * 1e-6;
+    Ok(GifStats {
+        frames: picks.len(),
+        duration_s,
+        fps: picks.len() as f64 / duration_s,
+        speedup: if shown_cs > 0 {
+            run_s / (shown_cs as f64 / 100.0)
+        } else {
+            o.speedup
+        },
+    })
 }
 
 /// Writes the part of `idx` that differs from `prev` (the whole frame for the first).

@@ -18,7 +18,7 @@
 mod animation;
 mod figures;
 
-pub use animation::{AnimationOptions, render_gif, render_snapshots};
+pub use animation::{AnimationOptions, GifStats, render_gif, render_snapshots, slowest_speedup};
 pub use figures::{FIGURES, render_figures};
 
 use crate::metrics::Metrics;
