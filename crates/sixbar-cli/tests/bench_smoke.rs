@@ -162,7 +162,8 @@ fn a_selection_of_paths_and_sections() {
             "--quick",
             "--json",
             "--paths",
-            "uds-blocking,crossbeam-busy-poll",
+            // a path named twice is measured once
+            "uds-blocking,crossbeam-busy-poll,uds-blocking",
             "--samples",
             "500",
         ])
@@ -204,6 +205,11 @@ fn bad_arguments_are_clear_errors() {
         (&["--samples", "0"][..], "--samples must be > 0"),
         (&["--realtime-duration=-1"][..], "--realtime-duration"),
         (&["--cpu-ping", "4096"][..], "--cpu-ping 4096"),
+        (&["--prefix", ""][..], "--prefix must be 1-20 characters"),
+        (
+            &["--prefix", "abcdefghijklmnopqrstu"][..],
+            "--prefix must be 1-20 characters",
+        ),
         // the output directory and the options forwarded to the plant and the firmware are
         // checked before anything is measured
         (&["--out", "/proc/foo/x"][..], "--out /proc/foo/x"),

@@ -9,7 +9,6 @@
 use anyhow::{Context, bail};
 use sixbar_bench::roundtrip::{Case, EchoSpec, Launcher};
 use sixbar_bench::{BenchConfig, Sections};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Which side of the benchmark this process is.
@@ -234,7 +233,14 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
                     format!("unknown path {n:?} (one of {})", all.join(", "))
                 })
             })
-            .collect::<anyhow::Result<_>>()?
+            .try_fold(Vec::new(), |mut cases: Vec<Case>, case| {
+                let case = case?;
+                // a path named twice is measured once
+                if !cases.contains(&case) {
+                    cases.push(case);
+                }
+                anyhow::Ok(cases)
+            })?
     };
     let allowed =
         sixbar_bench::affinity::allowed_cpus().context("reading this process's CPU mask")?;
@@ -248,7 +254,8 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
     let pid = std::process::id();
     let prefix_base = args.prefix.clone().unwrap_or_else(|| format!("sxb{pid}"));
     // the longest suffix a case adds is `rt1000000_`; iceoryx2 prefixes are at most 32 bytes
-    if prefix_base.len() > 20
+    if prefix_base.is_empty()
+        || prefix_base.len() > 20
         || !prefix_base
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
@@ -288,19 +295,50 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
     })
 }
 
+/// Writes `path` through `write`, which writes a temporary file beside it
+/// (`.NAME.partial.EXT`, the extension kept for the plotter); the file is renamed to `path`
+/// only when it was written completely, so a full disk leaves no truncated result behind. The
+/// error names `path`.
+fn write_atomically(
+    path: &Path,
+    write: &mut dyn FnMut(&Path) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| Path::new(n).to_owned())
+        .context("an output file without a name")?;
+    let stem = name.file_stem().unwrap_or_default().to_string_lossy();
+    let tmp_name = match name.extension() {
+        Some(ext) => format!(".{stem}.partial.{}", ext.to_string_lossy()),
+        None => format!(".{stem}.partial"),
+    };
+    let tmp = path.with_file_name(tmp_name);
+    let result = write(&tmp).and_then(|()| {
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming {}", tmp.display()))
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("writing {}", path.display()))
+}
+
 /// Writes `bench.json`, `bench.md` and, when round trips were measured, `latency-cdf.png`
 /// into `dir`; returns the files written. A `latency-cdf.png` of an earlier run is removed when
 /// this run has no round trips to plot, so that the directory holds one run's results.
 fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let json = dir.join("bench.json");
-    let mut f =
-        std::fs::File::create(&json).with_context(|| format!("creating {}", json.display()))?;
-    serde_json::to_writer_pretty(&mut f, &run.report)?;
-    writeln!(f)?;
+    write_atomically(&json, &mut |tmp| {
+        let mut text = serde_json::to_vec_pretty(&run.report)?;
+        text.push(b'\n');
+        std::fs::write(tmp, text)?;
+        Ok(())
+    })?;
     let md = dir.join("bench.md");
-    std::fs::write(&md, run.report.markdown())
-        .with_context(|| format!("writing {}", md.display()))?;
+    write_atomically(&md, &mut |tmp| {
+        std::fs::write(tmp, run.report.markdown())?;
+        Ok(())
+    })?;
     let mut written = vec![json, md];
     if !run.histograms.is_empty() {
         let m = &run.report.machine;
@@ -315,7 +353,9 @@ fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<Vec<Pat
         );
         let curves: Vec<_> = run.histograms.iter().map(|(n, h)| (n.clone(), h)).collect();
         let png = dir.join("latency-cdf.png");
-        sixbar_bench::plot::latency_cdf(&png, &title, &curves)?;
+        write_atomically(&png, &mut |tmp| {
+            Ok(sixbar_bench::plot::latency_cdf(tmp, &title, &curves)?)
+        })?;
         written.push(png);
     } else {
         let stale = dir.join("latency-cdf.png");
@@ -332,4 +372,37 @@ fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<Vec<Pat
         }
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_write_names_the_file_and_leaves_no_truncated_result() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bench.json");
+        std::fs::write(&path, "the previous result").unwrap();
+        let e = write_atomically(&path, &mut |tmp| {
+            std::fs::write(tmp, "half a resu")?;
+            Err(std::io::Error::from_raw_os_error(28).into())
+        })
+        .unwrap_err();
+        let text = format!("{e:#}");
+        assert!(
+            text.contains(&format!("writing {}", path.display())) && text.contains("os error 28"),
+            "{text}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "the previous result"
+        );
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["bench.json"], "the partial file is removed");
+        write_atomically(&path, &mut |tmp| Ok(std::fs::write(tmp, "new")?)).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
+    }
 }
