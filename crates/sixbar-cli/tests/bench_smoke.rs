@@ -285,3 +285,53 @@ fn out_lists_the_files_written_and_removes_a_stale_plot() {
     );
     assert!(dir.path().join("bench.json").exists());
 }
+
+#[test]
+fn a_prefix_in_use_by_another_run_is_refused_naming_prefix() {
+    let tmp = tempfile::tempdir().unwrap();
+    // what a running `sixbar bench --prefix sxbtwin` holds
+    let lock = std::fs::File::create(tmp.path().join("sixbar-bench-sxbtwin.lock")).unwrap();
+    lock.try_lock().unwrap();
+    let out = sixbar()
+        .env("TMPDIR", tmp.path())
+        .args(["bench", "--quick", "--prefix", "sxbtwin", "--no-realtime"])
+        .args([
+            "--no-controller",
+            "--no-serialization",
+            "--paths",
+            "sixbar-busy-poll",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("another `sixbar bench` is running with --prefix sxbtwin")
+            && err.contains("use another --prefix")
+            && !err.contains("--instance"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("sixbar bench: round trip"),
+        "refused before measuring: {err}"
+    );
+    drop(lock);
+    // once the other run is over, the prefix is free
+    let out = sixbar()
+        .env("TMPDIR", tmp.path())
+        .args(["bench", "--quick", "--prefix", "sxbtwin", "--no-realtime"])
+        .args([
+            "--no-controller",
+            "--no-serialization",
+            "--paths",
+            "sixbar-busy-poll",
+        ])
+        .args(["--samples", "200", "--warmup", "20"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -115,6 +115,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(dir) = &args.out {
         check_writable(dir)?;
     }
+    // a --prefix of this run's own choosing is held for the run, so that a second run with
+    // the same one is refused at once (the default prefix holds the process id)
+    let _prefix_lock = match &args.prefix {
+        Some(p) => Some(lock_prefix(p)?),
+        None => None,
+    };
     let result = (|| {
         std::fs::create_dir_all(&config.work_dir)
             .with_context(|| format!("creating {}", config.work_dir.display()))?;
@@ -163,6 +169,30 @@ fn output(args: &Args, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// Locks `sixbar-bench-PREFIX.lock` in the temporary directory for as long as the returned
+/// file is open (the lock goes with the process, however it ends); refuses when another run
+/// holds it.
+fn lock_prefix(prefix: &str) -> anyhow::Result<std::fs::File> {
+    let path = std::env::temp_dir().join(format!("sixbar-bench-{prefix}.lock"));
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("creating {} (the lock of --prefix)", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "another `sixbar bench` is running with --prefix {prefix} (it holds {}): wait for \
+             it to finish or use another --prefix",
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("locking {}", path.display()))
+        }
+    }
 }
 
 /// Creates `--out` and checks that a file can be written into it, before anything is measured.
