@@ -162,7 +162,8 @@ fn a_selection_of_paths_and_sections() {
             "--quick",
             "--json",
             "--paths",
-            "uds-blocking,crossbeam-busy-poll",
+            // a path named twice is measured once
+            "uds-blocking,crossbeam-busy-poll,uds-blocking",
             "--samples",
             "500",
         ])
@@ -204,6 +205,26 @@ fn bad_arguments_are_clear_errors() {
         (&["--samples", "0"][..], "--samples must be > 0"),
         (&["--realtime-duration=-1"][..], "--realtime-duration"),
         (&["--cpu-ping", "4096"][..], "--cpu-ping 4096"),
+        (&["--prefix", ""][..], "--prefix must be 1-20 characters"),
+        (
+            &["--prefix", "abcdefghijklmnopqrstu"][..],
+            "--prefix must be 1-20 characters",
+        ),
+        // the output directory and the options forwarded to the plant and the firmware are
+        // checked before anything is measured
+        (&["--out", "/proc/foo/x"][..], "--out /proc/foo/x"),
+        (
+            &["--realtime-periods-us", "1000,1000000"][..],
+            "--realtime-periods-us: 1000000 us is outside 1..=10000",
+        ),
+        (
+            &["--realtime-duration", "1e-7"][..],
+            "--realtime-duration must be a whole number of microseconds",
+        ),
+        (
+            &["--realtime-duration", "1e9"][..],
+            "--realtime-duration must be at most 1e6 s",
+        ),
         (&["--role", "echo"][..], "--echo-spec"),
         (
             &["--role", "echo", "--echo-spec", "{"][..],
@@ -223,5 +244,94 @@ fn bad_arguments_are_clear_errors() {
         assert!(!out.status.success(), "{args:?} succeeded");
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains(msg), "{args:?}: {err}");
+        assert!(
+            !err.contains("sixbar bench:"),
+            "{args:?} measured first: {err}"
+        );
+        assert!(out.stdout.is_empty(), "{args:?}");
     }
+}
+
+#[test]
+fn out_lists_the_files_written_and_removes_a_stale_plot() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("latency-cdf.png");
+    std::fs::write(&png, b"an earlier run's plot").unwrap();
+    let out = sixbar()
+        .args([
+            "bench",
+            "--quick",
+            "--no-roundtrip",
+            "--no-realtime",
+            "--no-controller",
+        ])
+        .arg("--out")
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "stderr: {err}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let d = dir.path().display();
+    assert!(
+        stdout.contains(&format!("Wrote {d}/bench.json and {d}/bench.md\n")),
+        "{stdout}"
+    );
+    assert!(!stdout.contains("latency-cdf.png"), "{stdout}");
+    assert!(!png.exists(), "the stale plot is left in place");
+    assert!(
+        err.contains("removed") && err.contains("latency-cdf.png"),
+        "{err}"
+    );
+    assert!(dir.path().join("bench.json").exists());
+}
+
+#[test]
+fn a_prefix_in_use_by_another_run_is_refused_naming_prefix() {
+    let tmp = tempfile::tempdir().unwrap();
+    // what a running `sixbar bench --prefix sxbtwin` holds
+    let lock = std::fs::File::create(tmp.path().join("sixbar-bench-sxbtwin.lock")).unwrap();
+    lock.try_lock().unwrap();
+    let out = sixbar()
+        .env("TMPDIR", tmp.path())
+        .args(["bench", "--quick", "--prefix", "sxbtwin", "--no-realtime"])
+        .args([
+            "--no-controller",
+            "--no-serialization",
+            "--paths",
+            "sixbar-busy-poll",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("another `sixbar bench` is running with --prefix sxbtwin")
+            && err.contains("use another --prefix")
+            && !err.contains("--instance"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("sixbar bench: round trip"),
+        "refused before measuring: {err}"
+    );
+    drop(lock);
+    // once the other run is over, the prefix is free
+    let out = sixbar()
+        .env("TMPDIR", tmp.path())
+        .args(["bench", "--quick", "--prefix", "sxbtwin", "--no-realtime"])
+        .args([
+            "--no-controller",
+            "--no-serialization",
+            "--paths",
+            "sixbar-busy-poll",
+        ])
+        .args(["--samples", "200", "--warmup", "20"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

@@ -97,6 +97,72 @@ fn report_renders_the_figures_and_the_metrics() {
     );
 }
 
+/// The last frame of a log (its end frame), delimiter included.
+fn last_frame(bytes: &[u8]) -> &[u8] {
+    let start = bytes[..bytes.len() - 1]
+        .iter()
+        .rposition(|&b| b == 0)
+        .unwrap()
+        + 1;
+    &bytes[start..]
+}
+
+#[test]
+fn an_end_frame_that_disagrees_with_the_records_is_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = std::fs::read(synthetic_log(dir.path())).unwrap();
+    let (header, records) = synthetic::rolling_run(12.0, 10_000, 1);
+    // the end frames of other writes: three records more, and 7 records lost without a marker
+    // in the log it is put on
+    let end_of = |extra: usize, lost: u64| {
+        let mut w = LogWriter::new(Vec::new(), &header).unwrap();
+        for r in records.iter().chain(records.iter().take(extra)) {
+            w.record::<Record>(r).unwrap();
+        }
+        w.lost(lost).unwrap();
+        last_frame(&w.finish().unwrap().0).to_vec()
+    };
+    let body = &good[..good.len() - last_frame(&good).len()];
+    let n = records.len();
+    for (end, says) in [
+        (
+            end_of(3, 0),
+            format!(
+                "the end frame counts {} records but the log holds {n}",
+                n + 3
+            ),
+        ),
+        (
+            end_of(0, 7),
+            "the end frame counts 7 lost records but the log's lost markers add up to 0".into(),
+        ),
+    ] {
+        let log = dir.path().join("end.log");
+        std::fs::write(&log, [body, &end[..]].concat()).unwrap();
+        let l = log.to_str().unwrap();
+        let csv = dir.path().join("csv");
+        let rep = dir.path().join("rep");
+        for args in [
+            vec!["export", l, "--csv", csv.to_str().unwrap()],
+            vec![
+                "report",
+                l,
+                "--out",
+                rep.to_str().unwrap(),
+                "--no-animation",
+            ],
+        ] {
+            let out = sixbar(&args);
+            assert!(out.status.success(), "{args:?}: {}", text(&out.stderr));
+            let err = text(&out.stderr);
+            assert!(
+                err.contains("warning") && err.contains(&says),
+                "{args:?}: {err}"
+            );
+        }
+    }
+}
+
 #[test]
 fn a_truncated_log_is_read_up_to_the_damage_with_a_warning() {
     let dir = tempfile::tempdir().unwrap();
@@ -165,6 +231,109 @@ fn files_that_are_not_logs_are_refused_clearly() {
         text(&out.stderr).contains("missing.log"),
         "{}",
         text(&out.stderr)
+    );
+}
+
+/// The markdown row `| name | value |` of a metrics.md.
+fn metrics_row(md: &str, name: &str) -> String {
+    md.lines()
+        .find_map(|l| l.strip_prefix(&format!("| {name} | ")))
+        .unwrap_or_else(|| panic!("no row {name:?} in {md}"))
+        .trim_end_matches(" |")
+        .to_owned()
+}
+
+#[test]
+fn report_measures_the_drift_against_the_runs_heading_as_simulate_does() {
+    let dir = tempfile::tempdir().unwrap();
+    for gait in [&[][..], &["--gait", "rolling"][..]] {
+        let log = dir.path().join("hd.log");
+        let mut a = vec!["simulate", "--duration", "2", "--heading", "90", "--json"];
+        a.extend_from_slice(gait);
+        a.extend_from_slice(&["--record", log.to_str().unwrap()]);
+        let sim = sixbar(&a);
+        assert!(sim.status.success(), "{}", text(&sim.stderr));
+        let sim: serde_json::Value = serde_json::from_slice(&sim.stdout).unwrap();
+        let m = &sim["metrics"];
+        assert_eq!(m["reference_heading_deg"], 90.0, "{sim}");
+        let out = dir.path().join("rep");
+        let rep = sixbar(&[
+            "report",
+            log.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--no-animation",
+        ]);
+        assert!(rep.status.success(), "{}", text(&rep.stderr));
+        let md = std::fs::read_to_string(out.join("metrics.md")).unwrap();
+        assert_eq!(
+            metrics_row(&md, "Drift reference heading (deg)"),
+            "90.0 (the run's heading)",
+            "{gait:?}"
+        );
+        let drift = |k: &str| m[k].as_f64().unwrap();
+        assert_eq!(
+            metrics_row(&md, "Lateral drift, largest / final (m)"),
+            format!(
+                "{:.4} / {:+.4}",
+                drift("lateral_drift_max_m"),
+                drift("lateral_drift_final_m")
+            ),
+            "{gait:?}"
+        );
+    }
+}
+
+#[test]
+fn report_refuses_a_speedup_the_telemetry_cannot_give_and_says_what_the_gif_holds() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("s2.log");
+    let sim = sixbar(&[
+        "simulate",
+        "--duration",
+        "2",
+        "--record",
+        log.to_str().unwrap(),
+    ]);
+    assert!(sim.status.success(), "{}", text(&sim.stderr));
+    let out = dir.path().join("r");
+    let report = |extra: &[&str]| {
+        let mut a = vec![
+            "report",
+            log.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--gif-size",
+            "160x100",
+        ];
+        a.extend_from_slice(extra);
+        sixbar(&a)
+    };
+    for slow in ["0.05", "1e-9"] {
+        let r = report(&["--speedup", slow]);
+        assert_eq!(r.status.code(), Some(2), "{slow}");
+        let err = text(&r.stderr);
+        assert!(
+            err.contains("telemetry frame every 0.01 s")
+                && err.contains("the slowest is --speedup 0.1"),
+            "{err}"
+        );
+        assert!(!out.exists(), "refused before writing anything");
+    }
+    let r = report(&["--speedup", "0.1"]);
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    assert!(
+        text(&r.stdout).contains("animation: 201 frames, 20.10 s at 10.0 fps, 0.1x speed"),
+        "{}",
+        text(&r.stdout)
+    );
+    // 30 fps: delays of 3 and 4 cs, 1 s of playback per second of the run
+    let r = report(&["--speedup", "1", "--fps", "30"]);
+    assert!(r.status.success(), "{}", text(&r.stderr));
+    assert!(
+        text(&r.stdout).contains("animation: 61 frames, 2.03 s at 30.0 fps, 1x speed"),
+        "{}",
+        text(&r.stdout)
     );
 }
 

@@ -9,7 +9,6 @@
 use anyhow::{Context, bail};
 use sixbar_bench::roundtrip::{Case, EchoSpec, Launcher};
 use sixbar_bench::{BenchConfig, Sections};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Which side of the benchmark this process is.
@@ -31,7 +30,8 @@ pub struct Args {
     /// Print the report as JSON on stdout instead of the tables.
     #[arg(long)]
     json: bool,
-    /// Write `bench.json`, `bench.md` and `latency-cdf.png` into this directory.
+    /// Write `bench.json`, `bench.md` and (with round trips) `latency-cdf.png` into this
+    /// directory.
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Recorded round trips per path [default: 100000; --quick: 5000].
@@ -111,6 +111,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     let config = config(&args)?;
+    // everything that can be checked is checked before measuring: the output directory too
+    if let Some(dir) = &args.out {
+        check_writable(dir)?;
+    }
+    // a --prefix of this run's own choosing is held for the run, so that a second run with
+    // the same one is refused at once (the default prefix holds the process id)
+    let _prefix_lock = match &args.prefix {
+        Some(p) => Some(lock_prefix(p)?),
+        None => None,
+    };
     let result = (|| {
         std::fs::create_dir_all(&config.work_dir)
             .with_context(|| format!("creating {}", config.work_dir.display()))?;
@@ -120,25 +130,112 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 eprintln!("sixbar bench: {what}");
             }
         };
-        let run = sixbar_bench::run(&config, &mut progress)?;
-        if let Some(dir) = &args.out {
-            write_out(dir, &run)?;
-        }
-        if args.json {
-            println!("{}", serde_json::to_string_pretty(&run.report)?);
-        } else {
-            print!("{}", run.report.markdown());
-            if let Some(dir) = &args.out {
-                println!(
-                    "Wrote {0}/bench.json, {0}/bench.md and {0}/latency-cdf.png",
-                    dir.display()
-                );
+        match sixbar_bench::run(&config, &mut progress) {
+            Ok(run) => output(&args, &run),
+            Err(failure) => {
+                // what was measured before the failure is printed and saved, then the error
+                if !failure.partial.report.entries.is_empty() {
+                    eprintln!(
+                        "sixbar bench: {}; the sections measured before it follow",
+                        failure.error
+                    );
+                    output(&args, &failure.partial)?;
+                }
+                Err(anyhow::Error::new(failure.error))
             }
         }
-        anyhow::Ok(())
     })();
     let _ = std::fs::remove_dir_all(&config.work_dir);
     result
+}
+
+/// Writes `--out` (if given) and prints the report.
+fn output(args: &Args, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
+    let written = match &args.out {
+        Some(dir) => write_out(dir, run)?,
+        None => Vec::new(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&run.report)?);
+    } else {
+        print!("{}", run.report.markdown());
+        if !written.is_empty() {
+            let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+            let list = match names.split_last() {
+                Some((last, rest)) if !rest.is_empty() => format!("{} and {last}", rest.join(", ")),
+                _ => names.join(""),
+            };
+            println!("Wrote {list}");
+        }
+    }
+    Ok(())
+}
+
+/// Locks `sixbar-bench-PREFIX.lock` in the temporary directory for as long as the returned
+/// file is open (the lock goes with the process, however it ends); refuses when another run
+/// holds it.
+fn lock_prefix(prefix: &str) -> anyhow::Result<std::fs::File> {
+    let path = std::env::temp_dir().join(format!("sixbar-bench-{prefix}.lock"));
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("creating {} (the lock of --prefix)", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => bail!(
+            "another `sixbar bench` is running with --prefix {prefix} (it holds {}): wait for \
+             it to finish or use another --prefix",
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("locking {}", path.display()))
+        }
+    }
+}
+
+/// Creates `--out` and checks that a file can be written into it, before anything is measured.
+fn check_writable(dir: &Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("--out {}: cannot create the directory", dir.display()))?;
+    let probe = dir.join(format!(".sixbar-bench-probe-{}", std::process::id()));
+    std::fs::File::create(&probe)
+        .with_context(|| format!("--out {}: cannot write into the directory", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// The firmware's `--sensor-timeout-ms` default, which the real-time loop runs with: a longer
+/// control period always times out.
+const FIRMWARE_SENSOR_TIMEOUT_US: u64 = 10_000;
+
+/// Checks the options the real-time loop forwards to `sixbar plant` and `sixbar firmware` as
+/// those processes check them, so that a bad one is refused before anything is measured.
+fn check_realtime(periods_us: &[u32], duration_s: f64) -> anyhow::Result<()> {
+    sixbar_firmware::options::micros("realtime-duration", duration_s)?;
+    for &p in periods_us {
+        if p == 0 || u64::from(p) > FIRMWARE_SENSOR_TIMEOUT_US {
+            bail!(
+                "--realtime-periods-us: {p} us is outside 1..={FIRMWARE_SENSOR_TIMEOUT_US} (the \
+                 firmware's sensor timeout is {} ms: a longer period would always time out)",
+                FIRMWARE_SENSOR_TIMEOUT_US / 1000
+            );
+        }
+        let period_us = u64::from(p);
+        sixbar_firmware::options::check_spin_us(0, period_us, "firmware")?;
+        super::plant::check_period(period_us)
+            .with_context(|| format!("--realtime-periods-us: the plant refuses {p} us"))?;
+        let stroke = sixbar_firmware::options::Stroke::of(&sixbar_model::RobotParams::default());
+        let controller = sixbar_control::ControllerConfig {
+            sensor_timeout_us: FIRMWARE_SENSOR_TIMEOUT_US,
+            ..sixbar_firmware::options::controller_config(stroke, period_us, None)
+        };
+        controller.validate().map_err(|e| {
+            anyhow::anyhow!("--realtime-periods-us: the firmware refuses {p} us: {e}")
+        })?;
+    }
+    Ok(())
 }
 
 fn config(args: &Args) -> anyhow::Result<BenchConfig> {
@@ -152,15 +249,8 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
     let realtime_duration_s = args
         .realtime_duration
         .unwrap_or(if args.quick { 1.0 } else { 10.0 });
-    if !(realtime_duration_s.is_finite() && realtime_duration_s > 0.0) {
-        bail!("--realtime-duration must be a positive number of seconds");
-    }
-    if let Some(p) = args
-        .realtime_periods_us
-        .iter()
-        .find(|&&p| p == 0 || p > 1_000_000)
-    {
-        bail!("real-time period {p} us is outside 1..=1000000");
+    if !args.no_realtime {
+        check_realtime(&args.realtime_periods_us, realtime_duration_s)?;
     }
     let cases = if args.paths.is_empty() {
         Case::ALL.to_vec()
@@ -173,7 +263,14 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
                     format!("unknown path {n:?} (one of {})", all.join(", "))
                 })
             })
-            .collect::<anyhow::Result<_>>()?
+            .try_fold(Vec::new(), |mut cases: Vec<Case>, case| {
+                let case = case?;
+                // a path named twice is measured once
+                if !cases.contains(&case) {
+                    cases.push(case);
+                }
+                anyhow::Ok(cases)
+            })?
     };
     let allowed =
         sixbar_bench::affinity::allowed_cpus().context("reading this process's CPU mask")?;
@@ -187,7 +284,8 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
     let pid = std::process::id();
     let prefix_base = args.prefix.clone().unwrap_or_else(|| format!("sxb{pid}"));
     // the longest suffix a case adds is `rt1000000_`; iceoryx2 prefixes are at most 32 bytes
-    if prefix_base.len() > 20
+    if prefix_base.is_empty()
+        || prefix_base.len() > 20
         || !prefix_base
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.')
@@ -227,16 +325,51 @@ fn config(args: &Args) -> anyhow::Result<BenchConfig> {
     })
 }
 
-fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
+/// Writes `path` through `write`, which writes a temporary file beside it
+/// (`.NAME.partial.EXT`, the extension kept for the plotter); the file is renamed to `path`
+/// only when it was written completely, so a full disk leaves no truncated result behind. The
+/// error names `path`.
+fn write_atomically(
+    path: &Path,
+    write: &mut dyn FnMut(&Path) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    let name = path
+        .file_name()
+        .map(|n| Path::new(n).to_owned())
+        .context("an output file without a name")?;
+    let stem = name.file_stem().unwrap_or_default().to_string_lossy();
+    let tmp_name = match name.extension() {
+        Some(ext) => format!(".{stem}.partial.{}", ext.to_string_lossy()),
+        None => format!(".{stem}.partial"),
+    };
+    let tmp = path.with_file_name(tmp_name);
+    let result = write(&tmp).and_then(|()| {
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming {}", tmp.display()))
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("writing {}", path.display()))
+}
+
+/// Writes `bench.json`, `bench.md` and, when round trips were measured, `latency-cdf.png`
+/// into `dir`; returns the files written. A `latency-cdf.png` of an earlier run is removed when
+/// this run has no round trips to plot, so that the directory holds one run's results.
+fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let json = dir.join("bench.json");
-    let mut f =
-        std::fs::File::create(&json).with_context(|| format!("creating {}", json.display()))?;
-    serde_json::to_writer_pretty(&mut f, &run.report)?;
-    writeln!(f)?;
+    write_atomically(&json, &mut |tmp| {
+        let mut text = serde_json::to_vec_pretty(&run.report)?;
+        text.push(b'\n');
+        std::fs::write(tmp, text)?;
+        Ok(())
+    })?;
     let md = dir.join("bench.md");
-    std::fs::write(&md, run.report.markdown())
-        .with_context(|| format!("writing {}", md.display()))?;
+    write_atomically(&md, &mut |tmp| {
+        std::fs::write(tmp, run.report.markdown())?;
+        Ok(())
+    })?;
+    let mut written = vec![json, md];
     if !run.histograms.is_empty() {
         let m = &run.report.machine;
         let title = format!(
@@ -249,7 +382,57 @@ fn write_out(dir: &Path, run: &sixbar_bench::BenchRun) -> anyhow::Result<()> {
             m.load_average[0]
         );
         let curves: Vec<_> = run.histograms.iter().map(|(n, h)| (n.clone(), h)).collect();
-        sixbar_bench::plot::latency_cdf(&dir.join("latency-cdf.png"), &title, &curves)?;
+        let png = dir.join("latency-cdf.png");
+        write_atomically(&png, &mut |tmp| {
+            Ok(sixbar_bench::plot::latency_cdf(tmp, &title, &curves)?)
+        })?;
+        written.push(png);
+    } else {
+        let stale = dir.join("latency-cdf.png");
+        match std::fs::remove_file(&stale) {
+            Ok(()) => eprintln!(
+                "sixbar bench: removed {} of an earlier run (no round trips measured in this one)",
+                stale.display()
+            ),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => {
+                return Err(e)
+                    .with_context(|| format!("removing {} of an earlier run", stale.display()));
+            }
+        }
     }
-    Ok(())
+    Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_write_names_the_file_and_leaves_no_truncated_result() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bench.json");
+        std::fs::write(&path, "the previous result").unwrap();
+        let e = write_atomically(&path, &mut |tmp| {
+            std::fs::write(tmp, "half a resu")?;
+            Err(std::io::Error::from_raw_os_error(28).into())
+        })
+        .unwrap_err();
+        let text = format!("{e:#}");
+        assert!(
+            text.contains(&format!("writing {}", path.display())) && text.contains("os error 28"),
+            "{text}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(&path).unwrap(),
+            "the previous result"
+        );
+        let names: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names, ["bench.json"], "the partial file is removed");
+        write_atomically(&path, &mut |tmp| Ok(std::fs::write(tmp, "new")?)).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
+    }
 }
