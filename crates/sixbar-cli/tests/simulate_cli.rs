@@ -112,7 +112,7 @@ fn options_select_the_string_law_rest_face_step_and_gait() {
         "--string-law",
         "tension-only",
         "--rest-face",
-        "7,11,12",
+        "5,7,12",
         "--dt",
         "0.0005",
         "--gait",
@@ -120,7 +120,7 @@ fn options_select_the_string_law_rest_face_step_and_gait() {
     ]));
     assert_eq!(v["plant"]["string_law"], "tension-only");
     assert_eq!(v["plant"]["dt_s"], 0.0005);
-    assert_eq!(v["settle"]["rest_face"], serde_json::json!([6, 10, 11]));
+    assert_eq!(v["settle"]["rest_face"], serde_json::json!([4, 6, 11]));
     assert_eq!(v["gait"].as_str().unwrap(), gait.to_str().unwrap());
     let robot = dir.path().join("robot.toml");
     std::fs::write(&robot, "string_preload_n = 150.0\n").unwrap();
@@ -339,7 +339,7 @@ fn degenerate_process_options_are_refused_before_connecting() {
         ),
         (
             &["firmware", "--lockstep-give-up-s", "0"],
-            "--lockstep-give-up-s must be > 0",
+            "--lockstep-give-up-s must be a positive number of seconds",
         ),
         (
             &["plant", "--spin-us", "5000"],
