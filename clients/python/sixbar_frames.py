@@ -137,6 +137,27 @@ class OperatorFrame(ctypes.Structure):
         return "sixbar::OperatorFrame"
 
 
+class PlantInfoFrame(ctypes.Structure):
+    """The plant's configuration, published once (history) on `sixbar/<instance>/plant_info` (72 bytes)."""
+
+    _fields_ = [
+        ("header", Header),
+        ("period_us", ctypes.c_uint32),
+        ("physics_step_ns", ctypes.c_uint32),
+        ("retracted_length_m", ctypes.c_double),
+        ("extended_length_m", ctypes.c_double),
+        ("command_tolerance_m", ctypes.c_double),
+        ("max_speed_m_per_s", ctypes.c_double),
+        ("max_force_n", ctypes.c_double),
+        ("flags", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        return "sixbar::PlantInfoFrame"
+
+
 # the layouts asserted in crates/sixbar-msgs (size, alignment)
 EXPECTED = {
     Header: (16, 8),
@@ -145,6 +166,7 @@ EXPECTED = {
     SensorFrame: (144, 8),
     TelemetryFrame: (1384, 8),
     OperatorFrame: (24, 8),
+    PlantInfoFrame: (72, 8),
 }
 for _cls, (_size, _align) in EXPECTED.items():
     assert ctypes.sizeof(_cls) == _size, f"{_cls.__name__}: {ctypes.sizeof(_cls)} bytes, Rust has {_size}"
@@ -152,3 +174,4 @@ for _cls, (_size, _align) in EXPECTED.items():
 assert TelemetryFrame.rejections.offset == 1352 and TelemetryFrame.flags.offset == 1380
 assert SensorFrame.status.offset == 120 and SensorFrame.rejected_commands.offset == 132
 assert SensorFrame.publish_monotonic_ns.offset == 136
+assert PlantInfoFrame.retracted_length_m.offset == 24 and PlantInfoFrame.flags.offset == 64
