@@ -3,17 +3,24 @@
 //! command flagged GAIT, and ends by itself at the controller's Hold.
 
 use sixbar_e2e::{Proc, Scratch, own_controller, sixbar};
+use std::path::PathBuf;
 use std::time::Duration;
+
+/// `sixbar plant EXTRA --out run.csv --report plant.json` on the scratch instance.
+fn plant(s: &Scratch, extra: &[&str]) -> (Proc, PathBuf, PathBuf) {
+    let (csv, report) = (s.path("run.csv"), s.path("plant.json"));
+    let mut args = vec!["plant".to_string()];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    args.extend(["--out".into(), csv.display().to_string(), "--report".into()]);
+    args.push(report.display().to_string());
+    args.extend(s.ipc_args());
+    (Proc::spawn(s, "plant", &sixbar(), &args), csv, report)
+}
 
 #[test]
 fn an_own_controller_drives_the_plant_which_ends_at_its_hold() {
     let s = Scratch::new("own-controller");
-    let (csv, report) = (s.path("run.csv"), s.path("plant.json"));
-    let mut args = vec!["plant".to_string(), "--once".into(), "--out".into()];
-    args.extend([csv.display().to_string(), "--report".into()]);
-    args.push(report.display().to_string());
-    args.extend(s.ipc_args());
-    let mut plant = Proc::spawn(&s, "plant", &sixbar(), &args);
+    let (mut plant, csv, report) = plant(&s, &["--once"]);
     let mut ctl = Proc::spawn(&s, "own", &own_controller(), &s.ipc_args());
     ctl.wait_success(Duration::from_secs(60));
     assert!(
@@ -56,7 +63,7 @@ fn an_own_controller_drives_the_plant_which_ends_at_its_hold() {
     }
     // the other bars are held where they were
     assert!((at(2.5)[l1] - at(0.0)[l1]).abs() < 1e-5);
-    assert_eq!(s.leftovers(), Vec::<std::path::PathBuf>::new());
+    assert_eq!(s.leftovers(), Vec::<PathBuf>::new());
 }
 
 /// A plant that keeps serving after a controller's Hold has written that run's CSV rows and
@@ -64,12 +71,7 @@ fn an_own_controller_drives_the_plant_which_ends_at_its_hold() {
 #[test]
 fn a_run_is_on_disk_at_its_hold_before_the_plant_ends() {
     let s = Scratch::new("own-controller-kill");
-    let (csv, report) = (s.path("run.csv"), s.path("plant.json"));
-    let mut args = vec!["plant".to_string(), "--out".into()];
-    args.extend([csv.display().to_string(), "--report".into()]);
-    args.push(report.display().to_string());
-    args.extend(s.ipc_args());
-    let mut plant = Proc::spawn(&s, "plant", &sixbar(), &args);
+    let (mut plant, csv, report) = plant(&s, &[]);
     let mut ctl = Proc::spawn(&s, "own", &own_controller(), &s.ipc_args());
     ctl.wait_success(Duration::from_secs(60));
     // the plant serves on (no --once); the Hold has put the run on disk

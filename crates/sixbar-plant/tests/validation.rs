@@ -297,22 +297,28 @@ fn bar_sticks_below_the_friction_angle() {
     }
 }
 
+/// Tilts the ground under `w` to `theta`, lets the bar slide 0.3 s (past the transition
+/// velocity, 10 mm/s, the dynamic coefficient applies) and returns its speed then and its
+/// mean acceleration over the next 0.5 s, downhill.
+fn slide(w: &mut World, theta: f64) -> (f64, f64) {
+    tilt(w, theta, V3::x());
+    for _ in 0..300 {
+        w.step_period(1e-3, 1);
+    }
+    let (t1, v1) = (w.time_s(), w.com_velocity().x);
+    for _ in 0..500 {
+        w.step_period(1e-3, 1);
+    }
+    let (t2, v2) = (w.time_s(), w.com_velocity().x);
+    (v1, (v2 - v1) / (t2 - t1))
+}
+
 #[test]
 fn bar_slides_above_the_friction_angle_with_dynamic_friction() {
     for deg in [43.0, 50.0, 60.0] {
         let th = f64::to_radians(deg);
         let mut w = bar_on_slope(0.0);
-        tilt(&mut w, th, V3::x());
-        // past the transition velocity (10 mm/s) the dynamic coefficient applies
-        for _ in 0..300 {
-            w.step_period(1e-3, 1);
-        }
-        let (t1, v1) = (w.time_s(), w.com_velocity().x);
-        for _ in 0..500 {
-            w.step_period(1e-3, 1);
-        }
-        let (t2, v2) = (w.time_s(), w.com_velocity().x);
-        let a = (v2 - v1) / (t2 - t1);
+        let (v1, a) = slide(&mut w, th);
         let expect = G * (th.sin() - 0.7 * th.cos());
         assert!(v1 > 0.01, "{deg} deg: sliding at {v1} m/s");
         assert!(
@@ -332,17 +338,13 @@ fn a_bar_without_dynamic_friction_slides_freely() {
     let mut w = bar_on_slope(0.0);
     w.config_mut().dynamic_mu = 0.0;
     assert!(w.config().friction.implicit_direction);
-    tilt(&mut w, th, V3::x());
-    for _ in 0..300 {
-        w.step_period(1e-3, 1);
-    }
-    let (t1, v1) = (w.time_s(), w.com_velocity().x);
-    for _ in 0..500 {
-        w.step_period(1e-3, 1);
-    }
-    let (t2, v2) = (w.time_s(), w.com_velocity().x);
-    assert!(v2.is_finite() && w.com().iter().all(|c| c.is_finite()));
-    let a = (v2 - v1) / (t2 - t1);
+    let (_, a) = slide(&mut w, th);
+    assert!(
+        w.com()
+            .iter()
+            .chain(&w.com_velocity())
+            .all(|c| c.is_finite())
+    );
     let expect = G * th.sin();
     assert!(
         (a / expect - 1.0).abs() < 0.01,
