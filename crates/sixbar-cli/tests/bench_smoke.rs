@@ -292,17 +292,16 @@ fn a_prefix_in_use_by_another_run_is_refused_naming_prefix() {
     // what a running `sixbar bench --prefix sxbtwin` holds
     let lock = std::fs::File::create(tmp.path().join("sixbar-bench-sxbtwin.lock")).unwrap();
     lock.try_lock().unwrap();
-    let out = sixbar()
-        .env("TMPDIR", tmp.path())
-        .args(["bench", "--quick", "--prefix", "sxbtwin", "--no-realtime"])
-        .args([
-            "--no-controller",
-            "--no-serialization",
-            "--paths",
-            "sixbar-busy-poll",
-        ])
-        .output()
-        .unwrap();
+    // one round-trip path, nothing else
+    let bench = || {
+        let mut c = sixbar();
+        c.env("TMPDIR", tmp.path())
+            .args(["bench", "--quick", "--prefix", "sxbtwin", "--no-realtime"])
+            .args(["--no-controller", "--no-serialization"])
+            .args(["--paths", "sixbar-busy-poll"]);
+        c
+    };
+    let out = bench().output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
@@ -317,15 +316,7 @@ fn a_prefix_in_use_by_another_run_is_refused_naming_prefix() {
     );
     drop(lock);
     // once the other run is over, the prefix is free
-    let out = sixbar()
-        .env("TMPDIR", tmp.path())
-        .args(["bench", "--quick", "--prefix", "sxbtwin", "--no-realtime"])
-        .args([
-            "--no-controller",
-            "--no-serialization",
-            "--paths",
-            "sixbar-busy-poll",
-        ])
+    let out = bench()
         .args(["--samples", "200", "--warmup", "20"])
         .output()
         .unwrap();
