@@ -108,6 +108,10 @@ fn a_faulted_run_is_reported_whole_and_alike_by_demo_and_simulate() {
     );
     assert_eq!(demo["metrics"], sim["metrics"], "metrics differ");
     assert_eq!(demo["controller_state"], sim["controller_state"]);
+    assert_eq!(
+        demo["fault"], sim["fault"],
+        "the same first fault, at the same time"
+    );
 }
 
 /// The closed-loop rolling gait over iceoryx2 (issue 8): the same trajectory, metrics and

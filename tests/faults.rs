@@ -215,7 +215,7 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
         (
             "fw-stroke",
             &["--period-us", "500", "--max-length-m", "0.3"][..],
-            "the plant's bars stroke 0.1800-0.2600 m and this controller commands 0.1800-0.3000 m",
+            "the plant's bars stroke 0.18-0.26 m and this controller commands 0.18-0.3 m",
         ),
     ] {
         let log = s.path(&format!("{name}.log"));

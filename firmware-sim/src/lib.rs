@@ -314,6 +314,8 @@ struct Summary {
     plant_restarts: u64,
     recoveries: u64,
     faults: u64,
+    /// The first fault, when (controller time) and why, as `sixbar simulate` reports it.
+    fault: Option<String>,
     operator: OperatorStats,
     bank: BankStats,
     terminated_by_signal: bool,
@@ -379,6 +381,7 @@ struct Firmware<'a, G: Gait> {
     /// been taken in Idle, so that homing starts from the lengths the new plant measures.
     start_when_fresh: bool,
     faults: u64,
+    first_fault: Option<String>,
     last_state: State,
     ticks: u64,
     gait_start_us: Option<u64>,
@@ -508,8 +511,14 @@ impl<G: Gait> Firmware<'_, G> {
         }
         let state = self.ctrl.state();
         if state.kind() != self.last_state.kind() {
-            if state.kind() == StateKind::Fault {
+            if let State::Fault(reason) = state {
                 self.faults += 1;
+                if self.first_fault.is_none() {
+                    self.first_fault = Some(format!(
+                        "controller fault at {:.3} s: {reason}",
+                        now_us as f64 * 1e-6
+                    ));
+                }
             }
             self.log(
                 now_us,
@@ -737,6 +746,7 @@ fn serve<G: Gait>(
         start_when_fresh: false,
         plant_restarts: 0,
         faults: 0,
+        first_fault: None,
         ticks: 0,
         data_age: None,
         gait_start_us: None,
@@ -814,7 +824,7 @@ fn run_connected<G: Gait>(
             0
         },
         format_args!(
-            "connected to plant session {:08x} ({} clock, period {} us{}, first command #{}), gait {gait_name}{}",
+            "connected to plant session {:08x} (this firmware: {} clock, period {} us{}, first command #{}), gait {gait_name}{}",
             first.header.session,
             match args.clock {
                 Clock::Lockstep => "lockstep",
@@ -823,7 +833,8 @@ fn run_connected<G: Gait>(
             args.period_us,
             match bank.plant_info() {
                 Some(i) => format!(
-                    "; the plant's step {} us, stroke {}-{} m",
+                    "; the plant: {} clock, step {} us, stroke {}-{} m",
+                    if i.lockstep() { "lockstep" } else { "real-time" },
                     f64::from(i.physics_step_ns) * 1e-3,
                     i.retracted_length_m,
                     i.extended_length_m
@@ -878,6 +889,7 @@ fn run_connected<G: Gait>(
         plant_restarts: fw.plant_restarts,
         recoveries: fw.recoveries,
         faults: fw.faults,
+        fault: fw.first_fault.clone(),
         operator: std::mem::take(&mut fw.operator),
         bank: bank.stats(),
         terminated_by_signal: terminated,

@@ -574,14 +574,15 @@ impl RollingArgs {
                 let max = Goal::MAX_POINT_M;
                 if x.abs() > max || y.abs() > max {
                     anyhow::anyhow!(
-                        "--goto must lie within {max:e} m of the start along x and y, got \
-                         {x:e},{y:e}"
+                        "--goto must lie within {max:e} m of the start along x and y, got {},{}",
+                        sixbar_model::MessageNumber(x),
+                        sixbar_model::MessageNumber(y)
                     )
                 } else {
                     anyhow::anyhow!(
                         "--goto-tolerance must be a positive number of metres up to {max:e}, \
                          got {}",
-                        self.goto_tolerance
+                        sixbar_model::MessageNumber(self.goto_tolerance)
                     )
                 }
             }),

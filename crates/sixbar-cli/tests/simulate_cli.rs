@@ -363,3 +363,49 @@ fn degenerate_process_options_are_refused_before_connecting() {
         assert!(e.contains(want), "{args:?}: {e}");
     }
 }
+
+/// A run whose controller faults (Table 4 with cables asks more than the servo's 400 N at
+/// 4.37 s) goes on with the bars held and is reported whole, alone or in an ensemble, and the
+/// command then exits 3.
+#[test]
+fn a_faulted_run_is_reported_whole_and_exits_3() {
+    let run = [
+        "--duration",
+        "5",
+        "--dt",
+        "1e-3",
+        "--string-law",
+        "tension-only",
+        "--json",
+    ];
+    let out = sixbar(&run);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(v["metrics"]["duration_s"], 5.0);
+    let fault = v["fault"].as_str().unwrap();
+    assert!(
+        fault.starts_with("controller fault at 4.372 s: actuator L1"),
+        "{fault}"
+    );
+    let out = sixbar(&[&run[..], &["--ensemble"]].concat());
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let e: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    let members = e["members"].as_array().unwrap();
+    assert_eq!(members.len(), 9);
+    assert!(members.iter().all(|m| m["fault"].is_string()), "{e}");
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("in 9 of 9 members"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

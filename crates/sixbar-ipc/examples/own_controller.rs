@@ -26,7 +26,18 @@ fn l6_target_m(home_m: f32, t_s: f64) -> f32 {
     home_m + (0.040 * out) as f32
 }
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // the sentence, as the firmware writes it ("the plant's bars stroke ...")
+            eprintln!("own_controller: error: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let (mut instance, mut prefix) = ("default".to_string(), None);
     while let Some(flag) = args.next() {

@@ -204,6 +204,7 @@ impl FirmwarePorts {
             last_read_publish_ns: None,
             time_offset_us: 0,
             last_stamp_us: None,
+            checked_session: None,
             stats: BankStats::default(),
         })
     }
@@ -231,6 +232,8 @@ pub struct IpcBank<'a> {
     last_read_publish_ns: Option<u64>,
     time_offset_us: u64,
     last_stamp_us: Option<u64>,
+    /// The plant session whose configuration [`IpcBank::check_plant`] accepted.
+    checked_session: Option<u32>,
     stats: BankStats,
 }
 
@@ -288,6 +291,16 @@ impl IpcBank<'_> {
         let Some(session) = self.plant_session else {
             return Ok(());
         };
+        let result = self.check_session(session, stop);
+        // checked (a plant without a configuration publisher counts as checked): `command`
+        // sends to this session from now on, or keeps refusing with the same mismatch
+        if result.is_ok() {
+            self.checked_session = Some(session);
+        }
+        result
+    }
+
+    fn check_session(&mut self, session: u32, stop: &AtomicBool) -> Result<(), IpcError> {
         let until = Instant::now() + PLANT_INFO_WAIT;
         loop {
             if let Some(i) = self
@@ -551,6 +564,10 @@ impl ActuatorBank for IpcBank<'_> {
         if let Err(r) = frame.check(&self.options.limits) {
             self.stats.refused_commands += 1;
             return Err(BankError::Invalid(r));
+        }
+        // nothing goes to a plant whose configuration was not checked (a restarted one)
+        if self.checked_session != self.plant_session {
+            self.check_plant(&AtomicBool::new(false))?;
         }
         self.ports.commands.send(&frame)?;
         self.operator = 0;

@@ -470,6 +470,17 @@ fn connect_checks_the_plants_configuration() {
             "no restart seen"
         );
     }
+    // no command reaches the new plant before it is checked
+    let cmd = BankCommand {
+        target_length_m: [0.18; 6],
+    };
+    assert!(matches!(
+        bank.command(&cmd),
+        Err(sixbar_ipc::bank::BankError::Link(IpcError::Mismatch(
+            PlantMismatch::LockstepAgainstRealtime
+        )))
+    ));
+    assert!(plant.commands.try_recv().unwrap().is_none());
     assert!(matches!(
         bank.check_plant(&stop),
         Err(IpcError::Mismatch(PlantMismatch::LockstepAgainstRealtime))

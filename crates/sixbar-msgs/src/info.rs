@@ -58,8 +58,8 @@ pub enum PlantMismatch {
     Stroke {
         /// The plant's stroke (metres).
         plant_m: (f64, f64),
-        /// The controller's (metres).
-        controller_m: (f64, f64),
+        /// The controller's (metres, as it commands them).
+        controller_m: (f32, f32),
     },
     /// The controller waits for an answer to every command, but the plant runs on its own
     /// real-time clock.
@@ -83,9 +83,9 @@ impl core::fmt::Display for PlantMismatch {
                 controller_m,
             } => write!(
                 f,
-                "the plant's bars stroke {:.4}-{:.4} m and this controller commands \
-                 {:.4}-{:.4} m: the plant would reject the targets outside its stroke (give both \
-                 the same --robot, or keep --min-length-m/--max-length-m within the plant's)",
+                "the plant's bars stroke {}-{} m and this controller commands {}-{} m: the \
+                 plant would reject the targets outside its stroke (give both the same --robot, \
+                 or keep --min-length-m/--max-length-m within the plant's)",
                 plant_m.0, plant_m.1, controller_m.0, controller_m.1
             ),
             Self::LockstepAgainstRealtime => write!(
@@ -153,7 +153,7 @@ impl PlantInfoFrame {
         if !within {
             return Some(PlantMismatch::Stroke {
                 plant_m: (self.retracted_length_m, self.extended_length_m),
-                controller_m: (lo, hi),
+                controller_m: stroke_m,
             });
         }
         if lockstep && !self.lockstep() {
@@ -207,9 +207,12 @@ mod tests {
         assert!(matches!(wide, PlantMismatch::Stroke { .. }), "{wide:?}");
         let msg = std::format!("{wide}");
         assert!(
-            msg.contains("0.1800-0.2600 m") && msg.contains("0.1800-0.3000 m"),
+            msg.contains("0.18-0.26 m") && msg.contains("0.18-0.3 m"),
             "{msg}"
         );
+        // the values as the controller has them, not rounded until both sides look alike
+        let close = std::format!("{}", p.mismatch(1000, (0.179_85, 0.26), true).unwrap());
+        assert!(close.contains("commands 0.17985-0.26 m"), "{close}");
         assert!(p.mismatch(1000, (0.17, 0.26), true).is_some());
         assert!(p.mismatch(1000, (f32::NAN, 0.26), true).is_some());
         assert!(p.mismatch(1000, (0.18, f32::NAN), true).is_some());

@@ -68,8 +68,9 @@ pub enum PlantError {
     /// The requested resting face is a face of the Table 2 hull but not of the self-stressed
     /// form that cables prestressed in it contract the robot to before it is put down, so the
     /// robot could not rest on it.
-    #[error("{} is not a face of the self-stressed form the cables contract the robot to before \
-             it is put down (tension-only strings, --preload-pose self-stressed); its faces: {}",
+    #[error("{} is not a face of the self-stressed form the robot contracts to before it is put \
+             down (its strings are prestressed in that form: --preload-pose self-stressed, the \
+             default for tension-only strings); its faces: {}",
         face_name(.face),
         .valid.iter().map(face_name).collect::<Vec<_>>().join(" "))]
     RestFaceNotOnRelaxedForm {

@@ -44,6 +44,10 @@ pub const PAPER_CLAIMS: PaperClaims = PaperClaims {
     duration_s: 60.0,
 };
 
+/// The smallest net displacement that gives a stroke per distance (m): below it the robot did
+/// not move, and the SPD is infinite.
+pub const MIN_DISTANCE_FOR_SPD_M: f64 = 1e-9;
+
 /// An `f64` that JSON writes as `null` when it is infinite (serde_json has no infinity).
 fn null_is_infinite<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::INFINITY))
@@ -72,8 +76,8 @@ pub struct LocomotionMetrics {
     pub bar_lengths_per_s: f64,
     /// Sum over bars of the measured length changes `sum |dL|` (m).
     pub total_stroke_m: f64,
-    /// Stroke per distance (m/m); infinite if the robot did not move (`null` in JSON, which
-    /// reads back as infinite).
+    /// Stroke per distance (m/m); infinite if the robot did not move (net displacement under
+    /// [`MIN_DISTANCE_FOR_SPD_M`]; `null` in JSON, which reads back as infinite).
     #[serde(deserialize_with = "null_is_infinite")]
     pub stroke_per_distance: f64,
     /// Changes of the resting face (the three lowest nodes), each held at least 100 ms.
@@ -266,7 +270,9 @@ impl MetricsRecorder {
             body_lengths_per_s: speed / self.body_length_m,
             bar_lengths_per_s: speed / self.bar_length_m,
             total_stroke_m: self.stroke_m,
-            stroke_per_distance: if distance > 0.0 {
+            // below a nanometre the "distance" is rounding, not motion (a frictionless robot
+            // that stays put: 3e-17 m), and the ratio would be a meaningless 1e15
+            stroke_per_distance: if distance > MIN_DISTANCE_FOR_SPD_M {
                 self.stroke_m / distance
             } else {
                 f64::INFINITY
@@ -384,6 +390,11 @@ mod tests {
         let m = r.finish();
         assert_eq!(m.distance_m, 0.0);
         assert!(m.stroke_per_distance.is_infinite());
+        // nor does one whose centre of mass moved by rounding only
+        let mut r = MetricsRecorder::new(&RobotParams::default());
+        r.record(&snap(0, [0.0; 3], [4, 10, 11], [0.18; 6]));
+        r.record(&snap(1000, [3e-17, 0.0, 0.0], [4, 10, 11], [0.19; 6]));
+        assert!(r.finish().stroke_per_distance.is_infinite());
         // a plant report says so in JSON (`null`), and the demo reads it back
         let json = serde_json::to_value(&m).unwrap();
         assert!(json["stroke_per_distance"].is_null());

@@ -218,6 +218,17 @@ impl Plant {
                 Hull::of_any(&table2_nodes(0.5 * p.bar_length_m, p.bar_length_m))
             }
         };
+        // a face asked for must be one the robot can rest on: with strings prestressed in the
+        // self-stressed form, one of the form it contracts to (the default is replaced by the
+        // nearest, see `settle`)
+        if let (Some(face), Some(h)) = (config.rest_face, relaxed_hull)
+            && face.iter().all(|&n| n < NODE_COUNT)
+            && h.find(face).is_none()
+        {
+            let mut valid: Vec<[usize; 3]> = h.faces().iter().map(|f| f.sorted()).collect();
+            valid.sort_unstable();
+            return Err(PlantError::RestFaceNotOnRelaxedForm { face, valid });
+        }
         let known =
             hull.find(want).is_some() || relaxed_hull.is_some_and(|h| h.find(want).is_some());
         if !known {
@@ -234,15 +245,6 @@ impl Plant {
                 default: config.rest_face.is_none(),
                 valid,
             });
-        }
-        // a face asked for must be one the robot can rest on: with prestressed cables, one of
-        // the form it contracts to (the default is replaced by the nearest, see `settle`)
-        if let (Some(face), Some(h)) = (config.rest_face, relaxed_hull)
-            && h.find(face).is_none()
-        {
-            let mut valid: Vec<[usize; 3]> = h.faces().iter().map(|f| f.sorted()).collect();
-            valid.sort_unstable();
-            return Err(PlantError::RestFaceNotOnRelaxedForm { face, valid });
         }
         let reference = columns(robot.nodes());
         let positions = place_on_face(&reference, placement_face(&reference, want), p.bar_radius_m);

@@ -815,7 +815,7 @@ fn bad_parameters_are_refused_with_clear_errors() {
     // the faces they list are the form's, the only ones such a robot can rest on
     let e = Plant::new(Robot::paper(), cables([0, 1, 2])).unwrap_err();
     assert!(
-        matches!(e, PlantError::UnknownRestFace { ref valid, .. } if valid.len() == 20),
+        matches!(e, PlantError::RestFaceNotOnRelaxedForm { ref valid, .. } if valid.len() == 20),
         "{e}"
     );
     assert!(e.to_string().contains("n1,n3,n5"), "{e}");

@@ -265,11 +265,12 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
     }
     if let Some(f) = i {
         println!(
-            "  config    period {} us, step {} us, stroke {}-{} m, {} m/s, {} N, {} clock",
+            "  config    period {} us, step {} us, stroke {}-{} m (tolerance {} m), {} m/s, {} N, {} clock",
             f.period_us,
             f64::from(f.physics_step_ns) * 1e-3,
             f.retracted_length_m,
             f.extended_length_m,
+            f.command_tolerance_m,
             f.max_speed_m_per_s,
             f.max_force_n,
             if f.lockstep() {

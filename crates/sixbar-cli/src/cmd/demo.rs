@@ -72,6 +72,8 @@ struct DemoOut<'a> {
     gait: &'a str,
     gait_start_us: Option<u64>,
     controller_state: &'a str,
+    /// The first controller fault, when and why, as `sixbar simulate` reports it.
+    fault: Option<&'a str>,
     metrics: &'a LocomotionMetrics,
     paper: PaperClaims,
     csv_rows: u64,
@@ -403,6 +405,7 @@ fn run_in(
             gait: &setup.gait_name,
             gait_start_us: plant_report["gait_start_us"].as_u64(),
             controller_state: fw["final_state_debug"].as_str().unwrap_or(final_state),
+            fault: fw["fault"].as_str(),
             metrics: &metrics,
             paper: PAPER_CLAIMS,
             csv_rows: plant_report["trajectory_rows"].as_u64().unwrap_or(0),
@@ -511,7 +514,10 @@ fn ended(faulted: bool, fw: &serde_json::Value, diverged: Option<String>) -> any
     if faulted {
         let state = fw["final_state_debug"].as_str().unwrap_or("a fault");
         return Err(EndedFaulted {
-            state: state.to_string(),
+            state: match fw["fault"].as_str() {
+                Some(f) => format!("{state} after the {f}"),
+                None => state.to_string(),
+            },
         }
         .into());
     }

@@ -59,6 +59,22 @@ pub struct Ensemble {
     pub spread: Spreads,
 }
 
+impl Ensemble {
+    /// The members whose controller faulted, with the fault: a run that ends faulted is
+    /// reported like any other, then as an error (as a single run).
+    pub fn faults(&self) -> Vec<String> {
+        self.members
+            .iter()
+            .filter_map(|m| {
+                m.outcome
+                    .fault
+                    .as_ref()
+                    .map(|f| format!("{}: {f}", m.robot))
+            })
+            .collect()
+    }
+}
+
 /// Runs `setup`'s gait for the nine robots of [`perturbed_params`] of `setup.robot`, on up to
 /// `threads` threads (each run is the one `sixbar simulate` makes, deterministic, so the result
 /// does not depend on the thread count).
@@ -88,12 +104,9 @@ pub fn run_ensemble(setup: &Setup, threads: usize) -> anyhow::Result<Ensemble> {
                             robot: robot.clone(),
                             ..setup.clone()
                         };
-                        // a member whose controller faulted has no result to average
+                        // a member whose controller faulted ran to its end with the bars held, as
+                        // a single run does; it is reported as such (its `fault`)
                         let outcome = simulate(&member, None, None)
-                            .and_then(|o| match &o.fault {
-                                Some(f) => Err(anyhow::anyhow!("{f}")),
-                                None => Ok(o),
-                            })
                             .with_context(|| format!("ensemble member `{name}`"));
                         ran.push((i, outcome));
                     }
@@ -194,6 +207,9 @@ pub fn print(e: &Ensemble, setup: &Setup) {
             x.tip_overs,
             x.lateral_drift_max_m
         );
+        if let Some(f) = &m.outcome.fault {
+            println!("  {:<14} ^ {f}: the bars were held from there", "");
+        }
     }
     let s = &e.spread;
     println!();

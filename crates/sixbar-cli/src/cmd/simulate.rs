@@ -587,6 +587,23 @@ pub fn verdict(m: &LocomotionMetrics, p: &PaperClaims) -> String {
     s
 }
 
+/// The rest face, and the face put down instead where the robot contracted to a form that
+/// lacks it (the default face with strings prestressed in the self-stressed form).
+fn rest_face_text(s: &SettleReport) -> String {
+    let (mut asked, mut placed) = (s.rest_face, s.placed_face);
+    asked.sort_unstable();
+    placed.sort_unstable();
+    if asked == placed {
+        face_name(&s.rest_face)
+    } else {
+        format!(
+            "{} (put down on {}: the nearest face of the self-stressed form the robot contracts to)",
+            face_name(&s.rest_face),
+            face_name(&s.placed_face)
+        )
+    }
+}
+
 fn print_table(o: &Outcome, setup: &Setup) {
     let s = &o.settle;
     let m = &o.metrics;
@@ -598,7 +615,7 @@ fn print_table(o: &Outcome, setup: &Setup) {
         m.duration_s,
         setup.plant.dt_s * 1e3,
         setup.plant.string_law,
-        face_name(&s.rest_face)
+        rest_face_text(s)
     );
     println!(
         "settle: Table 2 is not an equilibrium with Table 3 (2d - l = {:.3} m; unbalanced node force up to {:.1} N).",
@@ -791,6 +808,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string_pretty(&e)?);
         } else {
             super::ensemble::print(&e, &setup);
+        }
+        let faults = e.faults();
+        if !faults.is_empty() {
+            return Err(super::demo::EndedFaulted {
+                state: format!(
+                    "Fault, in {} of {} members ({})",
+                    faults.len(),
+                    e.members.len(),
+                    faults.join("; ")
+                ),
+            }
+            .into());
         }
         return Ok(());
     }
