@@ -378,7 +378,9 @@ fn a_faulted_run_is_reported_whole_and_exits_3() {
         "tension-only",
         "--json",
     ];
-    let out = sixbar(&run);
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("faulted.log");
+    let out = sixbar(&[&run[..], &["--record", log.to_str().unwrap()]].concat());
     assert_eq!(
         out.status.code(),
         Some(3),
@@ -391,6 +393,31 @@ fn a_faulted_run_is_reported_whole_and_exits_3() {
     assert!(
         fault.starts_with("controller fault at 4.372 s: actuator L1"),
         "{fault}"
+    );
+    // the report of its log measures the same window, and says so
+    let rep = dir.path().join("report");
+    let out = Command::new(env!("CARGO_BIN_EXE_sixbar"))
+        .args(["report", log.to_str().unwrap(), "--no-animation", "--out"])
+        .arg(&rep)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let md = std::fs::read_to_string(rep.join("metrics.md")).unwrap();
+    assert!(md.contains("| Duration (s) | 5.00 |"), "{md}");
+    assert!(
+        md.contains(
+            "| Controller fault | actuator fault at 4.372 s; the bars were held from there |"
+        ),
+        "{md}"
+    );
+    let d = v["metrics"]["distance_m"].as_f64().unwrap();
+    assert!(
+        md.contains(&format!("| Net COM displacement D (m) | {d:.4} |")),
+        "{md}"
     );
     let out = sixbar(&[&run[..], &["--ensemble"]].concat());
     assert_eq!(

@@ -10,7 +10,7 @@ use crate::format::Header;
 use crate::series::RunSeries;
 use serde::Serialize;
 use sixbar_model::{BAR_COUNT, RobotParams, STRING_COUNT};
-use sixbar_msgs::TelemetryFrame;
+use sixbar_msgs::{ControllerStateCode, TelemetryFrame};
 use sixbar_plant::Snapshot;
 use sixbar_plant::metrics::{LocomotionMetrics, MetricsRecorder, PAPER_CLAIMS, PaperClaims};
 
@@ -109,6 +109,9 @@ pub struct Metrics {
     pub peak_actuator_force_sensed_n: f64,
     /// Where the drift's reference heading (`locomotion.reference_heading_deg`) comes from.
     pub drift_reference: DriftReference,
+    /// The first controller fault after the gait started: seconds from the gait start and
+    /// the fault's name (the bars were held from there).
+    pub first_fault: Option<(f64, &'static str)>,
 }
 
 fn stroke<I: Iterator<Item = [f32; BAR_COUNT]>>(mut it: I) -> f64 {
@@ -176,6 +179,11 @@ impl Metrics {
             telemetry_interval_s,
             peak_actuator_force_sensed_n,
             drift_reference,
+            first_fault: s
+                .gait_commands()
+                .iter()
+                .find(|c| c.controller_state() == ControllerStateCode::Fault)
+                .map(|c| (s.controller_s(c.time_us), c.controller_fault().name())),
         })
     }
 
@@ -296,6 +304,12 @@ impl Metrics {
         ];
         for (name, v) in extra {
             let _ = writeln!(s, "| {name} | {v} |");
+        }
+        if let Some((t, name)) = self.first_fault {
+            let _ = writeln!(
+                s,
+                "| Controller fault | {name} fault at {t:.3} s; the bars were held from there |"
+            );
         }
         let _ = writeln!(s, "\n{}", self.verdict());
         s

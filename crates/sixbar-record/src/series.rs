@@ -32,7 +32,9 @@ pub struct RunSeries {
     /// computed from, or the first plant frame at all.
     pub gait_start_plant_us: u64,
     /// End of the gait on the controller clock (microseconds): one control period after the
-    /// last command sent while running (the end of the log if it never ran).
+    /// last command sent while running, or in the fault the run ended in (a faulted run goes
+    /// on with the bars held, and `sixbar simulate` measures it to its end); the end of the log
+    /// if it never ran.
     pub gait_end_controller_us: u64,
 }
 
@@ -88,11 +90,20 @@ impl RunSeries {
             .or_else(|| s.sensors.first().map(|f| f.time_us))
             .or_else(|| s.telemetry.first().map(|f| f.time_us))
             .unwrap_or(0);
+        let ran = s
+            .commands
+            .iter()
+            .any(|c| c.controller_state() == ControllerStateCode::Running);
         let end = s
             .commands
             .iter()
             .rev()
-            .find(|c| c.controller_state() == ControllerStateCode::Running)
+            .find(|c| match c.controller_state() {
+                ControllerStateCode::Running => true,
+                // the run ended faulted: to the end of the log, as simulate measures it
+                ControllerStateCode::Fault => ran,
+                _ => false,
+            })
             .or(s.commands.last());
         s.gait_end_controller_us = end.map_or(u64::MAX, |c| {
             c.time_us.saturating_add(u64::from(c.period_us))
