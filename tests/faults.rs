@@ -293,24 +293,23 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
     );
 }
 
-/// `sixbar plant --once` (lockstep) whose firmware dies without a Hold ends by itself once it
-/// has cleaned up the dead node: an error, and the report and CSV of the run up to there.
-#[test]
-fn a_once_plant_ends_when_its_firmware_dies() {
-    let s = Scratch::new("once-firmware-dies");
+/// A lockstep plant (`extra` options) with a CSV and a report, whose firmware is killed with
+/// SIGKILL once the run is 0.3 s into its gait: (plant, csv, report).
+fn plant_whose_firmware_dies(
+    s: &Scratch,
+    extra: &[&str],
+) -> (Proc, std::path::PathBuf, std::path::PathBuf) {
     let (csv, report) = (s.path("run.csv"), s.path("plant.json"));
-    let mut args: Vec<String> = ["plant", "--once", "--out"]
-        .iter()
-        .map(|a| a.to_string())
-        .collect();
-    args.extend([csv.display().to_string(), "--report".into()]);
+    let mut args: Vec<String> = vec!["plant".into()];
+    args.extend(extra.iter().map(|a| a.to_string()));
+    args.extend(["--out".into(), csv.display().to_string(), "--report".into()]);
     args.push(report.display().to_string());
     args.extend(s.ipc_args());
-    let mut p = Proc::spawn(&s, "plant", &sixbar(), &args);
+    let p = Proc::spawn(s, "plant", &sixbar(), &args);
     let mut fw_args: Vec<String> = vec!["--duration".into(), "600".into()];
     fw_args.extend(s.ipc_args());
-    let mut fw = Proc::spawn(&s, "fw", &firmware(), &fw_args);
-    let mut obs = Observer::new(&s);
+    let mut fw = Proc::spawn(s, "fw", &firmware(), &fw_args);
+    let mut obs = Observer::new(s);
     assert!(
         obs.until(Duration::from_secs(20), |o| o
             .sensor
@@ -320,6 +319,29 @@ fn a_once_plant_ends_when_its_firmware_dies() {
     );
     drop(obs);
     fw.kill9();
+    (p, csv, report)
+}
+
+/// The report and the CSV agree (every row the report counts is in the file).
+fn report_and_csv_agree(csv: &std::path::Path, report: &std::path::Path) -> u64 {
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(report).unwrap()).unwrap();
+    let rows = r["trajectory_rows"].as_u64().unwrap();
+    assert!(rows > 20, "{r}");
+    let text = std::fs::read_to_string(csv).unwrap();
+    assert_eq!(
+        text.lines().count() as u64,
+        rows + 1,
+        "the header and every row"
+    );
+    rows
+}
+
+/// `sixbar plant --once` (lockstep) whose firmware dies without a Hold ends by itself once it
+/// has cleaned up the dead node: an error, and the report and CSV of the run up to there.
+#[test]
+fn a_once_plant_ends_when_its_firmware_dies() {
+    let s = Scratch::new("once-firmware-dies");
+    let (mut p, csv, report) = plant_whose_firmware_dies(&s, &["--once"]);
     let killed = Instant::now();
     let status = p.wait(Duration::from_secs(30));
     assert_eq!(status.code(), Some(2), "{}", p.output());
@@ -334,13 +356,20 @@ fn a_once_plant_ends_when_its_firmware_dies() {
         "{}",
         p.output()
     );
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
-    let rows = r["trajectory_rows"].as_u64().unwrap();
-    assert!(rows > 20, "{r}");
-    let text = std::fs::read_to_string(&csv).unwrap();
-    assert_eq!(
-        text.lines().count() as u64,
-        rows + 1,
-        "the header and every row"
+    report_and_csv_agree(&csv, &report);
+}
+
+/// A plant that serves on (no `--once`) puts the run of a firmware that died on disk when it
+/// removes the dead node: killed itself afterwards, it loses nothing of that run.
+#[test]
+fn a_serving_plant_saves_the_run_of_a_firmware_that_died() {
+    let s = Scratch::new("serving-firmware-dies");
+    let (mut p, csv, report) = plant_whose_firmware_dies(&s, &[]);
+    assert!(
+        sixbar_e2e::wait_until(Duration::from_secs(15), || report.exists()),
+        "no report after the dead firmware was cleaned up\n{}",
+        p.output()
     );
+    p.kill9();
+    report_and_csv_agree(&csv, &report);
 }

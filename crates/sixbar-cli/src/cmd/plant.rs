@@ -302,10 +302,10 @@ impl<'a> Link<'a> {
 }
 
 impl Link<'_> {
-    /// The report of the run so far.
+    /// The report of the run so far, at plant time `time_us`.
     fn report(
         &self,
-        plant: &Plant,
+        time_us: u64,
         realtime: Option<RealtimeReport>,
         terminated_by_signal: bool,
     ) -> PlantReport {
@@ -313,8 +313,8 @@ impl Link<'_> {
             instance: self.args.instance.clone(),
             clock: self.args.clock,
             session: format!("{:08x}", self.ports.session()),
-            time_us: plant.time_us(),
-            periods: plant.time_us() / self.args.period_us,
+            time_us,
+            periods: time_us / self.args.period_us,
             commands: self.report,
             gait_start_us: self.gait_start_us,
             metrics: self.metrics.finish(),
@@ -325,9 +325,10 @@ impl Link<'_> {
         }
     }
 
-    /// At a Hold (a firmware finished): the CSV rows so far go to the file, and `--report`
-    /// describes the run up to here, so that a plant that dies later loses nothing of it.
-    fn checkpoint(&mut self, plant: &Plant) {
+    /// At a Hold (a firmware finished), or when a dead firmware's node was removed: the CSV
+    /// rows so far go to the file, and `--report` describes the run up to plant time `time_us`,
+    /// so that a plant that dies later loses nothing of it.
+    fn checkpoint(&mut self, time_us: u64) {
         if let Some(w) = self.trajectory.as_mut()
             && self.io_error.is_none()
             && let Err(e) = w.flush()
@@ -335,12 +336,9 @@ impl Link<'_> {
             self.io_error = Some(e);
         }
         if let Some(p) = &self.args.report
-            && let Err(e) = write_report(p, &self.report(plant, None, false))
+            && let Err(e) = write_report(p, &self.report(time_us, None, false))
         {
-            self.log(
-                plant.time_us(),
-                format_args!("writing the report failed: {e:#}"),
-            );
+            self.log(time_us, format_args!("writing the report failed: {e:#}"));
         }
     }
 
@@ -559,6 +557,8 @@ impl Link<'_> {
                     t_us,
                     format_args!("removed the stale resources of {n} dead node(s)"),
                 );
+                // a firmware that died sent no Hold: its run is put on disk now
+                self.checkpoint(t_us);
             }
         }
     }
@@ -708,7 +708,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let path = args.out.as_deref().unwrap_or(Path::new("--out"));
         format!("writing the trajectory CSV {}", path.display())
     };
-    let report = link.report(&plant, realtime, matches!(halt, Some(Halt::Terminated)));
+    let report = link.report(
+        plant.time_us(),
+        realtime,
+        matches!(halt, Some(Halt::Terminated)),
+    );
     if let Some(w) = link.trajectory.take() {
         w.finish().with_context(csv_context)?;
     }
@@ -841,7 +845,7 @@ fn serve_lockstep(
             },
             |p| link.borrow_mut().observe(p),
         );
-        link.borrow_mut().checkpoint(plant);
+        link.borrow_mut().checkpoint(plant.time_us());
         match result {
             Ok(_) if args.once || link.borrow().diverged_at_us.is_some() => return None,
             Ok(_) => continue,
@@ -900,7 +904,7 @@ fn serve_realtime(
                 last_command = Some(woke);
                 plant.set_brakes(true);
                 link.set_braked(t, true, false, "Hold command");
-                link.checkpoint(plant);
+                link.checkpoint(plant.time_us());
                 held = args.once || link.diverged_at_us.is_some();
             }
             None => {
