@@ -172,6 +172,16 @@ pub struct Args {
 /// Errors (the run could not happen or broke off) exit with 1.
 pub const EXIT_FAULTED: u8 = 3;
 
+/// A controller fault as the firmware's summary and `sixbar simulate` report it (`fault`):
+/// when, on the controller clock (microseconds), and why. One wording, so that the demo and
+/// simulate report the same fault the same way.
+pub fn fault_text(time_us: u64, reason: &sixbar_control::FaultReason) -> String {
+    format!(
+        "controller fault at {:.3} s: {reason}",
+        time_us as f64 * 1e-6
+    )
+}
+
 /// How a run that did not fail ended.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum RunEnd {
@@ -514,10 +524,7 @@ impl<G: Gait> Firmware<'_, G> {
             if let State::Fault(reason) = state {
                 self.faults += 1;
                 if self.first_fault.is_none() {
-                    self.first_fault = Some(format!(
-                        "controller fault at {:.3} s: {reason}",
-                        now_us as f64 * 1e-6
-                    ));
+                    self.first_fault = Some(fault_text(now_us, &reason));
                 }
             }
             self.log(
@@ -598,15 +605,10 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     // the plant as the log header describes it and the rolling gait's table assumes: checked
     // like the plant process checks it (a robot built on the rest face), so that an option
     // this process takes is never silently ignored
-    let plant = args
-        .model
-        .plant_config(period_us)
-        .context("the plant model (--robot, --dt, --string-law, --preload-pose, --rest-face)")?;
-    sixbar_plant::Plant::new(robot.clone(), plant).map_err(|e| {
-        anyhow::anyhow!(
-            "the plant model (--robot, --dt, --string-law, --preload-pose, --rest-face): {e}"
-        )
-    })?;
+    const MODEL: &str =
+        "the plant model (--robot, --dt, --string-law, --preload-pose, --rest-face)";
+    let plant = args.model.plant_config(period_us).context(MODEL)?;
+    sixbar_plant::Plant::new(robot.clone(), plant).map_err(|e| anyhow::anyhow!("{MODEL}: {e}"))?;
     let config = ControllerConfig {
         sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
         ..controller_config(stroke, period_us, gait.max_rate_m_per_s)

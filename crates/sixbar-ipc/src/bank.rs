@@ -291,6 +291,10 @@ impl IpcBank<'_> {
         let Some(session) = self.plant_session else {
             return Ok(());
         };
+        // accepted already (by `command`, say): no second wait for a plant that publishes none
+        if self.checked_session == Some(session) {
+            return Ok(());
+        }
         let result = self.check_session(session, stop);
         // checked (a plant without a configuration publisher counts as checked): `command`
         // sends to this session from now on, or keeps refusing with the same mismatch

@@ -257,23 +257,19 @@ struct Link<'a> {
 impl<'a> Link<'a> {
     /// The link of a settled `plant` behind `ports`, recording into `trajectory` (and the
     /// metrics) for `record_us` from the gait start (`None`: until the end).
+    /// `period_us` is `args.period_us` as a command frame carries it.
     fn new(
         args: &'a Args,
         ports: &'a PlantPorts,
         plant: &Plant,
+        period_us: u32,
         trajectory: Option<TrajectoryWriter<BufWriter<File>>>,
         record_us: Option<u64>,
     ) -> anyhow::Result<Self> {
-        let period_u32 = u32::try_from(args.period_us).with_context(|| {
-            format!(
-                "--period-us {} does not fit a command frame",
-                args.period_us
-            )
-        })?;
         Ok(Link {
             args,
             ports,
-            gate: CommandGate::new(limits(plant)).with_period(period_u32),
+            gate: CommandGate::new(limits(plant)).with_period(period_us),
             report: CommandReport::default(),
             flags: PlantFlags::default()
                 .with(PlantFlags::LOCKSTEP, args.clock == PlantClock::Lockstep),
@@ -666,7 +662,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.clock == PlantClock::Lockstep,
         ))
         .context("publishing the plant's configuration")?;
-    let mut link = Link::new(&args, &ports, &plant, trajectory, record_us)?;
+    let mut link = Link::new(&args, &ports, &plant, period_u32, trajectory, record_us)?;
     link.log(
         0,
         format_args!(
@@ -845,10 +841,15 @@ fn serve_lockstep(
             },
             |p| link.borrow_mut().observe(p),
         );
-        link.borrow_mut().checkpoint(plant.time_us());
         match result {
-            Ok(_) if args.once || link.borrow().diverged_at_us.is_some() => return None,
-            Ok(_) => continue,
+            // a run ended with a Hold (or silence after a divergence): put it on disk; the
+            // other endings write the final report at once
+            Ok(_) => {
+                link.borrow_mut().checkpoint(plant.time_us());
+                if args.once || link.borrow().diverged_at_us.is_some() {
+                    return None;
+                }
+            }
             Err(h) => return Some(h),
         }
     }
@@ -981,7 +982,7 @@ mod tests {
         let ports = PlantPorts::open(&ipc).unwrap();
         let mut plant = Plant::paper();
         plant.settle();
-        let mut link = Link::new(&args, &ports, &plant, None, None).unwrap();
+        let mut link = Link::new(&args, &ports, &plant, 1000, None, None).unwrap();
         link.observe(&plant);
         link.start_window(plant.time_us());
         for _ in 0..20 {

@@ -486,10 +486,7 @@ fn simulate_with<G: sixbar_control::Gait>(
                 } else {
                     String::new()
                 };
-                fault = Some(format!(
-                    "controller fault at {:.3} s: {reason}{hint}",
-                    t as f64 * 1e-6
-                ));
+                fault = Some(sixbar_firmware::fault_text(t, &reason) + &hint);
                 if diverged {
                     return Ok(None);
                 }
