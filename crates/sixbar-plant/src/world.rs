@@ -202,6 +202,16 @@ impl PointResp {
         v[self.a] += self.ra * lam;
         v[self.a + 1] += self.rb * lam;
     }
+    /// The response to the opposite impulse.
+    #[inline]
+    fn negated(&self) -> Self {
+        Self {
+            ra: -self.ra,
+            rb: -self.rb,
+            act: -self.act,
+            ..*self
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -253,8 +263,9 @@ struct FrictionRow {
     t2: V3,
     pa: [PointResp; 2],
     pb: Option<[PointResp; 2]>,
-    /// Sticking (ground): `h k e` (spring impulse of the anchor offset `e`) and
-    /// `b = h (h k + c)`; the row is then part of the block solve.
+    /// Sticking: `h k e` (spring impulse of the stiction deformation `e`: the offset from the
+    /// anchor on the ground, the relative displacement of two bars) and `b = h (h k + c)`; the
+    /// row is then part of the block solve.
     stick: Option<(Vector2<f64>, f64)>,
     /// `b` of the stiction spring-damper, for a sliding row that comes to rest.
     b_stick: f64,
@@ -269,6 +280,9 @@ struct FrictionRow {
     drag_lam: f64,
     /// The anchor the row sticks to (ground).
     anchor: Option<[f64; 2]>,
+    /// Sticking (bar-bar): the stiction deformation `e` at the start of the substep, in the
+    /// tangent plane.
+    deformation: V3,
     /// Stick/slip changed in this substep (at most once, no cycling).
     switched: bool,
     mu: f64,
@@ -415,6 +429,9 @@ pub struct World {
     act: Vec<Actuator>,
     contact: Vec<NodeContact>,
     bar_contacts: Vec<BarContact>,
+    /// Per bar pair `(a, b)`, `a < b`, at `a * nb + b`: the stiction deformation (relative
+    /// tangential displacement of A against B, m) of a sticking bar-bar contact.
+    bar_stick: Vec<Option<V3>>,
     time_s: f64,
     // per-substep scratch, kept to avoid allocation
     u: Vec<V3>,
@@ -447,8 +464,6 @@ pub struct World {
     cperm: Vec<usize>,
     bsmall: Vec<f64>,
     bscratch: Vec<f64>,
-    /// Bar-bar contacts (normal rows) that stopped sliding in an active-set pass.
-    stopped: Vec<usize>,
     /// Friction rows whose slip their friction reversed in an active-set pass.
     reversed: Vec<usize>,
     /// Per bar: the block-row ends on it, and those of sliding contacts' normal rows.
@@ -547,6 +562,7 @@ impl World {
             act,
             contact: vec![NodeContact::default(); n],
             bar_contacts: Vec::new(),
+            bar_stick: vec![None; nb * nb],
             time_s: 0.0,
             u: vec![V3::zeros(); nb],
             im: vec![0.0; nb],
@@ -569,7 +585,6 @@ impl World {
             cperm: Vec::with_capacity(4),
             bsmall: Vec::with_capacity(4),
             bscratch: Vec::with_capacity(4),
-            stopped: Vec::with_capacity(16),
             reversed: Vec::with_capacity(16),
             bar_ends: vec![Vec::with_capacity(32); nb],
             slide_ends: vec![Vec::with_capacity(8); nb],
@@ -641,6 +656,7 @@ impl World {
         for c in &mut self.contact {
             *c = NodeContact::default();
         }
+        self.bar_stick.fill(None);
     }
 
     /// Translates the whole system horizontally by (`dx`, `dy`) (m), friction anchors included.
@@ -916,6 +932,7 @@ impl World {
         self.build_rows(h);
         self.solve_rows();
         self.store_contact_forces(h);
+        self.update_bar_stick(h);
 
         // 4. drift and length projection (SHAKE, RATTLE)
         self.drift_and_project(h);
@@ -1101,6 +1118,7 @@ impl World {
                         drag,
                         drag_lam: 0.0,
                         anchor,
+                        deformation: V3::zeros(),
                         switched: false,
                         mu,
                         lam: Vector2::zeros(),
@@ -1171,33 +1189,52 @@ impl World {
                         let t2 = n.cross(&t1);
                         let pa = [self.point_resp(ka, s, t1), self.point_resp(ka, s, t2)];
                         let pb = [self.point_resp(kb, t, t1), self.point_resp(kb, t, t2)];
-                        self.push_bar_friction(ni, t1, t2, pa, pb, mu);
+                        self.push_bar_friction(ni, [t1, t2], pa, pb, h);
                     }
                 }
             }
         }
     }
 
-    /// Adds the sliding (Coulomb) friction of a bar-bar contact: opposing the relative
-    /// tangential velocity of A with respect to B at the start of the substep (none if they do
-    /// not slide).
+    /// Adds the friction of a bar-bar contact (`bar_bar_mu`, static and sliding) as a ground
+    /// contact's: a pair that stuck in the last substep (it has a stiction deformation, its
+    /// relative tangential displacement) or slips slower than the stiction velocity sticks
+    /// through the stiction spring `kt` (`mu N` at the largest stiction deformation), critically
+    /// damped on the pair's relative mass; a faster one slides with Coulomb friction opposing
+    /// the relative tangential velocity of A with respect to B at the start of the substep.
     fn push_bar_friction(
         &mut self,
         normal: usize,
-        t1: V3,
-        t2: V3,
+        [t1, t2]: [V3; 2],
         pa: [PointResp; 2],
         pb: [PointResp; 2],
-        mu: f64,
+        h: f64,
     ) {
+        let fr = self.cfg.friction;
+        let mu = fr.bar_bar_mu;
         let nrow = &self.nrows[normal];
         let n = nrow.n;
+        let kt = mu * (nrow.hf0 / h).max(1e-3) / fr.stiction_deformation_m;
+        let deformation = self.bar_stick[pa[0].bar * self.bars.len() + pb[0].bar];
         let vrel = pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v);
         let vt = vrel - n * vrel.dot(&n);
-        let fdir3 = if vt.norm() > 1e-9 {
-            -vt / vt.norm()
-        } else {
-            V3::zeros()
+        // the relative velocity of the two points per unit impulse pair along t1 and t2
+        let trace = (pa[0].point_resp() + pb[0].point_resp()).dot(&t1)
+            + (pa[1].point_resp() + pb[1].point_resp()).dot(&t2);
+        if trace <= 0.0 {
+            return;
+        }
+        let m_eff = 2.0 / trace;
+        let b_stick = h * (h * kt + 2.0 * (kt * m_eff).sqrt());
+        let deformation =
+            deformation.or((vt.norm() < fr.stiction_velocity_m_s).then_some(V3::zeros()));
+        let (stick, fdir3, deformation) = match deformation {
+            Some(e) => {
+                let e = t1 * e.dot(&t1) + t2 * e.dot(&t2);
+                let hke = Vector2::new(e.dot(&t1), e.dot(&t2)) * (h * kt);
+                (Some((hke, b_stick)), V3::zeros(), e)
+            }
+            None => (None, -vt / vt.norm(), V3::zeros()),
         };
         self.frows.push(FrictionRow {
             normal,
@@ -1205,13 +1242,14 @@ impl World {
             t2,
             pa,
             pb: Some(pb),
-            stick: None,
-            b_stick: 0.0,
+            stick,
+            b_stick,
             fdir: Vector2::new(fdir3.dot(&t1), fdir3.dot(&t2)),
             fdir3,
             drag: None,
             drag_lam: 0.0,
             anchor: None,
+            deformation,
             switched: false,
             mu,
             lam: Vector2::zeros(),
@@ -1229,15 +1267,9 @@ impl World {
             if r.out {
                 continue;
             }
-            let neg = PointResp {
-                ra: -r.pj.ra,
-                rb: -r.pj.rb,
-                act: -r.pj.act,
-                ..r.pj
-            };
             let row = BRow::next(&mut rows, &mut len, BKind::Str(i), 0.0, 1.0 / r.ch);
             row.node(r.e, r.e, r.pi);
-            row.node(-r.e, -r.e, neg);
+            row.node(-r.e, -r.e, r.pj.negated());
         }
         for i in 0..self.nrows.len() {
             if !self.nrows[i].out {
@@ -1257,13 +1289,17 @@ impl World {
         for (i, f) in self.frows.iter().enumerate() {
             let Some((hke, b)) = f.stick else { continue };
             for c in 0..2 {
-                let (t, p) = if c == 0 {
-                    (f.t1, f.pa[0])
-                } else {
-                    (f.t2, f.pa[1])
-                };
+                let t = if c == 0 { f.t1 } else { f.t2 };
                 let row = BRow::next(&mut rows, &mut len, BKind::Fric(i, c), -hke[c], 1.0 / b);
-                row.node(t, t, p);
+                match &f.pb {
+                    // ground: at the node
+                    None => row.node(t, t, f.pa[c]),
+                    // bar-bar: the relative velocity of the two contact points
+                    Some(pb) => {
+                        row.point(f.pa[c].s, t, t, f.pa[c]);
+                        row.point(pb[c].s, -t, -t, pb[c].negated());
+                    }
+                }
             }
         }
         rows.truncate(len);
@@ -1300,13 +1336,7 @@ impl World {
             } else {
                 self.point_resp(pb.bar, pb.s, g)
             };
-            let rb = PointResp {
-                ra: -rb.ra,
-                rb: -rb.rb,
-                act: -rb.act,
-                ..rb
-            };
-            row.point(pb.s, -r.n, -g, rb);
+            row.point(pb.s, -r.n, -g, rb.negated());
         }
     }
 
@@ -1454,26 +1484,6 @@ impl World {
         lu_in_place(&mut self.cmat, m, &mut self.cperm);
     }
 
-    /// A bar-bar contact `nrows[i]` stopped sliding (its friction is off for this substep):
-    /// its normal row is applied along the normal only. `S0` is unchanged, so only its
-    /// Woodbury column leaves (the result is the same as a refactorization, to the bit).
-    fn drop_sliding_row(&mut self, i: usize) {
-        let n = self.brows.len();
-        let Some(p) = self.brows.iter().position(|r| r.kind == BKind::Nor(i)) else {
-            return;
-        };
-        let mut rows = core::mem::take(&mut self.brows);
-        let (a, inv_k) = self.nrows[i].block_terms();
-        rows[p].reset(BKind::Nor(i), a, inv_k);
-        self.normal_brow(i, &mut rows[p]);
-        self.brows = rows;
-        if let Some(c) = self.ycols.iter().position(|&q| q == p) {
-            self.ycols.remove(c);
-            self.ymat.drain(c * n..(c + 1) * n);
-            self.pmat.drain(c * n..(c + 1) * n);
-        }
-    }
-
     fn block_lam(&self, kind: BKind) -> f64 {
         match kind {
             BKind::Str(i) => self.srows[i].lam,
@@ -1591,6 +1601,10 @@ impl World {
                         let (p0, p1) = (f.pa[0], f.pa[1]);
                         p0.apply(&mut self.v, coulomb.x - lam.x);
                         p1.apply(&mut self.v, coulomb.y - lam.y);
+                        if let Some([q0, q1]) = f.pb {
+                            q0.apply(&mut self.v, lam.x - coulomb.x);
+                            q1.apply(&mut self.v, lam.y - coulomb.y);
+                        }
                         self.brows
                             .retain(|b| !matches!(b.kind, BKind::Fric(j, _) if j == i));
                     } else {
@@ -1625,13 +1639,10 @@ impl World {
         let mut guard = 0;
         loop {
             let mut changed = self.enforce_block_bounds();
-            // only bar-bar contacts stopped sliding: no refactorization (see drop_sliding_row)
-            let mut refactor = changed;
-            self.stopped.clear();
-            // a sliding contact whose slip the friction reversed comes to rest: a ground contact
-            // sticks, a bar-bar contact loses its friction for this substep. All are decided on
-            // the same velocities before any impulse is taken back (no row order matters, so
-            // mirror-symmetric contacts decide alike)
+            // a sliding contact whose slip the friction reversed comes to rest and sticks (a
+            // ground contact at its static coefficient). All are decided on the same velocities
+            // before any impulse is taken back (no row order matters, so mirror-symmetric
+            // contacts decide alike)
             let mut reversed = core::mem::take(&mut self.reversed);
             reversed.clear();
             reversed.extend((0..nf).filter(|&r| {
@@ -1666,14 +1677,12 @@ impl World {
                 let row = &mut self.frows[r];
                 row.switched = true;
                 row.drag_lam = 0.0;
+                // sticks from here, with no stiction deformation yet
+                row.stick = Some((Vector2::zeros(), row.b_stick));
+                row.deformation = V3::zeros();
                 if row.pb.is_none() {
-                    row.stick = Some((Vector2::zeros(), row.b_stick));
                     row.anchor = Some([self.x[node].x, self.x[node].y]);
                     row.mu = self.cfg.static_mu;
-                    refactor = true;
-                } else {
-                    row.mu = 0.0;
-                    self.stopped.push(f.normal);
                 }
                 changed = true;
             }
@@ -1681,15 +1690,8 @@ impl World {
             if !changed || guard >= self.cfg.solver_iterations {
                 break;
             }
-            if refactor {
-                self.collect_block();
-                self.factor_block(true);
-            } else {
-                for c in 0..self.stopped.len() {
-                    self.drop_sliding_row(self.stopped[c]);
-                }
-                self.factor_capacitance();
-            }
+            self.collect_block();
+            self.factor_block(true);
             self.solve_block();
             guard += 1;
         }
@@ -1877,6 +1879,22 @@ impl World {
             } else {
                 a.saturated_s = 0.0;
             }
+        }
+    }
+
+    /// The stiction deformation of each sticking bar-bar contact after the solve: the last one
+    /// (in the contact's tangent plane) plus this substep's relative tangential displacement,
+    /// `e + h v` as the stick row's implicit spring has it. Pairs that slide or part have none.
+    fn update_bar_stick(&mut self, h: f64) {
+        self.bar_stick.fill(None);
+        let nb = self.bars.len();
+        for f in &self.frows {
+            let (Some(pb), Some(_)) = (&f.pb, f.stick) else {
+                continue;
+            };
+            let vrel = f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v);
+            let vt = f.t1 * vrel.dot(&f.t1) + f.t2 * vrel.dot(&f.t2);
+            self.bar_stick[f.pa[0].bar * nb + pb[0].bar] = Some(f.deformation + vt * h);
         }
     }
 

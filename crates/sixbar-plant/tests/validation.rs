@@ -582,6 +582,17 @@ fn table4_com(
     implicit_friction: bool,
     dt_s: f64,
 ) -> Vec<[f64; 3]> {
+    table4_com_shifted(seconds, swap, [dx_m, 0.0], implicit_friction, dt_s)
+}
+
+/// [`table4_com`] with the settled robot translated by `[dx, dy]` (m) before the gait.
+fn table4_com_shifted(
+    seconds: f64,
+    swap: bool,
+    [dx_m, dy_m]: [f64; 2],
+    implicit_friction: bool,
+    dt_s: f64,
+) -> Vec<[f64; 3]> {
     let mut cfg = PlantConfig {
         dt_s,
         ..Default::default()
@@ -589,7 +600,7 @@ fn table4_com(
     cfg.friction.implicit_direction = implicit_friction;
     let mut p = Plant::new(Robot::paper(), cfg).unwrap();
     p.settle();
-    p.translate_horizontally(dx_m, 0.0);
+    p.translate_horizontally(dx_m, dy_m);
     let mut com = Vec::new();
     run_table4(&mut p, seconds, swap, |p| com.push(p.snapshot().com_m));
     com
@@ -647,21 +658,31 @@ fn the_mirror_error_grows_no_faster_than_a_rounding_change() {
     // in rounding (the settled robot translated by 1 nm, physically the same run) parts from the
     // original as fast: the growth is the gait's sensitivity to rounding, not an asymmetry of
     // the solver, which would show as a mirror error far above the twin's (the session-3 row
-    // order dependence: 4e-6 m at 1 s against a twin's 4e-14 m).
-    const DX_M: f64 = 1e-9;
+    // order dependence: 4e-6 m at 1 s against a twin's 4e-14 m). How much a near-tie amplifies
+    // a rounding change depends on the change: at 7 s three twins translated by 1 nm along x,
+    // along y and diagonally parted by 7.5e-12, 2.1e-11 and 2.4e-12 m, ten times apart, so the
+    // twin error is the largest of the three.
+    const DX_M: [[f64; 2]; 3] = [[1e-9, 0.0], [0.0, 1e-9], [-1e-9, 1e-9]];
     let dt = PlantConfig::default().dt_s;
     let a = table4_com(20.0, false, 0.0, true, dt);
     let mirror = mirror_errors(&a, &table4_com(20.0, true, 0.0, true, dt));
-    let twin: Vec<f64> = table4_com(20.0, false, DX_M, true, dt)
-        .iter()
-        .zip(&a)
-        .map(|(z, x)| {
-            (z[0] - DX_M - x[0])
-                .abs()
-                .max((z[1] - x[1]).abs())
-                .max((z[2] - x[2]).abs())
-        })
-        .collect();
+    let mut twin = vec![0.0f64; a.len()];
+    for dx in DX_M {
+        let b = table4_com_shifted(20.0, false, dx, true, dt);
+        let errs: Vec<f64> = b
+            .iter()
+            .zip(&a)
+            .map(|(z, x)| {
+                (z[0] - dx[0] - x[0])
+                    .abs()
+                    .max((z[1] - dx[1] - x[1]).abs())
+                    .max((z[2] - x[2]).abs())
+            })
+            .collect();
+        for (e, d) in twin.iter_mut().zip(errs) {
+            *e = e.max(d);
+        }
+    }
     // the largest of either over each second (after the initial state). Up to 10 s both are at
     // the rounding floor and are compared second by second; after that both are chaotic
     // divergences (which of the two is larger at a given second is itself a draw), so only
@@ -687,9 +708,10 @@ fn the_mirror_error_grows_no_faster_than_a_rounding_change() {
     eprintln!(
         "up to 10 s: largest ratio {floor:.2}; 10-20 s: largest mirror error {late_mirror:.2e} m, twin {late_twin:.2e} m"
     );
-    // measured: ratio at most 0.88 (at 5-6 s, 9e-14 against 1e-13 m); 10-20 s 0.85 mm against
-    // 3.1 mm. A solver asymmetry fails the first (session 3's row-order dependence gave 4e-6 m at
-    // 1 s); should a later plant amplify rounding less, the bounds still hold
+    // measured: ratio at most 1.8 (at 7-10 s, after a near-tie amplified all four by 1000);
+    // 10-20 s 3.5 mm against 3.2 mm. A solver asymmetry fails the first (session 3's row-order
+    // dependence gave 4e-6 m at 1 s); should a later plant amplify rounding less, the bounds
+    // still hold
     assert!(
         floor < 3.0,
         "up to 10 s the mirror error reaches {floor:.1} times the rounding twin's: an asymmetry"
@@ -1195,6 +1217,79 @@ fn colliding_bars_do_not_pass_through_each_other() {
     // A ends above B, moving apart or together, never below
     assert!(w.positions()[0].z > w.positions()[2].z);
     assert!(w.bar_contacts().len() <= 1);
+}
+
+/// Bar A (free, held at 0.2 m) across two fixed horizontal posts 1 m long along x, gravity
+/// tilted by `tilt_rad` towards +x (along the posts), stepped at the default 0.125 ms: A's
+/// displacement along x (m) after each of `samples` spans of `span_s`.
+fn bar_on_posts(tilt_rad: f64, span_s: f64, samples: usize) -> Vec<f64> {
+    // the posts' axes at z = 0.4, A's 20 mm above them
+    let z = 0.42;
+    let x = vec![
+        V3::new(0.0, -0.1, z),
+        V3::new(0.0, 0.1, z),
+        V3::new(-0.5, -0.06, 0.4),
+        V3::new(0.5, -0.06, 0.4),
+        V3::new(-0.5, 0.06, 0.4),
+        V3::new(0.5, 0.06, 0.4),
+    ];
+    let held = BarSpec {
+        min_length_m: 0.2,
+        max_length_m: 0.2,
+        ..FREE
+    };
+    let post = BarSpec {
+        min_length_m: 1.0,
+        max_length_m: 1.0,
+        ..POST
+    };
+    let mut w = weightless(vec![held, post, post], x);
+    w.config_mut().dt_s = 1.25e-4;
+    // come to rest on the posts under vertical gravity, then tilt it
+    w.config_mut().gravity_m_s2 = V3::new(0.0, 0.0, -9.81);
+    for _ in 0..200 {
+        w.step_period(1e-3, 8);
+    }
+    w.config_mut().gravity_m_s2 = V3::new(tilt_rad.sin(), 0.0, -tilt_rad.cos()) * 9.81;
+    let x0 = w.positions()[0].x;
+    let periods = (span_s * 1e3).round() as usize;
+    (0..samples)
+        .map(|_| {
+            for _ in 0..periods {
+                w.step_period(1e-3, 8);
+            }
+            assert_eq!(w.bar_contacts().len(), 2, "A rests on both posts");
+            w.positions()[0].x - x0
+        })
+        .collect()
+}
+
+#[test]
+fn a_bar_resting_on_two_bars_sticks_below_the_friction_angle_and_slides_above_it() {
+    // bar-bar friction 0.3: friction angle atan(0.3) = 16.7 deg
+    let mu: f64 = FrictionParams::default().bar_bar_mu;
+    for tilt_deg in [5.0f64, 10.0, 15.0] {
+        let d = bar_on_posts(tilt_deg.to_radians(), 1.0, 4);
+        eprintln!("{tilt_deg} deg: {d:?}");
+        // held by the stiction spring: within its largest deformation, no creep once loaded
+        assert!(d[3].abs() < 5e-5, "{tilt_deg} deg: moved {} m", d[3]);
+        assert!(
+            (d[3] - d[0]).abs() < 1e-7,
+            "{tilt_deg} deg: crept {} m from 1 s to 4 s",
+            d[3] - d[0]
+        );
+    }
+    for tilt_deg in [25.0f64, 35.0] {
+        let t = tilt_deg.to_radians();
+        let d = bar_on_posts(t, 0.2, 1);
+        // slides from rest: x = a t^2 / 2, a = g (sin t - mu cos t)
+        let expected = 0.5 * 9.81 * (t.sin() - mu * t.cos()) * 0.04;
+        assert!(
+            (d[0] / expected - 1.0).abs() < 0.02,
+            "{tilt_deg} deg: moved {} m in 0.2 s, expected {expected} m",
+            d[0]
+        );
+    }
 }
 
 // ---- lockstep and the HAL ---------------------------------------------------------------------
