@@ -23,6 +23,9 @@ enum Command {
     Simulate(cmd::simulate::Args),
     /// Run the plant process: the simulator behind iceoryx2 services.
     Plant(cmd::plant::Args),
+    /// Run the firmware process: the controller against the plant over iceoryx2 (the same as
+    /// the `sixbar-firmware` binary; `sixbar demo` runs it).
+    Firmware(sixbar_firmware::Args),
     /// The SIL demo: start plant and firmware processes over iceoryx2 and run the gait.
     ///
     /// It takes `sixbar simulate`'s run options except `--bench` and `--ensemble`, which
@@ -34,9 +37,6 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Send an operator command to a running instance.
     Ctl(cmd::ctl::Args),
-    /// The firmware process (the same as the `sixbar-firmware` binary; `sixbar demo` runs it).
-    #[command(hide = true)]
-    Firmware(sixbar_firmware::Args),
     /// Latency benchmarks: controller cost, round trips, baselines, real-time loop.
     Bench(cmd::bench::Args),
     /// Replay a recorded run through the controller and check its commands bit for bit.

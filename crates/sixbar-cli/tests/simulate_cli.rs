@@ -161,9 +161,10 @@ fn the_preload_pose_decides_whether_a_cable_robot_stands() {
             v["settle"]["slack_strings"].as_u64().unwrap(),
         )
     };
-    // default for cables: the preload in the self-stressed form; every cable taut
+    // default for cables: the preload in the self-stressed form (the JSON names the pose used);
+    // every cable taut
     let (pose, com, slack) = settle(&[]);
-    assert_eq!(pose, serde_json::Value::Null);
+    assert_eq!(pose, "self-stressed");
     assert!(com > 0.08 && slack == 0, "com {com} m, {slack} slack");
     let (pose, com2, slack2) = settle(&["--preload-pose", "self-stressed"]);
     assert_eq!(pose, "self-stressed");

@@ -153,8 +153,14 @@ pub enum ParamError {
         /// Largest preload that keeps a positive rest length (N).
         max_n: f64,
     },
-    /// The end caps are so thick that bars of one plane would overlap.
-    RadiusTooLarge(f64),
+    /// The bars are so thick that two of them would overlap in the Table 2 pose.
+    RadiusTooLarge {
+        /// Bar (end-cap) radius (m).
+        radius_m: f64,
+        /// Distance between the closest two bar axes in the Table 2 pose (m), which the bar
+        /// diameter must stay below ([`RobotParams::closest_bar_axes_m`]).
+        closest_axes_m: f64,
+    },
     /// A value lies outside the range the model is built for ([`RobotParams::RANGES`]): so
     /// large or small that derived quantities overflow or lose all precision.
     OutOfRange {
@@ -213,10 +219,16 @@ impl fmt::Display for ParamError {
                 f,
                 "string_preload_n ({preload_n} N) leaves no positive rest length (max {max_n} N)"
             ),
-            Self::RadiusTooLarge(r) => {
+            Self::RadiusTooLarge {
+                radius_m,
+                closest_axes_m,
+            } => {
                 write!(
                     f,
-                    "bar_radius_m ({r} m) is too large: bars of one plane would touch"
+                    "bar_radius_m ({} m) is too large: in the Table 2 pose the closest two bar \
+                     axes are {:.1} mm apart, and the bar diameter must stay below that",
+                    MessageNumber(radius_m),
+                    closest_axes_m * 1e3
                 )
             }
             Self::OutOfRange {
@@ -332,10 +344,23 @@ impl RobotParams {
                 max_n: max_preload,
             });
         }
-        if 2.0 * self.bar_radius_m >= self.bar_spacing_m {
-            return Err(ParamError::RadiusTooLarge(self.bar_radius_m));
+        let closest_axes_m = self.closest_bar_axes_m();
+        if 2.0 * self.bar_radius_m >= closest_axes_m {
+            return Err(ParamError::RadiusTooLarge {
+                radius_m: self.bar_radius_m,
+                closest_axes_m,
+            });
         }
         Ok(())
+    }
+
+    /// Distance between the closest two bar axes in the Table 2 pose (m): a bar and a bar of
+    /// another plane, `sqrt((d/2)^2 + (max(0, d - l)/2)^2)` (100.5 mm for Table 3; the two bars
+    /// of one plane are `d` apart).
+    pub fn closest_bar_axes_m(&self) -> f64 {
+        let h = 0.5 * self.bar_spacing_m;
+        let gap = (h - 0.5 * self.bar_length_m).max(0.0);
+        libm::sqrt(h * h + gap * gap)
     }
 
     /// Length of every string in the symmetric Table 2 pose:
@@ -459,7 +484,21 @@ mod tests {
         assert!(matches!(p.validate(), Err(ParamError::NotFinite(_))));
         let mut p = ok;
         p.bar_radius_m = 0.15;
-        assert!(matches!(p.validate(), Err(ParamError::RadiusTooLarge(_))));
+        assert!(matches!(
+            p.validate(),
+            Err(ParamError::RadiusTooLarge { .. })
+        ));
+        // bars of different planes are closer than the bars of one plane: 100.5 mm for Table 3
+        assert!((ok.closest_bar_axes_m() - 0.1005).abs() < 1e-4);
+        let mut p = ok;
+        p.bar_radius_m = 0.06;
+        let e = p.validate().unwrap_err();
+        assert!(
+            matches!(e, ParamError::RadiusTooLarge { closest_axes_m, .. } if closest_axes_m == ok.closest_bar_axes_m()),
+            "{e}"
+        );
+        p.bar_radius_m = 0.05;
+        assert!(p.validate().is_ok(), "a 100 mm diameter just fits");
         // finite but absurd: refused by range, not left to overflow in the plant
         let mut p = ok;
         p.bar_mass_kg = 1e300;

@@ -725,6 +725,43 @@ fn the_mirror_error_grows_no_faster_than_a_rounding_change() {
 // ---- 7. bad parameters -----------------------------------------------------------------------
 
 #[test]
+fn the_bar_radius_limit_is_the_closest_pair_of_bar_axes_in_the_table2_pose() {
+    // the model's closed form against the segment distances of the actual nodes, for bars
+    // shorter and longer than the spacing
+    for (length, spacing) in [(0.18, 0.2), (0.22, 0.2), (0.1, 0.3)] {
+        let params = RobotParams {
+            bar_length_m: length,
+            bar_max_length_m: length.max(0.26),
+            bar_spacing_m: spacing,
+            ..RobotParams::default()
+        };
+        let robot = Robot::new(params).unwrap();
+        let node = |i: usize| robot.node(i);
+        let mut closest = f64::INFINITY;
+        for (a, &(i, j)) in robot.bars().iter().enumerate() {
+            for &(k, l) in &robot.bars()[a + 1..] {
+                let (_, _, p, q) =
+                    sixbar_plant::world::closest_segments(&node(i), &node(j), &node(k), &node(l));
+                closest = closest.min((p - q).norm());
+            }
+        }
+        assert!(
+            (closest - params.closest_bar_axes_m()).abs() < 1e-12,
+            "l {length}, d {spacing}: nodes {closest}, closed form {}",
+            params.closest_bar_axes_m()
+        );
+    }
+    // a radius that would overlap the bars of two planes (but not of one) is refused
+    let mut p = RobotParams::default();
+    p.bar_radius_m = 0.06;
+    let e = p.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("bar_radius_m (0.06 m)") && e.contains("100.5 mm"),
+        "{e}"
+    );
+}
+
+#[test]
 fn bad_parameters_are_refused_with_clear_errors() {
     let bad_robot = |f: fn(&mut RobotParams)| {
         let mut p = RobotParams::default();

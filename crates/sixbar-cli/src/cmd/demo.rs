@@ -36,6 +36,10 @@ use std::time::{Duration, Instant};
 /// Arguments of `sixbar demo`: those of `sixbar simulate`, and the process and transport options.
 #[derive(clap::Args, Debug)]
 #[group(id = "demo")]
+#[command(mut_arg("json", |a| a.help(
+    "Print JSON (metrics, paper claims, the plant's and the firmware's reports) instead of the \
+     table"
+)))]
 pub struct Args {
     /// The run (as for `sixbar simulate`).
     #[command(flatten)]

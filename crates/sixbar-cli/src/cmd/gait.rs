@@ -15,6 +15,10 @@ use std::path::PathBuf;
 
 /// Arguments of `sixbar gait`.
 #[derive(clap::Args)]
+#[command(mut_arg("gait", |a| a.help(
+    "Gait table in the paper's `+ - 0` form (rows `L1 + - 0 ...`); default: Table 4. (The \
+     closed-loop rolling gait needs a plant: `sixbar simulate --gait rolling`.)"
+)))]
 pub struct Args {
     /// Control period (seconds, a whole number of microseconds).
     #[arg(long, default_value_t = 0.001, value_name = "SECONDS")]

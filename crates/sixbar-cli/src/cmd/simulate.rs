@@ -331,7 +331,7 @@ impl Recorder {
 pub struct Outcome {
     /// Gait name.
     pub gait: String,
-    /// Plant settings.
+    /// Plant settings (`preload_pose` resolved: the one the run used).
     pub plant: PlantConfig,
     /// What settling found.
     pub settle: SettleReport,
@@ -527,7 +527,11 @@ fn simulate_with<G: sixbar_control::Gait>(
     let physics_steps = lockstep.periods * u64::from(plant.substeps_per_period());
     Ok(Outcome {
         gait: setup.gait_name.clone(),
-        plant: setup.plant,
+        // the pose the strings were prestressed in, as used (the default depends on the law)
+        plant: PlantConfig {
+            preload_pose: Some(setup.plant.preload_pose()),
+            ..setup.plant
+        },
         settle,
         gait_start_us,
         lockstep,
