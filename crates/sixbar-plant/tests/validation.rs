@@ -752,8 +752,10 @@ fn the_bar_radius_limit_is_the_closest_pair_of_bar_axes_in_the_table2_pose() {
         );
     }
     // a radius that would overlap the bars of two planes (but not of one) is refused
-    let mut p = RobotParams::default();
-    p.bar_radius_m = 0.06;
+    let p = RobotParams {
+        bar_radius_m: 0.06,
+        ..RobotParams::default()
+    };
     let e = p.validate().unwrap_err().to_string();
     assert!(
         e.contains("bar_radius_m (0.06 m)") && e.contains("100.5 mm"),
