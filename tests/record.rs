@@ -315,9 +315,21 @@ fn a_killed_firmware_leaves_a_log_that_replays_up_to_the_cut() {
         commands > 500,
         "the recorder flushed as it went: {commands}"
     );
-    let replay = run_ok(&s, "replay", &strings(&["replay", log.to_str().unwrap()]));
+    // it replays bit for bit up to the cut, and exits 4: not the whole run
+    let mut replay = Proc::spawn(
+        &s,
+        "replay",
+        &sixbar(),
+        &strings(&["replay", log.to_str().unwrap()]),
+    );
+    assert_eq!(
+        replay.wait(Duration::from_secs(120)).code(),
+        Some(4),
+        "{}",
+        replay.output()
+    );
     assert!(
-        replay.stderr().contains("no end frame"),
+        replay.stderr().contains("no end frame") && replay.stderr().contains("not the whole run"),
         "{}",
         replay.output()
     );

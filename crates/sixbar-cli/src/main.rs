@@ -71,6 +71,8 @@ fn run(cli: Cli) -> ExitCode {
             eprintln!("error: {e:#}");
             if e.is::<cmd::demo::EndedFaulted>() {
                 ExitCode::from(sixbar_firmware::EXIT_FAULTED)
+            } else if e.is::<cmd::IncompleteLog>() {
+                ExitCode::from(cmd::EXIT_INCOMPLETE_LOG)
             } else {
                 ExitCode::from(2)
             }

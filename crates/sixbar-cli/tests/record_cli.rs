@@ -108,7 +108,7 @@ fn last_frame(bytes: &[u8]) -> &[u8] {
 }
 
 #[test]
-fn an_end_frame_that_disagrees_with_the_records_is_a_warning() {
+fn an_end_frame_that_disagrees_with_the_records_is_a_warning_and_exit_status_4() {
     let dir = tempfile::tempdir().unwrap();
     let good = std::fs::read(synthetic_log(dir.path())).unwrap();
     let (header, records) = synthetic::rolling_run(12.0, 10_000, 1);
@@ -152,19 +152,26 @@ fn an_end_frame_that_disagrees_with_the_records_is_a_warning() {
                 "--no-animation",
             ],
         ] {
+            // the work is done, and the exit status says that the log was not whole
             let out = sixbar(&args);
-            assert!(out.status.success(), "{args:?}: {}", text(&out.stderr));
+            assert_eq!(
+                out.status.code(),
+                Some(4),
+                "{args:?}: {}",
+                text(&out.stderr)
+            );
             let err = text(&out.stderr);
             assert!(
-                err.contains("warning") && err.contains(&says),
+                err.contains("warning") && err.contains(&says) && err.contains("not whole"),
                 "{args:?}: {err}"
             );
+            assert!(text(&out.stdout).contains("wrote") || text(&out.stdout).contains("rows"));
         }
     }
 }
 
 #[test]
-fn a_truncated_log_is_read_up_to_the_damage_with_a_warning() {
+fn a_truncated_log_is_read_up_to_the_damage_with_a_warning_and_exit_status_4() {
     let dir = tempfile::tempdir().unwrap();
     let log = synthetic_log(dir.path());
     let bytes = std::fs::read(&log).unwrap();
@@ -177,10 +184,14 @@ fn a_truncated_log_is_read_up_to_the_damage_with_a_warning() {
         "--csv",
         csv.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert_eq!(out.status.code(), Some(4), "{}", text(&out.stderr));
     let err = text(&out.stderr);
     assert!(
         err.contains("warning") && err.contains("truncated") && err.contains("byte offset"),
+        "{err}"
+    );
+    assert!(
+        err.contains("the tables in") && err.contains("exit status 4"),
         "{err}"
     );
     let rows = std::fs::read_to_string(csv.join("commands.csv"))
@@ -364,6 +375,29 @@ fn simulate_record_then_replay_is_bit_identical() {
     );
     let stdout = text(&replay.stdout);
     assert!(stdout.contains("identical: 2000 of 2000"), "{stdout}");
+    // a log cut short (a run killed mid-way) replays what it holds, but a determinism check of
+    // half a run is not one of the run: exit status 4, `complete: false`
+    let bytes = std::fs::read(&log).unwrap();
+    let cut = dir.path().join("cut.log");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let replay = sixbar(&["replay", cut.to_str().unwrap(), "--json"]);
+    assert_eq!(replay.status.code(), Some(4), "{}", text(&replay.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&replay.stdout).unwrap();
+    assert_eq!(v["complete"], false);
+    assert_eq!(v["bit_identical"], true);
+    let n = v["commands"].as_u64().unwrap();
+    assert!(n > 500 && n < 2000, "{n} commands before the cut");
+    assert!(
+        text(&replay.stderr).contains("replay bit for bit, not the whole run"),
+        "{}",
+        text(&replay.stderr)
+    );
+    let whole = sixbar(&["replay", log.to_str().unwrap(), "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&whole.stdout).unwrap();
+    assert_eq!(
+        (whole.status.code(), &v["complete"]),
+        (Some(0), &serde_json::json!(true))
+    );
     // the demo records too (tests/record.rs); a path it cannot write is refused before any
     // process starts
     let demo = sixbar(&[

@@ -246,6 +246,14 @@ impl<T> Log<T> {
             && self.end_mismatch().is_none()
     }
 
+    /// Whether every frame of the log was read and it ends cleanly: no damaged frame, an end
+    /// frame, and the end frame's counts agree with what was read. Records the recorder lost
+    /// (queue full) are allowed: the log says where they are. `sixbar replay`, `export` and
+    /// `report` process what there is and then exit with status 4 when this is false.
+    pub fn is_whole(&self) -> bool {
+        self.end.is_some() && self.damage.is_empty() && self.end_mismatch().is_none()
+    }
+
     /// Where the end frame's counts disagree with what was read, in words; `None` without an
     /// end frame or with damaged frames (whose content is unknown, so the counts cannot be
     /// compared).

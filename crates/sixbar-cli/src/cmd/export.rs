@@ -42,5 +42,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for t in &tables {
         println!("{:>8} rows  {}", t.rows, t.path.display());
     }
-    Ok(())
+    super::IncompleteLog::check(&args.log, &log, || {
+        format!(
+            "the tables in {} hold the {} records it has",
+            args.csv.display(),
+            log.records.len()
+        )
+    })
 }

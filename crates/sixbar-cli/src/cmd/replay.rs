@@ -18,7 +18,9 @@ pub struct Args {
     json: bool,
 }
 
-/// Runs `sixbar replay`: exit status 0 when every command is reproduced, 2 otherwise.
+/// Runs `sixbar replay`: exit status 0 when every command of a whole log is reproduced, 2 at a
+/// difference (or any error), 4 when every command it holds is reproduced but the log is
+/// damaged or does not end cleanly (`super::EXIT_INCOMPLETE_LOG`).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let log = read_log::<Record>(&args.log, OnDamage::Stop)
         .with_context(|| format!("reading {}", args.log.display()))?;
@@ -46,6 +48,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "replayed_digest": format!("{:#018x}", report.replayed_digest),
             "first_divergence": report.first_divergence.as_ref().map(ToString::to_string),
             "log_problems": problems,
+            // the whole log was read and ends cleanly (else exit status 4)
+            "complete": log.is_whole(),
             "bit_identical": report.identical(),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
@@ -75,9 +79,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     match &report.first_divergence {
         None => {
             if !args.json {
-                println!("  bit-identical: the controller reproduces the recording exactly");
+                println!(
+                    "  bit-identical: the controller reproduces the {}recording exactly",
+                    if log.is_whole() {
+                        ""
+                    } else {
+                        "readable part of the "
+                    }
+                );
             }
-            Ok(())
+            super::IncompleteLog::check(&args.log, &log, || {
+                format!(
+                    "the {} commands it holds replay bit for bit",
+                    report.commands
+                )
+            })
         }
         Some(d) => bail!(
             "replay diverged ({} of {} commands differ); first at {d}",

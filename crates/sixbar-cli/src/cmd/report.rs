@@ -178,5 +178,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(m) = metrics {
         println!("{}", m.verdict());
     }
-    Ok(())
+    super::IncompleteLog::check(&args.log, &log, || {
+        format!(
+            "the figures and metrics are of the {} records it has",
+            log.records.len()
+        )
+    })
 }
