@@ -293,6 +293,61 @@ fn a_lockstep_firmware_gives_up_on_a_dead_or_refusing_plant() {
     );
 }
 
+#[test]
+fn a_lockstep_plant_restart_counts_the_fault_the_recovery_resets() {
+    // A lockstep plant killed mid-gait and started again: the first reading of the new plant
+    // (all bars retracted) faults the controller on its tracking error in that very tick, and
+    // the recovery resets it at once. The fault is logged and counted, not lost in the reset.
+    let s = Scratch::new("lockstep-restart");
+    let lockstep_plant = |name: &str| {
+        let mut args = vec!["plant".to_string(), "-q".into()];
+        args.extend(s.ipc_args());
+        Proc::spawn(&s, name, &sixbar(), &args)
+    };
+    let mut p1 = lockstep_plant("plant1");
+    let mut args: Vec<String> = ["--duration", "6", "--json"]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    args.extend(s.ipc_args());
+    let mut fw = Proc::spawn(&s, "firmware", &firmware(), &args);
+    let mut obs = Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(30), |o| o
+            .command
+            .is_some_and(|c| c.target_length_m.iter().any(|&l| l > 0.2))),
+        "no bar extended beyond 0.2 m\n{}",
+        fw.output()
+    );
+    p1.kill9();
+    let mut p2 = lockstep_plant("plant2");
+    assert_eq!(
+        fw.wait(Duration::from_secs(60)).code(),
+        Some(0),
+        "{}",
+        fw.output()
+    );
+    p2.terminate();
+    p2.wait_success(Duration::from_secs(10));
+    let summary = fw.json();
+    assert_eq!(summary["plant_restarts"], 1, "{summary}");
+    assert_eq!(summary["recoveries"], 1, "{summary}");
+    assert_eq!(summary["faults"], 1, "{summary}");
+    let fault = summary["fault"].as_str().unwrap();
+    assert!(fault.contains("tracking error"), "{summary}");
+    assert_eq!(summary["last_fault"], summary["fault"], "{summary}");
+    let log = fw.stderr();
+    let (faulted, restarted) = (
+        log.find("running -> fault: tracking error"),
+        log.find("the plant restarted"),
+    );
+    assert!(
+        faulted.is_some() && faulted < restarted,
+        "the fault is logged before the recovery\n{log}"
+    );
+    assert!(log.contains("reset (recover) -> idle"), "{log}");
+}
+
 /// A lockstep plant (`extra` options) with a CSV and a report, whose firmware is killed with
 /// SIGKILL once the run is 0.3 s into its gait: (plant, csv, report).
 fn plant_whose_firmware_dies(

@@ -326,6 +326,9 @@ struct Summary {
     faults: u64,
     /// The first fault, when (controller time) and why, as `sixbar simulate` reports it.
     fault: Option<String>,
+    /// The last fault, in the same form: the one a run that ends in `Fault` ended in (the first
+    /// may have been reset since, by an operator or a plant-restart recovery).
+    last_fault: Option<String>,
     operator: OperatorStats,
     bank: BankStats,
     terminated_by_signal: bool,
@@ -392,6 +395,7 @@ struct Firmware<'a, G: Gait> {
     start_when_fresh: bool,
     faults: u64,
     first_fault: Option<String>,
+    last_fault: Option<String>,
     last_state: State,
     ticks: u64,
     gait_start_us: Option<u64>,
@@ -503,6 +507,9 @@ impl<G: Gait> Firmware<'_, G> {
             }
         }
         if bank.take_plant_restart() {
+            // this tick's own transition first (the first reading of a new plant can fault the
+            // controller, which the recovery below then resets)
+            self.note_state(now_us);
             self.plant_restarts += 1;
             self.log(now_us, format_args!("the plant restarted (new session)"));
             // a new plant may run with other settings: the same check as at connect
@@ -519,13 +526,22 @@ impl<G: Gait> Firmware<'_, G> {
                 self.recover(now_us);
             }
         }
+        self.note_state(now_us);
+        Ok(out)
+    }
+
+    /// Logs a change of the controller's state since the last call, and counts a fault (the
+    /// first one is kept for the summary).
+    fn note_state(&mut self, now_us: u64) {
         let state = self.ctrl.state();
         if state.kind() != self.last_state.kind() {
             if let State::Fault(reason) = state {
                 self.faults += 1;
+                let text = fault_text(now_us, &reason);
                 if self.first_fault.is_none() {
-                    self.first_fault = Some(fault_text(now_us, &reason));
+                    self.first_fault = Some(text.clone());
                 }
+                self.last_fault = Some(text);
             }
             self.log(
                 now_us,
@@ -533,7 +549,6 @@ impl<G: Gait> Firmware<'_, G> {
             );
             self.last_state = state;
         }
-        Ok(out)
     }
 
     /// Re-homes on a new plant: whatever the controller was doing refers to the old one.
@@ -749,6 +764,7 @@ fn serve<G: Gait>(
         plant_restarts: 0,
         faults: 0,
         first_fault: None,
+        last_fault: None,
         ticks: 0,
         data_age: None,
         gait_start_us: None,
@@ -892,6 +908,7 @@ fn run_connected<G: Gait>(
         recoveries: fw.recoveries,
         faults: fw.faults,
         fault: fw.first_fault.clone(),
+        last_fault: fw.last_fault.clone(),
         operator: std::mem::take(&mut fw.operator),
         bank: bank.stats(),
         terminated_by_signal: terminated,

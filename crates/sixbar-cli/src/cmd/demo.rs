@@ -78,6 +78,9 @@ struct DemoOut<'a> {
     controller_state: &'a str,
     /// The first controller fault, when and why, as `sixbar simulate` reports it.
     fault: Option<&'a str>,
+    /// The last one (the one a run that ends in `Fault` ended in; an operator or a
+    /// plant-restart recovery may have reset the first).
+    last_fault: Option<&'a str>,
     metrics: &'a LocomotionMetrics,
     paper: PaperClaims,
     csv_rows: u64,
@@ -410,6 +413,7 @@ fn run_in(
             gait_start_us: plant_report["gait_start_us"].as_u64(),
             controller_state: fw["final_state_debug"].as_str().unwrap_or(final_state),
             fault: fw["fault"].as_str(),
+            last_fault: fw["last_fault"].as_str(),
             metrics: &metrics,
             paper: PAPER_CLAIMS,
             csv_rows: plant_report["trajectory_rows"].as_u64().unwrap_or(0),
@@ -517,10 +521,15 @@ impl std::error::Error for EndedFaulted {}
 fn ended(faulted: bool, fw: &serde_json::Value, diverged: Option<String>) -> anyhow::Result<()> {
     if faulted {
         let state = fw["final_state_debug"].as_str().unwrap_or("a fault");
+        // the fault the run ended in, and the first one where that was reset since
+        let (first, last) = (fw["fault"].as_str(), fw["last_fault"].as_str());
         return Err(EndedFaulted {
-            state: match fw["fault"].as_str() {
-                Some(f) => format!("{state} after the {f}"),
-                None => state.to_string(),
+            state: match (last.or(first), first) {
+                (Some(l), Some(f)) if f != l => {
+                    format!("{state} after the {l} (its first fault, reset since: the {f})")
+                }
+                (Some(l), _) => format!("{state} after the {l}"),
+                (None, _) => state.to_string(),
             },
         }
         .into());
@@ -528,5 +537,45 @@ fn ended(faulted: bool, fw: &serde_json::Value, diverged: Option<String>) -> any
     match diverged {
         Some(d) => bail!("{d}"),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_that_ends_in_fault_names_the_fault_it_ended_in() {
+        let message = |fw: serde_json::Value| format!("{:#}", ended(true, &fw, None).unwrap_err());
+        let estop = "controller fault at 7.006 s: emergency stop";
+        let timeout = "controller fault at 9.120 s: sensor timeout";
+        // an emergency stop that an operator reset, and a later sensor timeout the run ended in
+        let m = message(serde_json::json!({
+            "final_state_debug": "Fault(SensorTimeout { silent_us: 11000 })",
+            "fault": estop,
+            "last_fault": timeout,
+        }));
+        assert!(
+            m.contains(&format!(
+                "after the {timeout} (its first fault, reset since: the {estop})"
+            )),
+            "{m}"
+        );
+        // one fault: named once
+        let m = message(serde_json::json!({
+            "final_state_debug": "Fault(EmergencyStop)", "fault": estop, "last_fault": estop,
+        }));
+        assert!(
+            m.ends_with(&format!(
+                "Fault(EmergencyStop) after the {estop} (the results above are of the whole run)"
+            )),
+            "{m}"
+        );
+        // a firmware of an older build without last_fault
+        let m = message(
+            serde_json::json!({"final_state_debug": "Fault(EmergencyStop)", "fault": estop}),
+        );
+        assert!(m.contains(&format!("after the {estop}")), "{m}");
+        assert!(ended(false, &serde_json::json!({}), None).is_ok());
     }
 }
