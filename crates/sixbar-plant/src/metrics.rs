@@ -84,11 +84,14 @@ pub struct LocomotionMetrics {
     pub tip_overs: u32,
     /// Resting faces in the order visited (0-based, sorted).
     pub faces_visited: Vec<[usize; 3]>,
-    /// Largest ground normal force at one node (N).
+    /// Largest ground normal force at one node (N), of the states at the end of each control
+    /// period (1 kHz; the peak over every substep is a few percent higher, 40.1 against 38.9 N
+    /// in Table 4 once measured).
     pub peak_contact_force_n: f64,
-    /// Largest string tension (N).
+    /// Largest string tension (N), sampled as the contact force.
     pub peak_string_tension_n: f64,
-    /// Largest actuator force magnitude (N).
+    /// Largest actuator force magnitude (N): of the force averaged over each control period,
+    /// the actuators' sensor reading.
     pub peak_actuator_force_n: f64,
     /// Reference line of the drift: the commanded heading if given, else the net direction (deg).
     pub reference_heading_deg: f64,
