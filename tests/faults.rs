@@ -348,6 +348,61 @@ fn a_lockstep_plant_restart_counts_the_fault_the_recovery_resets() {
     assert!(log.contains("reset (recover) -> idle"), "{log}");
 }
 
+#[test]
+fn a_firmware_whose_model_options_differ_from_the_plants_says_so_and_does_not_record() {
+    // the plant runs a 1 ms step; a firmware with the default options would write a log header
+    // describing a 0.125 ms plant
+    let s = Scratch::new("model-mismatch");
+    let mut args = vec![
+        "plant".to_string(),
+        "-q".into(),
+        "--dt".into(),
+        "1e-3".into(),
+    ];
+    args.extend(s.ipc_args());
+    let mut p = Proc::spawn(&s, "plant", &sixbar(), &args);
+    let fw = |name: &str, extra: &[&str]| {
+        let mut args: Vec<String> = ["--duration", "0.5", "--json"]
+            .iter()
+            .chain(extra)
+            .map(|a| a.to_string())
+            .collect();
+        args.extend(s.ipc_args());
+        let mut f = Proc::spawn(&s, name, &firmware(), &args);
+        let status = f.wait(Duration::from_secs(60));
+        (status.code(), f)
+    };
+    let log = s.path("fw.log");
+    let (code, f) = fw("fw-record", &["--record", log.to_str().unwrap()]);
+    assert_eq!(code, Some(1), "{}", f.output());
+    assert!(
+        f.stderr()
+            .contains("runs another model than this firmware's plant-model options")
+            && f.stderr().contains("no command sent"),
+        "{}",
+        f.output()
+    );
+    // without a log it runs, says so, and the summary records it
+    let (code, f) = fw("fw-warn", &[]);
+    assert_eq!(code, Some(0), "{}", f.output());
+    assert!(
+        f.stderr().contains("warning: the plant runs another model"),
+        "{}",
+        f.output()
+    );
+    assert_eq!(f.json()["plant_model_matches"], false);
+    // the plant's options: the same model
+    let (code, f) = fw(
+        "fw-same",
+        &["--dt", "1e-3", "--record", log.to_str().unwrap()],
+    );
+    assert_eq!(code, Some(0), "{}", f.output());
+    assert_eq!(f.json()["plant_model_matches"], true);
+    assert!(!f.stderr().contains("another model"), "{}", f.output());
+    p.terminate();
+    p.wait_success(Duration::from_secs(10));
+}
+
 /// A lockstep plant (`extra` options) with a CSV and a report, whose firmware is killed with
 /// SIGKILL once the run is 0.3 s into its gait: (plant, csv, report).
 fn plant_whose_firmware_dies(

@@ -150,7 +150,7 @@ class PlantInfoFrame(ctypes.Structure):
         ("max_speed_m_per_s", ctypes.c_double),
         ("max_force_n", ctypes.c_double),
         ("flags", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("model_digest", ctypes.c_uint32),
     ]
 
     @staticmethod

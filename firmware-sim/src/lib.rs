@@ -322,6 +322,9 @@ struct Summary {
     gait_ticks: u64,
     gait_digest: String,
     plant_restarts: u64,
+    /// Whether the plant's model settings are those of this firmware's plant-model options
+    /// (`PlantInfoFrame::model_digest`; `None`: the plant does not say).
+    plant_model_matches: Option<bool>,
     recoveries: u64,
     faults: u64,
     /// The first fault, when (controller time) and why, as `sixbar simulate` reports it.
@@ -390,6 +393,7 @@ struct Firmware<'a, G: Gait> {
     operator: OperatorStats,
     recoveries: u64,
     plant_restarts: u64,
+    plant_model_matches: Option<bool>,
     /// A recovery reset the controller: send Start once a fresh reading of the new plant has
     /// been taken in Idle, so that homing starts from the lengths the new plant measures.
     start_when_fresh: bool,
@@ -762,6 +766,7 @@ fn serve<G: Gait>(
         recoveries: 0,
         start_when_fresh: false,
         plant_restarts: 0,
+        plant_model_matches: None,
         faults: 0,
         first_fault: None,
         last_fault: None,
@@ -835,6 +840,26 @@ fn run_connected<G: Gait>(
         ),
         Err(e) => return Err(e.into()),
     };
+    // the plant's model against this firmware's plant-model options, which the recording's
+    // header and the rolling gait's table describe
+    let own_model = options::model_digest(
+        args.model.load_robot()?.params(),
+        &args.model.plant_config(u64::from(args.period_us))?,
+    );
+    fw.plant_model_matches = bank
+        .plant_info()
+        .filter(|i| i.model_digest != 0)
+        .map(|i| i.model_digest == own_model);
+    const MODEL_OPTIONS: &str =
+        "--robot, --dt, --string-law, --preload-pose, --rest-face, --friction-direction";
+    if fw.plant_model_matches == Some(false) && args.record.is_some() {
+        bail!(
+            "the plant on instance {:?} runs another model than this firmware's plant-model \
+             options ({MODEL_OPTIONS}; no command sent): the recording's header would describe \
+             the wrong plant; give the firmware the options the plant was started with",
+            args.instance
+        );
+    }
     fw.log(
         if args.clock == Clock::Lockstep {
             first.time_us
@@ -867,6 +892,16 @@ fn run_connected<G: Gait>(
         ),
     );
 
+    if fw.plant_model_matches == Some(false) {
+        fw.log(
+            0,
+            format_args!(
+                "warning: the plant runs another model than this firmware's plant-model options \
+                 ({MODEL_OPTIONS}): what this firmware assumes of the robot (the rolling gait's \
+                 table) is not what it drives"
+            ),
+        );
+    }
     let (end_us, realtime) = match args.clock {
         Clock::Lockstep => (
             run_lockstep(fw, ports, &mut bank, first.time_us, limit, stop)?,
@@ -905,6 +940,7 @@ fn run_connected<G: Gait>(
         gait_ticks: fw.digest.count(),
         gait_digest: format!("{:#018x}", fw.digest.digest()),
         plant_restarts: fw.plant_restarts,
+        plant_model_matches: fw.plant_model_matches,
         recoveries: fw.recoveries,
         faults: fw.faults,
         fault: fw.first_fault.clone(),

@@ -944,3 +944,50 @@ mod tests {
         assert!(parse_point("1,2,3").is_err());
     }
 }
+
+/// The digest of a plant's model settings that the plant publishes in its configuration frame
+/// (`PlantInfoFrame::model_digest`) and a firmware compares with the one of its own plant-model
+/// options: FNV-1a of the robot parameters and the plant configuration as JSON (floats in their
+/// shortest exact form), folded to 32 bits; never 0, which the frame keeps for "not given".
+pub fn model_digest(robot: &RobotParams, plant: &PlantConfig) -> u32 {
+    let json = serde_json::to_vec(&(robot, plant)).unwrap_or_default();
+    let mut h = sixbar_control::Fnv1a::new();
+    h.write(&json);
+    let d = h.finish();
+    ((d >> 32) as u32 ^ d as u32).max(1)
+}
+
+#[cfg(test)]
+mod model_digest_tests {
+    use super::*;
+
+    #[test]
+    fn the_model_digest_tells_plant_models_apart() {
+        let robot = RobotParams::default();
+        let plant = PlantConfig::default();
+        let d = model_digest(&robot, &plant);
+        assert_ne!(d, 0);
+        assert_eq!(d, model_digest(&robot, &plant), "deterministic");
+        let heavier = RobotParams {
+            bar_mass_kg: 0.3,
+            ..robot
+        };
+        let coarse = PlantConfig {
+            dt_s: 1e-3,
+            ..plant
+        };
+        let cables = PlantConfig {
+            string_law: StringLaw::TensionOnly,
+            ..plant
+        };
+        let others = [
+            model_digest(&heavier, &plant),
+            model_digest(&robot, &coarse),
+            model_digest(&robot, &cables),
+        ];
+        assert!(
+            others.iter().all(|&o| o != d && o != 0),
+            "{d:08x} {others:08x?}"
+        );
+    }
+}

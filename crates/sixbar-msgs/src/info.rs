@@ -34,14 +34,17 @@ pub struct PlantInfoFrame {
     pub max_force_n: f64,
     /// [`PlantFlags`] bits that describe the configuration: only [`PlantFlags::LOCKSTEP`].
     pub flags: u32,
-    /// Zero.
-    pub reserved: u32,
+    /// A digest of the plant's model settings (robot parameters, step, strings, contacts,
+    /// friction, resting face), for a controller built from the same options to compare with
+    /// its own (`sixbar_firmware::options::model_digest`); 0: not given (an older plant, or a
+    /// test double). Once `reserved`, always zero.
+    pub model_digest: u32,
 }
 
 assert_layout!(PlantInfoFrame, size = 72, align = 8, {
     header @ 0, period_us @ 16, physics_step_ns @ 20, retracted_length_m @ 24,
     extended_length_m @ 32, command_tolerance_m @ 40, max_speed_m_per_s @ 48, max_force_n @ 56,
-    flags @ 64, reserved @ 68,
+    flags @ 64, model_digest @ 68,
 });
 
 /// A controller setting that does not fit the plant (see [`PlantInfoFrame::mismatch`]).
@@ -120,8 +123,14 @@ impl PlantInfoFrame {
             max_speed_m_per_s,
             max_force_n,
             flags: if lockstep { PlantFlags::LOCKSTEP } else { 0 },
-            reserved: 0,
+            model_digest: 0,
         }
+    }
+
+    /// The same frame with the digest of the plant's model settings (nonzero).
+    pub const fn with_model_digest(mut self, digest: u32) -> Self {
+        self.model_digest = digest;
+        self
     }
 
     /// Whether the plant advances one control period per command.

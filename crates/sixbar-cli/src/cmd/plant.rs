@@ -655,12 +655,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let settle = plant.settle();
     simulate::check_settled(&plant, setup.plant.dt_s)?;
+    // the digest of the model as the options gave it, which a firmware given the same options
+    // computes alike (its recording's header describes them)
+    let model_digest = sixbar_firmware::options::model_digest(setup.robot.params(), &setup.plant);
     ports
-        .publish_info(&plant_info(
-            &plant,
-            period_u32,
-            args.clock == PlantClock::Lockstep,
-        ))
+        .publish_info(
+            &plant_info(&plant, period_u32, args.clock == PlantClock::Lockstep)
+                .with_model_digest(model_digest),
+        )
         .context("publishing the plant's configuration")?;
     let mut link = Link::new(&args, &ports, &plant, period_u32, trajectory, record_us)?;
     link.log(
