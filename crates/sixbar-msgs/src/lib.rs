@@ -19,6 +19,7 @@
 //! | [`TelemetryFrame`] | plant -> observers | `sixbar::TelemetryFrame` |
 //! | [`OperatorFrame`] | operator -> firmware | `sixbar::OperatorFrame` |
 //! | [`PlantInfoFrame`] | plant -> controllers, once (history) | `sixbar::PlantInfoFrame` |
+//! | [`OperatorAckFrame`] | firmware -> operator, one per operator frame | `sixbar::OperatorAckFrame` |
 //!
 //! Incoming actuator commands are checked with [`ActuatorCommandFrame::check`] and
 //! [`SequenceGuard`]; a [`Rejection`] is counted in [`RejectionCounters`] and never applied.
@@ -42,7 +43,7 @@ pub use command::{
     ActuatorCommandFrame, CommandFlags, CommandMode, ControllerFault, ControllerStateCode,
 };
 pub use info::{PlantInfoFrame, PlantMismatch};
-pub use operator::{OperatorCode, OperatorFrame};
+pub use operator::{OperatorAckFrame, OperatorCode, OperatorFrame, OperatorOutcome};
 pub use sensor::{PlantFlags, SensorFrame};
 pub use telemetry::TelemetryFrame;
 
@@ -56,8 +57,9 @@ pub const STRING_COUNT: usize = 24;
 /// connect mismatched peers).
 ///
 /// History: 1, the first layouts; 2, `SensorFrame::publish_monotonic_ns` (136 -> 144 bytes).
-/// [`PlantInfoFrame`] (kind 5) came later within version 2: it changes no other layout, and a
-/// peer that does not know it simply never opens its service.
+/// [`PlantInfoFrame`] (kind 5) and [`OperatorAckFrame`] (kind 6) came later within version 2:
+/// neither changes another layout, and a peer that does not know one simply never opens its
+/// service.
 pub const PROTOCOL_VERSION: u16 = 2;
 
 #[cfg(feature = "iceoryx2")]
@@ -77,6 +79,8 @@ pub enum FrameKind {
     Operator = 4,
     /// [`PlantInfoFrame`].
     PlantInfo = 5,
+    /// [`OperatorAckFrame`].
+    OperatorAck = 6,
 }
 
 impl FrameKind {
@@ -88,6 +92,7 @@ impl FrameKind {
             3 => Some(Self::Telemetry),
             4 => Some(Self::Operator),
             5 => Some(Self::PlantInfo),
+            6 => Some(Self::OperatorAck),
             _ => None,
         }
     }
@@ -206,11 +211,12 @@ mod tests {
             FrameKind::Telemetry,
             FrameKind::Operator,
             FrameKind::PlantInfo,
+            FrameKind::OperatorAck,
         ] {
             assert_eq!(FrameKind::from_u8(k as u8), Some(k));
         }
         assert_eq!(FrameKind::from_u8(0), None);
-        assert_eq!(FrameKind::from_u8(6), None);
+        assert_eq!(FrameKind::from_u8(7), None);
     }
 
     fn telemetry() -> TelemetryFrame {
@@ -278,6 +284,17 @@ mod tests {
 
         let i = PlantInfoFrame::new(3, 1000, 125_000, (0.18, 0.26), 1e-4, 0.05, 400.0, true);
         assert_eq!(postcard_round_trip(&i).0, i);
+
+        let a = OperatorAckFrame::new(
+            9,
+            1,
+            &OperatorFrame::new(u32::MAX, u64::MAX, OperatorCode::Start),
+            OperatorOutcome::Applied,
+            ControllerStateCode::Homing,
+            ControllerFault::None,
+            123_456,
+        );
+        assert_eq!(postcard_round_trip(&a).0, a);
     }
 
     #[test]
@@ -303,6 +320,7 @@ mod tests {
         assert_eq!(name::<TelemetryFrame>(), TelemetryFrame::TYPE_NAME);
         assert_eq!(name::<OperatorFrame>(), OperatorFrame::TYPE_NAME);
         assert_eq!(name::<PlantInfoFrame>(), PlantInfoFrame::TYPE_NAME);
+        assert_eq!(name::<OperatorAckFrame>(), OperatorAckFrame::TYPE_NAME);
         assert_eq!(name::<Header>(), "sixbar::Header");
     }
 }
