@@ -27,8 +27,10 @@
 //! bank; the controller then enters `Fault(sensor timeout)` and holds the bars. When a new
 //! plant session appears (the plant restarted) the firmware re-homes: emergency stop (if not
 //! faulted), reset, start (unless `--no-recover`). Operator commands arrive on the operator
-//! service (`sixbar ctl`). SIGINT/SIGTERM end the loop cleanly: a last `Hold` command asks the
-//! plant to brake, the summary is printed, the shared memory is released.
+//! service (`sixbar ctl`); each frame is answered on the operator_ack service as soon as it is
+//! handled, with its outcome and the controller state after it. SIGINT/SIGTERM end the loop
+//! cleanly: a last `Hold` command asks the plant to brake, the summary is printed, the shared
+//! memory is released.
 //!
 //! Recording (`--record PATH`, `docs/recording.md`): the run log of `sixbar simulate --record`,
 //! written by the recorder thread of `sixbar-record` (the loop never waits for the disk): every
@@ -64,7 +66,7 @@ use sixbar_ipc::rt::{
     tighten_timer_slack,
 };
 use sixbar_ipc::{IpcConfig, IpcError, Rx, TelemetryFrame, WaitMode};
-use sixbar_msgs::{CommandLimits, Frame, FrameKind, PlantFlags, SensorFrame};
+use sixbar_msgs::{CommandLimits, Frame, FrameKind, OperatorOutcome, PlantFlags, SensorFrame};
 use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use sixbar_record::{Header, RecordStats};
 use std::path::{Path, PathBuf};
@@ -255,6 +257,8 @@ struct OperatorStats {
     applied: u64,
     refused: u64,
     invalid: u64,
+    /// Operator frames whose acknowledgement could not be published.
+    unacknowledged: u64,
 }
 
 #[derive(Debug, serde::Serialize)]
@@ -442,16 +446,37 @@ impl<G: Gait> Firmware<'_, G> {
         bank: &mut IpcBank<'_>,
         now_us: u64,
     ) -> Result<TickOutput, IpcError> {
-        for c in ports.operator_commands()? {
-            match c {
+        for request in ports.operator_commands()? {
+            let outcome = match request.command {
                 Ok(code) => {
                     let applied = self.handle(now_us, code.into(), "operator");
                     bank.report_operator(applied);
+                    if applied {
+                        OperatorOutcome::Applied
+                    } else {
+                        OperatorOutcome::Refused
+                    }
                 }
                 Err(r) => {
                     self.operator.invalid += 1;
                     self.log(now_us, format_args!("operator frame refused: {r}"));
+                    OperatorOutcome::InvalidFrame
                 }
+            };
+            // the sender's answer, at once: it must not wait for this tick's plant round trip
+            let state = self.ctrl.state();
+            let after = (
+                sixbar_msgs::control::state_code(&state),
+                sixbar_msgs::control::fault_code(&state),
+            );
+            if let Err(e) = ports.acknowledge(&request, outcome, after, self.ticks) {
+                // the operator's answer is not worth the control loop: `sixbar ctl` reports
+                // the command as unconfirmed
+                self.operator.unacknowledged += 1;
+                self.log(
+                    now_us,
+                    format_args!("acknowledging an operator frame failed: {e}"),
+                );
             }
         }
         bank.set_stamp(self.ticks, now_us);

@@ -21,10 +21,10 @@ use iceoryx2::prelude::WaitSet;
 use sixbar_hal::{ActuatorBank, BankCommand, BankReadings, ErrorKind, ErrorType};
 use sixbar_msgs::{
     ActuatorCommandFrame, CommandFlags, CommandLimits, CommandMode, ControllerFault,
-    ControllerStateCode, FrameKind, OperatorCode, OperatorFrame, PlantInfoFrame, Rejection,
-    SensorFrame, SequenceGuard,
+    ControllerStateCode, FrameKind, OperatorAckFrame, OperatorCode, OperatorFrame, OperatorOutcome,
+    PlantInfoFrame, Rejection, SensorFrame, SequenceGuard,
 };
-use std::cell::Cell;
+use std::cell::{Cell, OnceCell};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
@@ -111,7 +111,18 @@ pub struct BankStats {
     pub max_answer_wait_ns: u64,
 }
 
-/// The firmware's ports: commands out, sensor frames and operator commands in.
+/// One operator frame as [`FirmwarePorts::operator_commands`] took it: the frame (its header
+/// names it in the acknowledgement) and its command, or why the frame was refused.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OperatorRequest {
+    /// The frame as received.
+    pub frame: OperatorFrame,
+    /// Its command, or why it was refused (never to be applied).
+    pub command: Result<OperatorCode, Rejection>,
+}
+
+/// The firmware's ports: commands out, sensor frames and operator commands in, and the
+/// acknowledgements of the operator commands out.
 pub struct FirmwarePorts {
     endpoint: Endpoint,
     commands: Tx<ActuatorCommandFrame>,
@@ -123,6 +134,11 @@ pub struct FirmwarePorts {
     newest_info: Cell<Option<PlantInfoFrame>>,
     state: Rx<SensorFrame>,
     operator: Rx<OperatorFrame>,
+    // opened by the first `operator_commands`: only a controller that takes the operator frames
+    // answers them, and `sixbar ctl` tells one that does not by the absence of a publisher
+    acks: OnceCell<Tx<OperatorAckFrame>>,
+    /// The sequence number of the last acknowledgement sent.
+    ack_sequence: Cell<u64>,
     waitset: WaitSet<Service>,
     session: u32,
 }
@@ -144,6 +160,8 @@ impl FirmwarePorts {
             newest_info: Cell::new(None),
             state: endpoint.rx()?,
             operator: endpoint.rx()?,
+            acks: OnceCell::new(),
+            ack_sequence: Cell::new(0),
             waitset: new_waitset()?,
             session: crate::new_session_id(),
             endpoint,
@@ -170,16 +188,58 @@ impl FirmwarePorts {
         Ok(self.newest_info.get())
     }
 
-    /// Drains the operator channel: each frame's command, or why it was refused.
-    pub fn operator_commands(&self) -> Result<Vec<Result<OperatorCode, Rejection>>, IpcError> {
+    /// Drains the operator channel: each frame with its command, or why it was refused.
+    /// Answer each with [`FirmwarePorts::acknowledge`] once it is handled: `sixbar ctl` waits
+    /// for that answer.
+    ///
+    /// The first call opens the acknowledgement publisher (`sixbar/<instance>/operator_ack`):
+    /// a controller that never takes its operator frames (the `own_controller` example) has
+    /// none, and `sixbar ctl` then judges by the command frames alone.
+    pub fn operator_commands(&self) -> Result<Vec<OperatorRequest>, IpcError> {
+        self.ack_publisher()?;
         let mut out = Vec::new();
-        while let Some(f) = self.operator.try_recv()? {
-            out.push(f.header.check(FrameKind::Operator).and_then(|()| {
-                f.command()
-                    .ok_or(Rejection::UnknownOperatorCommand { found: f.command })
-            }));
+        while let Some(frame) = self.operator.try_recv()? {
+            let command = frame.header.check(FrameKind::Operator).and_then(|()| {
+                frame.command().ok_or(Rejection::UnknownOperatorCommand {
+                    found: frame.command,
+                })
+            });
+            out.push(OperatorRequest { frame, command });
         }
         Ok(out)
+    }
+
+    fn ack_publisher(&self) -> Result<&Tx<OperatorAckFrame>, IpcError> {
+        if let Some(tx) = self.acks.get() {
+            return Ok(tx);
+        }
+        let tx = self.endpoint.tx()?;
+        Ok(self.acks.get_or_init(|| tx))
+    }
+
+    /// Publishes the acknowledgement of `request`: what became of it (`outcome`), the
+    /// controller's state after it, and the index of the tick that handled it. Returns the
+    /// number of subscribers it reached.
+    pub fn acknowledge(
+        &self,
+        request: &OperatorRequest,
+        outcome: OperatorOutcome,
+        state: (ControllerStateCode, ControllerFault),
+        tick: u64,
+    ) -> Result<usize, IpcError> {
+        let sequence = self.ack_sequence.get() + 1;
+        let ack = OperatorAckFrame::new(
+            self.session,
+            sequence,
+            &request.frame,
+            outcome,
+            state.0,
+            state.1,
+            tick,
+        );
+        let delivered = self.ack_publisher()?.send(&ack)?;
+        self.ack_sequence.set(sequence);
+        Ok(delivered)
     }
 
     /// The bank over these ports.

@@ -156,6 +156,10 @@ mod tests {
         assert_eq!(c.service_name(Channel::Command), "sixbar/left/command");
         assert_eq!(c.service_name(Channel::Telemetry), "sixbar/left/telemetry");
         assert_eq!(
+            c.service_name(Channel::OperatorAck),
+            "sixbar/left/operator_ack"
+        );
+        assert_eq!(
             c.iceoryx2_config().unwrap().global.prefix.as_bytes(),
             b"px_"
         );

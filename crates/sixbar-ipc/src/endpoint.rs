@@ -11,7 +11,8 @@ use iceoryx2::prelude::{
 };
 use iceoryx2::service::port_factory::{event, publish_subscribe};
 use sixbar_msgs::{
-    ActuatorCommandFrame, Frame, OperatorFrame, PlantInfoFrame, SensorFrame, TelemetryFrame,
+    ActuatorCommandFrame, Frame, OperatorAckFrame, OperatorFrame, PlantInfoFrame, SensorFrame,
+    TelemetryFrame,
 };
 use std::fmt::Debug;
 use std::sync::Once;
@@ -86,6 +87,19 @@ impl Wire for PlantInfoFrame {
         history: 1,
         max_publishers: 4,
         max_subscribers: 8,
+    };
+}
+
+impl Wire for OperatorAckFrame {
+    const CHANNEL: Channel = Channel::OperatorAck;
+    // one publisher (the firmware; a crashed one keeps its slot until cleanup), a subscriber per
+    // `sixbar ctl` in flight (the operator service takes 8 of them at once) and observers; no
+    // history: a ctl subscribes before it sends, so its answer cannot come before it
+    const QOS: Qos = Qos {
+        buffer: 16,
+        history: 0,
+        max_publishers: 4,
+        max_subscribers: 12,
     };
 }
 

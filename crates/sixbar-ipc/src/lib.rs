@@ -12,6 +12,7 @@
 //! | `sixbar/<instance>/telemetry` | [`TelemetryFrame`] | plant -> observers |
 //! | `sixbar/<instance>/operator` | [`OperatorFrame`] | `sixbar ctl` -> firmware |
 //! | `sixbar/<instance>/plant_info` | [`PlantInfoFrame`] | plant -> controllers (once, kept as history) |
+//! | `sixbar/<instance>/operator_ack` | [`OperatorAckFrame`] | firmware -> `sixbar ctl` (one per operator frame) |
 //!
 //! * [`IpcConfig`]: the instance name (every service name carries it) and the iceoryx2 file
 //!   prefix, so that parallel runs never see each other.
@@ -44,7 +45,8 @@ pub use wait::{HYBRID_SPIN, WaitMode, Waiter, new_waitset};
 pub use iceoryx2;
 pub use sixbar_hal::{ActuatorBank, BankCommand, BankReadings};
 pub use sixbar_msgs::{
-    ActuatorCommandFrame, OperatorFrame, PlantInfoFrame, PlantMismatch, SensorFrame, TelemetryFrame,
+    ActuatorCommandFrame, OperatorAckFrame, OperatorFrame, PlantInfoFrame, PlantMismatch,
+    SensorFrame, TelemetryFrame,
 };
 
 /// The iceoryx2 service flavour used throughout: inter-process, single-threaded ports.
@@ -63,16 +65,19 @@ pub enum Channel {
     Operator,
     /// The plant's configuration, plant -> controllers.
     PlantInfo,
+    /// The firmware's acknowledgements of operator commands -> operators.
+    OperatorAck,
 }
 
 impl Channel {
     /// Every channel.
-    pub const ALL: [Self; 5] = [
+    pub const ALL: [Self; 6] = [
         Self::Command,
         Self::State,
         Self::Telemetry,
         Self::Operator,
         Self::PlantInfo,
+        Self::OperatorAck,
     ];
 
     /// The last element of the service name.
@@ -83,6 +88,7 @@ impl Channel {
             Self::Telemetry => "telemetry",
             Self::Operator => "operator",
             Self::PlantInfo => "plant_info",
+            Self::OperatorAck => "operator_ack",
         }
     }
 }

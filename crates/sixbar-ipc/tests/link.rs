@@ -8,8 +8,8 @@ use sixbar_ipc::cleanup::{leftover_files, remove_domain_if_idle};
 use sixbar_ipc::gate::CommandGate;
 use sixbar_ipc::{Endpoint, IpcConfig, IpcError, PlantPorts, WaitMode};
 use sixbar_msgs::{
-    CommandLimits, CommandMode, OperatorCode, OperatorFrame, PlantInfoFrame, PlantMismatch,
-    SensorFrame,
+    CommandLimits, CommandMode, ControllerFault, ControllerStateCode, FrameKind, OperatorAckFrame,
+    OperatorCode, OperatorFrame, OperatorOutcome, PlantInfoFrame, PlantMismatch, SensorFrame,
 };
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, mpsc};
@@ -370,14 +370,80 @@ fn busy_poll_and_operator_frames() {
         tx.send(&bad).unwrap();
         let got = ports.operator_commands().unwrap();
         assert_eq!(got.len(), 2);
-        assert_eq!(got[0], Ok(OperatorCode::Pause));
+        assert_eq!(got[0].command, Ok(OperatorCode::Pause));
         assert_eq!(
-            got[1],
+            got[1].command,
             Err(sixbar_msgs::Rejection::UnknownOperatorCommand { found: 42 })
         );
     }
     stop.store(true, Ordering::Relaxed);
     plant.join().unwrap();
+    assert_clean(&cfg);
+}
+
+/// Each operator frame the firmware takes is answered on the acknowledgement service with the
+/// header of that frame, so that every sender finds its own answer; the publisher exists only
+/// once the operator frames are taken (a controller that never takes them has none).
+#[test]
+fn operator_frames_are_acknowledged_each_by_its_header() {
+    let cfg = config("ack");
+    let ports = FirmwarePorts::open(&cfg).unwrap();
+    let op = Endpoint::open(&cfg, "operator").unwrap();
+    let acks = op.rx::<OperatorAckFrame>().unwrap();
+    let (one, two) = (
+        op.tx::<OperatorFrame>().unwrap(),
+        op.tx::<OperatorFrame>().unwrap(),
+    );
+    assert_eq!(
+        acks.publishers(),
+        0,
+        "no publisher before the frames are taken"
+    );
+    one.send(&OperatorFrame::new(11, 1, OperatorCode::Start))
+        .unwrap();
+    two.send(&OperatorFrame::new(22, 1, OperatorCode::Pause))
+        .unwrap();
+    let mut bad = OperatorFrame::new(11, 2, OperatorCode::Stop);
+    bad.header.version += 1;
+    one.send(&bad).unwrap();
+    let got = ports.operator_commands().unwrap();
+    assert_eq!(acks.publishers(), 1);
+    assert_eq!(got.len(), 3);
+    for (i, r) in got.iter().enumerate() {
+        let (outcome, state) = match r.command {
+            Ok(OperatorCode::Start) => (OperatorOutcome::Applied, ControllerStateCode::Homing),
+            Ok(_) => (OperatorOutcome::Refused, ControllerStateCode::Homing),
+            Err(_) => (OperatorOutcome::InvalidFrame, ControllerStateCode::Homing),
+        };
+        let reached = ports
+            .acknowledge(r, outcome, (state, ControllerFault::None), 100 + i as u64)
+            .unwrap();
+        assert_eq!(reached, 1);
+    }
+    let mut answers = Vec::new();
+    while let Some(a) = acks.try_recv().unwrap() {
+        answers.push(a);
+    }
+    assert_eq!(answers.len(), 3);
+    for (n, a) in answers.iter().enumerate() {
+        assert_eq!(a.header.check(FrameKind::OperatorAck), Ok(()));
+        assert_eq!(a.header.session, ports.session());
+        assert_eq!(a.header.sequence, n as u64 + 1, "one sequence per ack");
+        assert_eq!(a.tick, 100 + n as u64);
+    }
+    let find = |session, sequence| {
+        answers
+            .iter()
+            .find(|a| a.acknowledges(session, sequence))
+            .unwrap_or_else(|| panic!("no ack of {session}/{sequence}: {answers:?}"))
+    };
+    assert_eq!(find(11, 1).outcome(), Some(OperatorOutcome::Applied));
+    assert_eq!(find(11, 1).command(), Some(OperatorCode::Start));
+    assert_eq!(find(22, 1).outcome(), Some(OperatorOutcome::Refused));
+    assert_eq!(find(22, 1).command(), Some(OperatorCode::Pause));
+    assert_eq!(find(11, 2).outcome(), Some(OperatorOutcome::InvalidFrame));
+    assert_eq!(find(11, 2).controller_state(), ControllerStateCode::Homing);
+    drop((acks, one, two, op, ports));
     assert_clean(&cfg);
 }
 
