@@ -173,12 +173,27 @@ impl Proc {
 
     /// SIGINT.
     pub fn interrupt(&self) {
+        self.signal("INT");
+    }
+
+    /// SIGSTOP: the process stands still (as in a debugger) until [`Proc::resume`].
+    pub fn pause(&self) {
+        self.signal("STOP");
+    }
+
+    /// SIGCONT: a process stopped by [`Proc::pause`] goes on.
+    pub fn resume(&self) {
+        self.signal("CONT");
+    }
+
+    /// `kill -NAME pid`.
+    fn signal(&self, name: &str) {
         let status = Command::new("kill")
-            .arg("-INT")
+            .arg(format!("-{name}"))
             .arg(self.pid().to_string())
             .status()
-            .expect("kill -INT");
-        assert!(status.success());
+            .unwrap_or_else(|e| panic!("kill -{name}: {e}"));
+        assert!(status.success(), "kill -{name} {}: {status}", self.pid());
     }
 
     /// SIGKILL, and reap.

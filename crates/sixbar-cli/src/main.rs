@@ -71,6 +71,9 @@ fn run(cli: Cli) -> ExitCode {
             eprintln!("error: {e:#}");
             if e.is::<cmd::demo::EndedFaulted>() {
                 ExitCode::from(sixbar_firmware::EXIT_FAULTED)
+            } else if e.is::<cmd::ctl::Unconfirmed>() {
+                // the firmware may well be fine, only slow: not a refusal (2)
+                ExitCode::FAILURE
             } else {
                 ExitCode::from(2)
             }

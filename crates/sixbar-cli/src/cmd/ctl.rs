@@ -1,18 +1,24 @@
 //! `sixbar ctl`: operator commands to a running instance, its status, and cleanup after a crash.
 //!
 //! `start|pause|resume|stop|estop|reset` publish an operator frame on
-//! `sixbar/<instance>/operator` and then report the controller state that the firmware shows
-//! in its next command frames. `status` prints the newest command, sensor and telemetry frame.
-//! `cleanup` removes the resources of dead processes (what iceoryx2 also does when a process
-//! starts) and lists whatever is still on disk for the prefix.
+//! `sixbar/<instance>/operator` and wait for the firmware's acknowledgement of that frame on
+//! `sixbar/<instance>/operator_ack`: applied (exit 0), refused in the controller's state or
+//! refused as an invalid frame (exit 2), or nothing within `--timeout-ms` (exit 1, the command
+//! is dropped as ctl exits). A controller that acknowledges nothing is judged by its command
+//! frames, as before there were acknowledgements. `status` prints the newest command, sensor
+//! and telemetry frame. `cleanup` removes the resources of dead processes (what iceoryx2 also
+//! does when a process starts) and lists whatever is still on disk for the prefix.
 
 use anyhow::bail;
 use sixbar_ipc::cleanup::{cleanup_dead_nodes, leftover_files, remove_domain_if_idle};
 use sixbar_ipc::{
-    ActuatorCommandFrame, Endpoint, IpcConfig, OperatorFrame, PlantInfoFrame, SensorFrame,
-    TelemetryFrame, count_nodes,
+    ActuatorCommandFrame, Endpoint, IpcConfig, OperatorAckFrame, OperatorFrame, PlantInfoFrame, Rx,
+    SensorFrame, TelemetryFrame, count_nodes,
 };
-use sixbar_msgs::{CommandFlags, ControllerFault, ControllerStateCode, OperatorCode, PlantFlags};
+use sixbar_msgs::{
+    CommandFlags, ControllerFault, ControllerStateCode, FrameKind, OperatorCode, OperatorOutcome,
+    PlantFlags,
+};
 use std::time::{Duration, Instant};
 
 /// What to do.
@@ -48,7 +54,8 @@ pub struct Args {
     /// iceoryx2 file prefix (default: $SIXBAR_IOX2_PREFIX, else iceoryx2's `iox2_`).
     #[arg(long)]
     prefix: Option<String>,
-    /// How long to wait for the firmware (and for status frames), milliseconds.
+    /// How long to wait for the firmware's answer to a command (and for status frames),
+    /// milliseconds.
     #[arg(long, default_value_t = 1000, value_name = "MS")]
     timeout_ms: u64,
     /// Print JSON.
@@ -81,11 +88,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
 fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> anyhow::Result<()> {
     let node = Endpoint::open(ipc, "sixbar-ctl")?;
+    // subscribed before the send, so that no answer to it can come before them
+    let acks = node.rx::<OperatorAckFrame>()?;
     let commands = node.rx::<ActuatorCommandFrame>()?;
     let tx = node.tx::<OperatorFrame>()?;
     // only commands computed after ours arrived tell what it did: drop the ones queued so far
     commands.latest()?;
-    let delivered = tx.send(&OperatorFrame::new(sixbar_ipc::new_session_id(), 1, code))?;
+    // a session of its own: the firmware's answer names it, and no other ctl's answer does
+    let sent = OperatorFrame::new(sixbar_ipc::new_session_id(), 1, code);
+    let delivered = tx.send(&sent)?;
     if delivered == 0 {
         bail!(
             "no firmware is listening on instance {:?} (prefix {:?}): nothing subscribes to its \
@@ -95,62 +106,265 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
             ipc.prefix()
         );
     }
-    // the firmware applies it at the start of its next tick and reports the state after the tick
-    // in that tick's command; the first command after the send may come from a tick that began
-    // before it, the second cannot. The publisher (and with it the frame) must live until then.
-    // The command frame of the tick that handled it says whether it applied
-    // (`CommandFlags::OPERATOR_*`); the firmware's log says why one was refused.
+    // the publisher, and with it the frame, lives until the answer: a frame the firmware has
+    // not read yet goes away with it
+    let answer = wait_for_answer(&acks, &commands, &sent, timeout)?;
+    drop(tx);
+    report(args, code, timeout, &answer)
+}
+
+/// What became of an operator command, as `sixbar ctl` learnt it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Answer {
+    /// The firmware acknowledged the frame (`sixbar/<instance>/operator_ack`).
+    Ack(OperatorAckFrame),
+    /// A controller that acknowledges no operator frame (no publisher on the ack service: a
+    /// controller of one's own, an older firmware) showed it in its command frames: the
+    /// operator bits of one (`by_flags`), or the state of the second after the send.
+    Frames {
+        applied: bool,
+        by_flags: bool,
+        state: (ControllerStateCode, ControllerFault),
+    },
+    /// Nothing confirmed it within the timeout. `acknowledging`: the ack service had a
+    /// publisher (a firmware that would have answered had it handled the frame).
+    Unconfirmed { acknowledging: bool },
+}
+
+/// Waits up to `timeout` for the answer to `sent`: its acknowledgement, or, while nothing on
+/// the instance publishes acknowledgements, what the command frames after it show.
+fn wait_for_answer(
+    acks: &Rx<OperatorAckFrame>,
+    commands: &Rx<ActuatorCommandFrame>,
+    sent: &OperatorFrame,
+    timeout: Duration,
+) -> anyhow::Result<Answer> {
+    let code = sent.command().expect("ctl sends known commands");
     let deadline = Instant::now() + timeout;
-    let mut seen = 0;
-    let mut last = None;
-    let mut outcome = None;
-    while Instant::now() < deadline && seen < 3 && outcome.is_none() {
-        match commands.try_recv()? {
-            Some(f) => {
-                seen += 1;
-                outcome = operator_outcome(f.flags());
-                last = Some(f);
+    let mut frames = FrameWatch::default();
+    loop {
+        while let Some(a) = acks.try_recv()? {
+            if a.header.check(FrameKind::OperatorAck).is_ok()
+                && a.acknowledges(sent.header.session, sent.header.sequence)
+            {
+                return Ok(Answer::Ack(a));
             }
-            None => std::thread::sleep(Duration::from_micros(200)),
+        }
+        while let Some(f) = commands.try_recv()? {
+            frames.push(f);
+        }
+        // counted after the command frames were taken: a firmware opens its ack publisher
+        // before its first command frame, so frames from one that acknowledges are never
+        // taken for those of one that does not
+        let acknowledging = acks.publishers() > 0;
+        if !acknowledging
+            && frames.decided()
+            && let Some(a) = frames.answer(code)
+        {
+            return Ok(a);
+        }
+        if Instant::now() >= deadline {
+            return Ok(match frames.answer(code) {
+                Some(a) if !acknowledging => a,
+                _ => Answer::Unconfirmed { acknowledging },
+            });
+        }
+        std::thread::sleep(Duration::from_micros(200));
+    }
+}
+
+/// The command frames after the send, for a controller that acknowledges nothing (the judgement
+/// `sixbar ctl` made before the ack service): the firmware applies an operator command at the
+/// start of its next tick and reports the state after the tick in that tick's command; the first
+/// command after the send may come from a tick that began before it, the second cannot. The
+/// frame of the tick that handled it says whether it applied (`CommandFlags::OPERATOR_*`); a
+/// frame of a tick that began before the send but ended after it can carry another command's
+/// bits, which is why an acknowledgement, when there is one, decides instead.
+#[derive(Clone, Copy, Debug, Default)]
+struct FrameWatch {
+    seen: u32,
+    /// The operator bits of the first frame that had exactly one of them.
+    flags: Option<bool>,
+    last: Option<(ControllerStateCode, ControllerFault)>,
+}
+
+impl FrameWatch {
+    /// Frames after this many tell no more.
+    const ENOUGH: u32 = 3;
+
+    fn push(&mut self, f: ActuatorCommandFrame) {
+        if self.decided() {
+            return;
+        }
+        self.seen += 1;
+        self.flags = operator_outcome(f.flags());
+        self.last = Some((f.controller_state(), f.controller_fault()));
+    }
+
+    fn decided(&self) -> bool {
+        self.flags.is_some() || self.seen >= Self::ENOUGH
+    }
+
+    /// The answer so far: the operator bits, else the state of the second frame or a later one
+    /// (the first alone proves nothing); `None` without either.
+    fn answer(&self, code: OperatorCode) -> Option<Answer> {
+        let state = self.last?;
+        match self.flags {
+            Some(applied) => Some(Answer::Frames {
+                applied,
+                by_flags: true,
+                state,
+            }),
+            // without that answer (two operators in one tick), the state after it tells: a
+            // command that applied leaves one of these
+            None if self.seen >= 2 => Some(Answer::Frames {
+                applied: after(code).contains(&state.0),
+                by_flags: false,
+                state,
+            }),
+            None => None,
         }
     }
-    let state = last.map(|f| (f.controller_state(), f.controller_fault()));
-    // without that answer (a firmware of an older protocol, two operators in one tick), the
-    // state after it tells: a command that applied leaves one of these
-    let applied = outcome.or_else(|| state.map(|(s, _)| after(code).contains(&s)));
+}
+
+/// A command that nothing confirmed within the timeout: `sixbar ctl` exits 1 (a refusal is 2).
+#[derive(Debug)]
+pub struct Unconfirmed {
+    command: OperatorCode,
+    timeout: Duration,
+    acknowledging: bool,
+}
+
+impl std::fmt::Display for Unconfirmed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: not confirmed within {:?}: the firmware may be stalled (its lockstep plant \
+             stopped, say) or not ticking yet",
+            self.command.name(),
+            self.timeout
+        )?;
+        if !self.acknowledging {
+            write!(
+                f,
+                " (nothing on the instance publishes acknowledgements yet: a firmware does from \
+                 its first tick on, a controller of your own may never; and no command frame \
+                 after this one showed the command)"
+            )?;
+        }
+        write!(
+            f,
+            "; the command is dropped when ctl exits: send it again once the firmware runs \
+             (`sixbar ctl status`), or wait longer (--timeout-ms)"
+        )
+    }
+}
+
+impl std::error::Error for Unconfirmed {}
+
+/// Prints the answer (JSON with `--json`) and turns a refusal, an invalid frame or no answer
+/// into the error `sixbar ctl` exits with.
+fn report(
+    args: &Args,
+    code: OperatorCode,
+    timeout: Duration,
+    answer: &Answer,
+) -> anyhow::Result<()> {
+    // the outcome (`None`: unconfirmed), the state after it, what told
+    let (outcome, state, evidence, tick) = match *answer {
+        Answer::Ack(a) => (
+            Some(a.outcome()),
+            (a.controller_state(), a.controller_fault()),
+            Some("ack"),
+            Some(a.tick),
+        ),
+        Answer::Frames {
+            applied,
+            by_flags,
+            state,
+        } => (
+            Some(Some(if applied {
+                OperatorOutcome::Applied
+            } else {
+                OperatorOutcome::Refused
+            })),
+            state,
+            Some(if by_flags {
+                "command-flags"
+            } else {
+                "controller-state"
+            }),
+            None,
+        ),
+        Answer::Unconfirmed { .. } => (
+            None,
+            (ControllerStateCode::Unknown, ControllerFault::None),
+            None,
+            None,
+        ),
+    };
+    let (s, f) = state;
     if args.json {
-        let (s, f) = state.map_or(("unknown", "none"), |(s, f)| (s.name(), f.name()));
+        let name = match outcome {
+            None => "unconfirmed",
+            Some(None) => "unknown",
+            Some(Some(o)) => o.name(),
+        };
+        let applied = outcome.map(|o| o == Some(OperatorOutcome::Applied));
         println!(
             "{}",
-            serde_json::json!({"sent": code.name(), "instance": args.instance, "state": s, "fault": f, "applied": applied})
+            serde_json::json!({"sent": code.name(), "instance": args.instance, "outcome": name,
+                "state": s.name(), "fault": f.name(), "applied": applied, "evidence": evidence,
+                "tick": tick})
         );
     }
-    if applied == Some(false) {
-        let (s, f) = state.unwrap_or((ControllerStateCode::Unknown, ControllerFault::None));
-        let fault = if s == ControllerStateCode::Fault {
-            format!(" ({})", f.name())
-        } else {
-            String::new()
-        };
-        bail!(
-            "{}: refused by the controller, which is {}{fault} (the firmware's log says why)",
-            code.name(),
-            s.name()
-        );
-    }
-    if !args.json {
-        match state {
-            Some((ControllerStateCode::Fault, f)) => {
-                println!("{}: sent; controller: fault ({})", code.name(), f.name())
-            }
-            Some((s, _)) => println!("{}: sent; controller: {}", code.name(), s.name()),
-            None => println!(
-                "{}: sent; the firmware sent no command within {timeout:?}",
-                code.name()
+    let fault = if s == ControllerStateCode::Fault {
+        format!(" ({})", f.name())
+    } else {
+        String::new()
+    };
+    let name = code.name();
+    match outcome {
+        None => Err(Unconfirmed {
+            command: code,
+            timeout,
+            acknowledging: matches!(
+                answer,
+                Answer::Unconfirmed {
+                    acknowledging: true
+                }
             ),
         }
+        .into()),
+        Some(Some(OperatorOutcome::Applied)) => {
+            if !args.json {
+                let how = if evidence == Some("ack") {
+                    ""
+                } else {
+                    " (judged by its command frames: the controller acknowledges no operator \
+                     command)"
+                };
+                println!("{name}: applied{how}; controller: {}{fault}", s.name());
+            }
+            Ok(())
+        }
+        Some(Some(OperatorOutcome::Refused)) => bail!(
+            "{name}: refused by the controller, which is {}{fault} (the firmware's log says why)",
+            s.name()
+        ),
+        Some(Some(OperatorOutcome::InvalidFrame)) => bail!(
+            "{name}: the firmware refused the operator frame as invalid (another protocol version \
+             than this ctl's {}, or a command it does not know; its log says which): the \
+             controller, which is {}{fault}, never saw it",
+            sixbar_msgs::PROTOCOL_VERSION,
+            s.name()
+        ),
+        Some(None) => bail!(
+            "{name}: the firmware answered with an outcome this ctl does not know; the controller \
+             is {}{fault}",
+            s.name()
+        ),
     }
-    Ok(())
 }
 
 /// Whether the operator command handled in a frame's tick applied (`Some(true)`) or was
