@@ -158,6 +158,30 @@ class PlantInfoFrame(ctypes.Structure):
         return "sixbar::PlantInfoFrame"
 
 
+class OperatorAckFrame(ctypes.Structure):
+    """The firmware's answer to one operator frame, on `sixbar/<instance>/operator_ack` (40 bytes)."""
+
+    _fields_ = [
+        ("header", Header),
+        ("operator_session", ctypes.c_uint32),
+        ("command", ctypes.c_uint8),
+        ("outcome", ctypes.c_uint8),
+        ("controller_state", ctypes.c_uint8),
+        ("controller_fault", ctypes.c_uint8),
+        ("operator_sequence", ctypes.c_uint64),
+        ("tick", ctypes.c_uint64),
+    ]
+
+    # `outcome`
+    APPLIED = 1
+    REFUSED = 2
+    INVALID_FRAME = 3
+
+    @staticmethod
+    def type_name() -> str:
+        return "sixbar::OperatorAckFrame"
+
+
 # the layouts asserted in crates/sixbar-msgs (size, alignment)
 EXPECTED = {
     Header: (16, 8),
@@ -167,6 +191,7 @@ EXPECTED = {
     TelemetryFrame: (1384, 8),
     OperatorFrame: (24, 8),
     PlantInfoFrame: (72, 8),
+    OperatorAckFrame: (40, 8),
 }
 for _cls, (_size, _align) in EXPECTED.items():
     assert ctypes.sizeof(_cls) == _size, f"{_cls.__name__}: {ctypes.sizeof(_cls)} bytes, Rust has {_size}"
@@ -175,3 +200,5 @@ assert TelemetryFrame.rejections.offset == 1352 and TelemetryFrame.flags.offset 
 assert SensorFrame.status.offset == 120 and SensorFrame.rejected_commands.offset == 132
 assert SensorFrame.publish_monotonic_ns.offset == 136
 assert PlantInfoFrame.retracted_length_m.offset == 24 and PlantInfoFrame.flags.offset == 64
+assert OperatorAckFrame.operator_session.offset == 16 and OperatorAckFrame.controller_fault.offset == 23
+assert OperatorAckFrame.operator_sequence.offset == 24 and OperatorAckFrame.tick.offset == 32
