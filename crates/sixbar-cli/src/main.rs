@@ -73,6 +73,9 @@ fn run(cli: Cli) -> ExitCode {
                 ExitCode::from(sixbar_firmware::EXIT_FAULTED)
             } else if e.is::<cmd::IncompleteLog>() {
                 ExitCode::from(cmd::EXIT_INCOMPLETE_LOG)
+            } else if e.is::<cmd::ctl::Unconfirmed>() {
+                // the firmware may well be fine, only slow: not a refusal (2)
+                ExitCode::FAILURE
             } else {
                 ExitCode::from(2)
             }
