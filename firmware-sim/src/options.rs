@@ -384,7 +384,7 @@ pub struct PlantModelArgs {
     #[arg(long, value_name = "FILE")]
     pub robot: Option<PathBuf>,
     /// Physics step (seconds); must divide the control period. Default 1.25e-4 (converged;
-    /// 1e-3 runs 7.5 times faster with a biased result, see docs/plant.md), or the largest
+    /// 1e-3 runs 6.5-7.5 times faster with a biased result, see docs/plant.md), or the largest
     /// step below it that divides the control period (1e-4 at 200 us).
     #[arg(long, value_name = "SECONDS")]
     pub dt: Option<f64>,

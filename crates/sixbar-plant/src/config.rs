@@ -131,7 +131,7 @@ pub struct PlantConfig {
     /// Physics step (s). Must divide the control period into a whole number of substeps.
     /// Default 0.125 ms, eight substeps per 1 ms control period: the step at which Table 4's
     /// 60 s displacement is converged in distribution (`docs/plant.md`, "Convergence and
-    /// sensitivity"); 1 ms is 7.5 times faster and about a tenth short.
+    /// sensitivity"); 1 ms is 6.5-7.5 times faster and about a tenth short.
     pub dt_s: f64,
     /// Control period (us): commands are held for one period, readings sampled at its end.
     pub control_period_us: u64,
