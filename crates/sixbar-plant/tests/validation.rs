@@ -531,7 +531,7 @@ fn table4_60s_convergence_study() {
 #[test]
 fn table4_ensemble_mean_converges_at_the_default_step() {
     use sixbar_plant::ensemble::{Spread, perturbed_params};
-    let distance = |params: RobotParams, dt_s: f64| {
+    let displacement = |params: RobotParams, dt_s: f64| {
         let cfg = PlantConfig {
             dt_s,
             ..Default::default()
@@ -541,26 +541,38 @@ fn table4_ensemble_mean_converges_at_the_default_step() {
         let start = p.snapshot().com_m;
         run_table4(&mut p, 60.0, false, |_| {});
         let end = p.snapshot().com_m;
-        (end[0] - start[0]).hypot(end[1] - start[1])
+        [end[0] - start[0], end[1] - start[1]]
     };
+    // the distances' spread, and the mean displacement (m, x and y)
     let ensemble = |dt_s: f64| {
         let robots = perturbed_params(&RobotParams::default());
-        let d: Vec<f64> = std::thread::scope(|s| {
+        let d: Vec<[f64; 2]> = std::thread::scope(|s| {
             let handles: Vec<_> = robots
                 .iter()
-                .map(|&(_, params)| s.spawn(move || distance(params, dt_s)))
+                .map(|&(_, params)| s.spawn(move || displacement(params, dt_s)))
                 .collect();
             handles.into_iter().map(|h| h.join().unwrap()).collect()
         });
-        Spread::of(&d).expect("finite distances")
+        let distances: Vec<f64> = d.iter().map(|v| v[0].hypot(v[1])).collect();
+        let n = d.len() as f64;
+        let mean = [
+            d.iter().map(|v| v[0]).sum::<f64>() / n,
+            d.iter().map(|v| v[1]).sum::<f64>() / n,
+        ];
+        (Spread::of(&distances).expect("finite distances"), mean)
     };
     let dt = PlantConfig::default().dt_s;
     assert!(PlantConfig::default().friction.implicit_direction);
-    let (coarse, fine) = (ensemble(dt), ensemble(dt / 2.0));
+    let ((coarse, coarse_v), (fine, fine_v)) = (ensemble(dt), ensemble(dt / 2.0));
     let change = (coarse.mean - fine.mean).abs() / fine.mean;
+    let heading = |v: [f64; 2]| v[1].atan2(v[0]).to_degrees();
+    let turn = heading(coarse_v) - heading(fine_v);
     println!(
-        "{dt} s: D (m) {coarse}\n{} s: D (m) {fine}\nmean changes by {:.2} %",
+        "{dt} s: D (m) {coarse}, mean displacement towards {:.1} deg\n{} s: D (m) {fine}, \
+         towards {:.1} deg\nmean changes by {:.2} %, its direction by {turn:.1} deg",
+        heading(coarse_v),
         dt / 2.0,
+        heading(fine_v),
         100.0 * change
     );
     assert!(fine.mean > 0.1, "the robot moves: {fine}");
@@ -568,6 +580,12 @@ fn table4_ensemble_mean_converges_at_the_default_step() {
         change < 0.01,
         "halving {dt} s changes the mean 60 s distance by {:.2} %",
         100.0 * change
+    );
+    // the direction of so short a net displacement (0.19 m of a 0.78 m path) is decided by the
+    // near-ties too, and converges less tightly: measured 2.6 deg (159.2 against 156.6)
+    assert!(
+        turn.abs() < 5.0,
+        "halving {dt} s turns the mean displacement by {turn:.1} deg"
     );
 }
 
