@@ -331,6 +331,11 @@ fn a_command_nothing_confirms_in_time_is_an_error_and_is_dropped() {
     );
     let j = start.json();
     assert_eq!(j["outcome"], "unconfirmed", "{j}");
+    assert_eq!(
+        j["fault"],
+        serde_json::Value::Null,
+        "nothing is known of the fault: {j}"
+    );
     assert_eq!(j["applied"], serde_json::Value::Null, "{j}");
     assert_eq!(j["sent"], "start", "{j}");
     // the plant goes on, and so does the firmware, idle: the start is gone

@@ -196,6 +196,19 @@ pub enum RunEnd {
     },
 }
 
+/// How a run that ended in `Fault` is told: the final `state` (`Debug`, e.g.
+/// `Fault(EmergencyStop)`) after the fault it ended in (`last`), and the run's `first` fault
+/// where an operator or a recovery reset that one since.
+pub fn ended_in_fault(state: &str, first: Option<&str>, last: Option<&str>) -> String {
+    match (last.or(first), first) {
+        (Some(l), Some(f)) if f != l => {
+            format!("{state} after the {l} (its first fault, reset since: the {f})")
+        }
+        (Some(l), _) => format!("{state} after the {l}"),
+        (None, _) => state.to_string(),
+    }
+}
+
 /// Runs the firmware and maps the result to an exit code (errors are printed; a run that ended
 /// faulted exits with [`EXIT_FAULTED`]).
 pub fn main_with(args: Args) -> ExitCode {
@@ -740,7 +753,11 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     }
     Ok(if summary.final_state_kind == StateKind::Fault {
         RunEnd::Faulted {
-            state: summary.final_state_debug,
+            state: ended_in_fault(
+                &summary.final_state_debug,
+                summary.fault.as_deref(),
+                summary.last_fault.as_deref(),
+            ),
         }
     } else {
         RunEnd::Clean

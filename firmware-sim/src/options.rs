@@ -949,8 +949,19 @@ mod tests {
 /// (`PlantInfoFrame::model_digest`) and a firmware compares with the one of its own plant-model
 /// options: FNV-1a of the robot parameters and the plant configuration as JSON (floats in their
 /// shortest exact form), folded to 32 bits; never 0, which the frame keeps for "not given".
+///
+/// Settings that mean the same model digest alike: the preload pose is the one the string law
+/// implies when none is given, and the rest face is the default one when none is given, its
+/// nodes in ascending order (a face may be written in any order).
 pub fn model_digest(robot: &RobotParams, plant: &PlantConfig) -> u32 {
-    let json = serde_json::to_vec(&(robot, plant)).unwrap_or_default();
+    let mut face = plant.rest_face.unwrap_or(sixbar_plant::DEFAULT_REST_FACE);
+    face.sort_unstable();
+    let plant = PlantConfig {
+        preload_pose: Some(plant.preload_pose()),
+        rest_face: Some(face),
+        ..*plant
+    };
+    let json = serde_json::to_vec(&(robot, &plant)).unwrap_or_default();
     let mut h = sixbar_control::Fnv1a::new();
     h.write(&json);
     let d = h.finish();
@@ -988,6 +999,27 @@ mod model_digest_tests {
         assert!(
             others.iter().all(|&o| o != d && o != 0),
             "{d:08x} {others:08x?}"
+        );
+        // the same model written otherwise: the default preload pose and rest face given, the
+        // face in another order
+        let explicit = PlantConfig {
+            preload_pose: Some(PreloadPose::Table2),
+            rest_face: Some([11, 4, 10]),
+            ..plant
+        };
+        assert_eq!(model_digest(&robot, &explicit), d);
+        let cables = |preload_pose| PlantConfig {
+            string_law: StringLaw::TensionOnly,
+            preload_pose,
+            ..plant
+        };
+        assert_eq!(
+            model_digest(&robot, &cables(None)),
+            model_digest(&robot, &cables(Some(PreloadPose::SelfStressed)))
+        );
+        assert_ne!(
+            model_digest(&robot, &cables(None)),
+            model_digest(&robot, &cables(Some(PreloadPose::Table2)))
         );
     }
 }

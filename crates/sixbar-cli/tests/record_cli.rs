@@ -171,6 +171,33 @@ fn an_end_frame_that_disagrees_with_the_records_is_a_warning_and_exit_status_4()
 }
 
 #[test]
+fn records_the_recorder_lost_make_a_log_incomplete() {
+    // a clean log whose recorder lost 7 records in the middle: it says where, and the readers
+    // warn and exit 4 (a replay would not have checked what was lost)
+    let dir = tempfile::tempdir().unwrap();
+    let (header, records) = synthetic::rolling_run(12.0, 10_000, 1);
+    let mut w = LogWriter::new(Vec::new(), &header).unwrap();
+    for (i, r) in records.iter().enumerate() {
+        if i == records.len() / 2 {
+            w.lost(7).unwrap();
+        }
+        w.record::<Record>(r).unwrap();
+    }
+    let log = dir.path().join("lossy.log");
+    std::fs::write(&log, w.finish().unwrap().0).unwrap();
+    let csv = dir.path().join("csv");
+    let out = sixbar(&[
+        "export",
+        log.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(4), "{}", text(&out.stderr));
+    let err = text(&out.stderr);
+    assert!(err.contains("7 records were lost by the recorder"), "{err}");
+}
+
+#[test]
 fn a_truncated_log_is_read_up_to_the_damage_with_a_warning_and_exit_status_4() {
     let dir = tempfile::tempdir().unwrap();
     let log = synthetic_log(dir.path());

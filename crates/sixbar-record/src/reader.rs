@@ -238,20 +238,13 @@ pub struct Log<T> {
 
 impl<T> Log<T> {
     /// Whether the log was closed cleanly, has no damage and no lost records, and its end
-    /// frame counts what was read.
+    /// frame counts what was read: the whole run. `sixbar replay`, `export` and `report`
+    /// process what there is and then exit with status 4 when it is not.
     pub fn is_complete(&self) -> bool {
         self.end.is_some()
             && self.damage.is_empty()
             && self.gaps.is_empty()
             && self.end_mismatch().is_none()
-    }
-
-    /// Whether every frame of the log was read and it ends cleanly: no damaged frame, an end
-    /// frame, and the end frame's counts agree with what was read. Records the recorder lost
-    /// (queue full) are allowed: the log says where they are. `sixbar replay`, `export` and
-    /// `report` process what there is and then exit with status 4 when this is false.
-    pub fn is_whole(&self) -> bool {
-        self.end.is_some() && self.damage.is_empty() && self.end_mismatch().is_none()
     }
 
     /// Where the end frame's counts disagree with what was read, in words; `None` without an

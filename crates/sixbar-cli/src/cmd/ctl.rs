@@ -311,10 +311,12 @@ fn report(
             Some(Some(o)) => o.name(),
         };
         let applied = outcome.map(|o| o == Some(OperatorOutcome::Applied));
+        // unconfirmed: nothing is known of the fault either
+        let fault = outcome.map(|_| f.name());
         println!(
             "{}",
             serde_json::json!({"sent": code.name(), "instance": args.instance, "outcome": name,
-                "state": s.name(), "fault": f.name(), "applied": applied, "evidence": evidence,
+                "state": s.name(), "fault": fault, "applied": applied, "evidence": evidence,
                 "tick": tick})
         );
     }

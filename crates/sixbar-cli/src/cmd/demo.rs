@@ -520,17 +520,12 @@ impl std::error::Error for EndedFaulted {}
 
 fn ended(faulted: bool, fw: &serde_json::Value, diverged: Option<String>) -> anyhow::Result<()> {
     if faulted {
-        let state = fw["final_state_debug"].as_str().unwrap_or("a fault");
-        // the fault the run ended in, and the first one where that was reset since
-        let (first, last) = (fw["fault"].as_str(), fw["last_fault"].as_str());
         return Err(EndedFaulted {
-            state: match (last.or(first), first) {
-                (Some(l), Some(f)) if f != l => {
-                    format!("{state} after the {l} (its first fault, reset since: the {f})")
-                }
-                (Some(l), _) => format!("{state} after the {l}"),
-                (None, _) => state.to_string(),
-            },
+            state: sixbar_firmware::ended_in_fault(
+                fw["final_state_debug"].as_str().unwrap_or("a fault"),
+                fw["fault"].as_str(),
+                fw["last_fault"].as_str(),
+            ),
         }
         .into());
     }

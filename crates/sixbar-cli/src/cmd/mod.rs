@@ -12,12 +12,12 @@ pub mod replay;
 pub mod report;
 pub mod simulate;
 
-/// Exit status of `replay`, `export` and `report` when the log is damaged or does not end
-/// cleanly ([`sixbar_record::Log::is_whole`]): what it holds was processed, but not the whole
-/// run (a replay of half a log is not a determinism check of the run).
+/// Exit status of `replay`, `export` and `report` when the log is damaged, lost records or
+/// does not end cleanly ([`sixbar_record::Log::is_complete`]): what it holds was processed, but
+/// not the whole run (a replay of half a log is not a determinism check of the run).
 pub const EXIT_INCOMPLETE_LOG: u8 = 4;
 
-/// The log a reader processed is damaged or does not end cleanly (exit
+/// The log a reader processed is not the whole run (exit
 /// [`EXIT_INCOMPLETE_LOG`]); `problems` as [`sixbar_record::Log::problems`] has them.
 #[derive(Debug)]
 pub struct IncompleteLog {
@@ -50,7 +50,7 @@ impl IncompleteLog {
         log: &sixbar_record::Log<T>,
         done: impl FnOnce() -> String,
     ) -> anyhow::Result<()> {
-        if log.is_whole() {
+        if log.is_complete() {
             return Ok(());
         }
         Err(Self {

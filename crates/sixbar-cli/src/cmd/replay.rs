@@ -20,14 +20,14 @@ pub struct Args {
 
 /// Runs `sixbar replay`: exit status 0 when every command of a whole log is reproduced, 2 at a
 /// difference (or any error), 4 when every command it holds is reproduced but the log is
-/// damaged or does not end cleanly (`super::EXIT_INCOMPLETE_LOG`).
+/// damaged, lost records or does not end cleanly (`super::EXIT_INCOMPLETE_LOG`).
 pub fn run(args: Args) -> anyhow::Result<()> {
     let log = read_log::<Record>(&args.log, OnDamage::Stop)
         .with_context(|| format!("reading {}", args.log.display()))?;
     let problems = log.problems();
     if let Some(p) = &problems {
         eprintln!(
-            "warning: {}: {p}; replaying the {} records before it",
+            "warning: {}: {p}; replaying the {} records it holds",
             args.log.display(),
             log.records.len()
         );
@@ -48,8 +48,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "replayed_digest": format!("{:#018x}", report.replayed_digest),
             "first_divergence": report.first_divergence.as_ref().map(ToString::to_string),
             "log_problems": problems,
-            // the whole log was read and ends cleanly (else exit status 4)
-            "complete": log.is_whole(),
+            // the whole run: read to a clean end, nothing damaged or lost (else exit status 4)
+            "complete": log.is_complete(),
             "bit_identical": report.identical(),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
@@ -81,7 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             if !args.json {
                 println!(
                     "  bit-identical: the controller reproduces the {}recording exactly",
-                    if log.is_whole() {
+                    if log.is_complete() {
                         ""
                     } else {
                         "readable part of the "

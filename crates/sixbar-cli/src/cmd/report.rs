@@ -98,7 +98,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .with_context(|| format!("reading {}", args.log.display()))?;
     if let Some(p) = log.problems() {
         eprintln!(
-            "warning: {}: {p}; reporting the {} records before it",
+            "warning: {}: {p}; reporting the {} records it holds",
             args.log.display(),
             log.records.len()
         );
