@@ -216,6 +216,20 @@ fn status_of_an_instance_with_nothing_on_it_is_an_error() {
         "{}",
         p.output()
     );
+    // a command with nobody to take it: exit 2, and the JSON says so
+    let mut start = spawn_ctl(&s, "ctl-start", "start", 200);
+    assert_eq!(
+        start.wait(Duration::from_secs(20)).code(),
+        Some(2),
+        "{}",
+        start.output()
+    );
+    assert!(
+        start.stderr().contains("no firmware is listening"),
+        "{}",
+        start.output()
+    );
+    assert_eq!(start.json()["outcome"], "no-firmware", "{}", start.output());
 }
 
 /// `sixbar ctl WHAT --json --timeout-ms MS` on the scratch instance, left running.

@@ -399,6 +399,19 @@ fn a_firmware_whose_model_options_differ_from_the_plants_says_so_and_does_not_re
     assert_eq!(code, Some(0), "{}", f.output());
     assert_eq!(f.json()["plant_model_matches"], true);
     assert!(!f.stderr().contains("another model"), "{}", f.output());
+    // `ctl status` shows the digest the firmwares compared with
+    let mut args = vec!["ctl".to_string(), "status".into(), "--json".into()];
+    args.extend(s.ipc_args());
+    let mut st = Proc::spawn(&s, "status", &sixbar(), &args);
+    st.wait_success(Duration::from_secs(30));
+    let digest = st.json()["plant_config"]["model_digest"].clone();
+    assert!(
+        digest
+            .as_str()
+            .is_some_and(|d| d.len() == 8 && d != "00000000"),
+        "{}",
+        st.output()
+    );
     p.terminate();
     p.wait_success(Duration::from_secs(10));
 }

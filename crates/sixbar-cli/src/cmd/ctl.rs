@@ -98,6 +98,14 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
     let sent = OperatorFrame::new(sixbar_ipc::new_session_id(), 1, code);
     let delivered = tx.send(&sent)?;
     if delivered == 0 {
+        if args.json {
+            println!(
+                "{}",
+                serde_json::json!({"sent": code.name(), "instance": args.instance,
+                    "outcome": "no-firmware", "state": null, "fault": null, "applied": null,
+                    "evidence": null, "tick": null})
+            );
+        }
         bail!(
             "no firmware is listening on instance {:?} (prefix {:?}): nothing subscribes to its \
              operator commands (a controller of your own takes none unless it subscribes; \
@@ -437,7 +445,9 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
                 "period_us": f.period_us, "physics_step_ns": f.physics_step_ns,
                 "stroke_m": [f.retracted_length_m, f.extended_length_m],
                 "command_tolerance_m": f.command_tolerance_m, "max_speed_m_per_s": f.max_speed_m_per_s,
-                "max_force_n": f.max_force_n, "lockstep": f.lockstep()})),
+                "max_force_n": f.max_force_n, "lockstep": f.lockstep(),
+                // the digest a firmware compares its plant-model options with (null: not given)
+                "model_digest": (f.model_digest != 0).then(|| format!("{:08x}", f.model_digest))})),
         });
         println!("{j}");
         return nothing_running(args, nothing, timeout);
@@ -481,7 +491,7 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
     }
     if let Some(f) = i {
         println!(
-            "  config    period {} us, step {} us, stroke {}-{} m (tolerance {} m), {} m/s, {} N, {} clock",
+            "  config    period {} us, step {} us, stroke {}-{} m (tolerance {} m), {} m/s, {} N, {} clock, model {}",
             f.period_us,
             f64::from(f.physics_step_ns) * 1e-3,
             f.retracted_length_m,
@@ -493,6 +503,10 @@ fn status(args: &Args, ipc: &IpcConfig, timeout: Duration) -> anyhow::Result<()>
                 "lockstep"
             } else {
                 "real-time"
+            },
+            match f.model_digest {
+                0 => "not given".to_string(),
+                d => format!("{d:08x}"),
             }
         );
     }
