@@ -412,8 +412,42 @@ fn a_firmware_whose_model_options_differ_from_the_plants_says_so_and_does_not_re
         "{}",
         st.output()
     );
-    p.terminate();
-    p.wait_success(Duration::from_secs(10));
+    // a recording firmware whose plant restarts with another model stops there: the rest of
+    // the log would be of another plant than its header
+    let mut args: Vec<String> = ["--duration", "600", "--dt", "1e-3", "--record"]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+    args.push(s.path("restart.log").display().to_string());
+    args.extend(s.ipc_args());
+    let mut long = Proc::spawn(&s, "fw-restart", &firmware(), &args);
+    let mut obs = Observer::new(&s);
+    assert!(
+        obs.until(Duration::from_secs(30), |o| o.command.is_some_and(|c| c
+            .controller_state()
+            == ControllerStateCode::Running)),
+        "the gait did not start\n{}",
+        long.output()
+    );
+    p.kill9();
+    let mut args = vec!["plant".to_string(), "-q".into()];
+    args.extend(s.ipc_args());
+    let mut p2 = Proc::spawn(&s, "plant2", &sixbar(), &args);
+    assert_eq!(
+        long.wait(Duration::from_secs(60)).code(),
+        Some(1),
+        "{}",
+        long.output()
+    );
+    assert!(
+        long.stderr().contains("the restarted plant does not fit")
+            && long.stderr().contains("runs another model"),
+        "{}",
+        long.output()
+    );
+    drop(obs);
+    p2.terminate();
+    p2.wait_success(Duration::from_secs(10));
 }
 
 /// A lockstep plant (`extra` options) with a CSV and a report, whose firmware is killed with

@@ -66,7 +66,9 @@ use sixbar_ipc::rt::{
     tighten_timer_slack,
 };
 use sixbar_ipc::{IpcConfig, IpcError, Rx, TelemetryFrame, WaitMode};
-use sixbar_msgs::{CommandLimits, Frame, FrameKind, OperatorOutcome, PlantFlags, SensorFrame};
+use sixbar_msgs::{
+    CommandLimits, Frame, FrameKind, OperatorOutcome, PlantFlags, PlantMismatch, SensorFrame,
+};
 use sixbar_record::capture::{RunCapture, rolling_header, run_header};
 use sixbar_record::{Header, RecordStats};
 use std::path::{Path, PathBuf};
@@ -410,6 +412,8 @@ struct Firmware<'a, G: Gait> {
     operator: OperatorStats,
     recoveries: u64,
     plant_restarts: u64,
+    /// The digest of this firmware's plant-model options ([`options::model_digest`]).
+    own_model: u32,
     plant_model_matches: Option<bool>,
     /// A recovery reset the controller: send Start once a fresh reading of the new plant has
     /// been taken in Idle, so that homing starts from the lengths the new plant measures.
@@ -484,6 +488,8 @@ impl<G: Gait> Firmware<'_, G> {
                     OperatorOutcome::InvalidFrame
                 }
             };
+            // a fault the command ends (a reset) is noted before the tick can fault again
+            self.note_state(now_us);
             // the sender's answer, at once: it must not wait for this tick's plant round trip
             let state = self.ctrl.state();
             let after = (
@@ -555,7 +561,10 @@ impl<G: Gait> Firmware<'_, G> {
             self.plant_restarts += 1;
             self.log(now_us, format_args!("the plant restarted (new session)"));
             // a new plant may run with other settings: the same check as at connect
-            if let Err(e) = bank.check_plant(&AtomicBool::new(false)) {
+            let checked = bank
+                .check_plant(&AtomicBool::new(false))
+                .and_then(|()| self.check_model(bank).map_err(IpcError::Mismatch));
+            if let Err(e) = checked {
                 if matches!(e, IpcError::Mismatch(_)) {
                     self.log(
                         now_us,
@@ -563,6 +572,9 @@ impl<G: Gait> Firmware<'_, G> {
                     );
                 }
                 return Err(e);
+            }
+            if self.plant_model_matches == Some(false) {
+                self.warn_model(now_us);
             }
             if !self.args.no_recover {
                 self.recover(now_us);
@@ -572,11 +584,44 @@ impl<G: Gait> Firmware<'_, G> {
         Ok(out)
     }
 
+    /// Compares the plant's model digest ([`PlantInfoFrame::model_digest`]) with this
+    /// firmware's options and notes whether they match; a mismatch is an error when this
+    /// firmware records (its log header would describe another plant).
+    ///
+    /// [`PlantInfoFrame::model_digest`]: sixbar_msgs::PlantInfoFrame::model_digest
+    fn check_model(&mut self, bank: &IpcBank<'_>) -> Result<(), PlantMismatch> {
+        let plant = bank.plant_info().map_or(0, |i| i.model_digest);
+        self.plant_model_matches = (plant != 0).then_some(plant == self.own_model);
+        if self.plant_model_matches == Some(false) && self.recording.is_some() {
+            return Err(PlantMismatch::Model {
+                plant_digest: plant,
+                controller_digest: self.own_model,
+            });
+        }
+        Ok(())
+    }
+
+    /// The warning of a firmware that drives a plant of another model (without a recording).
+    fn warn_model(&self, now_us: u64) {
+        self.log(
+            now_us,
+            format_args!(
+                "warning: the plant runs another model than this firmware's plant-model options \
+                 (--robot, --dt, --string-law, --preload-pose, --rest-face, \
+                 --friction-direction): what this firmware assumes of the robot (the rolling \
+                 gait's table) is not what it drives"
+            ),
+        );
+    }
+
     /// Logs a change of the controller's state since the last call, and counts a fault (the
     /// first one is kept for the summary).
     fn note_state(&mut self, now_us: u64) {
         let state = self.ctrl.state();
-        if state.kind() != self.last_state.kind() {
+        // another kind of state, or another fault (a reset and a new fault between two calls)
+        let changed = state.kind() != self.last_state.kind()
+            || (state.kind() == StateKind::Fault && state != self.last_state);
+        if changed {
             if let State::Fault(reason) = state {
                 self.faults += 1;
                 let text = fault_text(now_us, &reason);
@@ -797,8 +842,14 @@ fn serve<G: Gait>(
             telemetry_kept: 0,
         }),
     };
+    // what this firmware's plant-model options describe (its log header, the rolling table)
+    let own_model = options::model_digest(
+        args.model.load_robot()?.params(),
+        &args.model.plant_config(u64::from(args.period_us))?,
+    );
     let mut fw = Firmware {
         args,
+        own_model,
         last_state: ctrl.state(),
         ctrl,
         inspect,
@@ -884,21 +935,9 @@ fn run_connected<G: Gait>(
     };
     // the plant's model against this firmware's plant-model options, which the recording's
     // header and the rolling gait's table describe
-    let own_model = options::model_digest(
-        args.model.load_robot()?.params(),
-        &args.model.plant_config(u64::from(args.period_us))?,
-    );
-    fw.plant_model_matches = bank
-        .plant_info()
-        .filter(|i| i.model_digest != 0)
-        .map(|i| i.model_digest == own_model);
-    const MODEL_OPTIONS: &str =
-        "--robot, --dt, --string-law, --preload-pose, --rest-face, --friction-direction";
-    if fw.plant_model_matches == Some(false) && args.record.is_some() {
+    if let Err(m) = fw.check_model(&bank) {
         bail!(
-            "the plant on instance {:?} runs another model than this firmware's plant-model \
-             options ({MODEL_OPTIONS}; no command sent): the recording's header would describe \
-             the wrong plant; give the firmware the options the plant was started with",
+            "the plant on instance {:?} does not fit this firmware (no command sent): {m}",
             args.instance
         );
     }
@@ -935,14 +974,7 @@ fn run_connected<G: Gait>(
     );
 
     if fw.plant_model_matches == Some(false) {
-        fw.log(
-            0,
-            format_args!(
-                "warning: the plant runs another model than this firmware's plant-model options \
-                 ({MODEL_OPTIONS}): what this firmware assumes of the robot (the rolling gait's \
-                 table) is not what it drives"
-            ),
-        );
+        fw.warn_model(0);
     }
     let (end_us, realtime) = match args.clock {
         Clock::Lockstep => (

@@ -196,7 +196,9 @@ impl FirmwarePorts {
     /// a controller that never takes its operator frames (the `own_controller` example) has
     /// none, and `sixbar ctl` then judges by the command frames alone.
     pub fn operator_commands(&self) -> Result<Vec<OperatorRequest>, IpcError> {
-        self.ack_publisher()?;
+        // a publisher that cannot be opened (the service's publishers all taken) costs the
+        // answers, not the control loop: `acknowledge` tries again and reports it
+        let _ = self.ack_publisher();
         let mut out = Vec::new();
         while let Some(frame) = self.operator.try_recv()? {
             let command = frame.header.check(FrameKind::Operator).and_then(|()| {

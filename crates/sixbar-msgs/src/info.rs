@@ -67,6 +67,14 @@ pub enum PlantMismatch {
     /// The controller waits for an answer to every command, but the plant runs on its own
     /// real-time clock.
     LockstepAgainstRealtime,
+    /// The plant's model settings differ from those the controller describes in its
+    /// recording ([`PlantInfoFrame::model_digest`] against the controller's).
+    Model {
+        /// The plant's digest.
+        plant_digest: u32,
+        /// The controller's.
+        controller_digest: u32,
+    },
 }
 
 impl core::fmt::Display for PlantMismatch {
@@ -95,6 +103,17 @@ impl core::fmt::Display for PlantMismatch {
                 f,
                 "the plant runs on its real-time clock and this controller in lockstep (give \
                  both the same --clock)"
+            ),
+            Self::Model {
+                plant_digest,
+                controller_digest,
+            } => write!(
+                f,
+                "the plant runs another model than this firmware's plant-model options \
+                 (--robot, --dt, --string-law, --preload-pose, --rest-face, \
+                 --friction-direction; model digest {plant_digest:08x} against \
+                 {controller_digest:08x}): the recording's header would describe the wrong \
+                 plant; give the firmware the options the plant was started with"
             ),
         }
     }

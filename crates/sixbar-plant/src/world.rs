@@ -1884,7 +1884,8 @@ impl World {
 
     /// The stiction deformation of each sticking bar-bar contact after the solve: the last one
     /// (in the contact's tangent plane) plus this substep's relative tangential displacement,
-    /// `e + h v` as the stick row's implicit spring has it. Pairs that slide or part have none.
+    /// `e + h v` as the stick row's implicit spring has it. Pairs that slide or part (their
+    /// normal row left the block) have none.
     fn update_bar_stick(&mut self, h: f64) {
         self.bar_stick.fill(None);
         let nb = self.bars.len();
@@ -1892,6 +1893,10 @@ impl World {
             let (Some(pb), Some(_)) = (&f.pb, f.stick) else {
                 continue;
             };
+            // a pair that is parting keeps no deformation
+            if self.nrows[f.normal].out {
+                continue;
+            }
             let vrel = f.pa[0].vel_vec(&self.v) - pb[0].vel_vec(&self.v);
             let vt = f.t1 * vrel.dot(&f.t1) + f.t2 * vrel.dot(&f.t2);
             self.bar_stick[f.pa[0].bar * nb + pb[0].bar] = Some(f.deformation + vt * h);
