@@ -330,6 +330,10 @@ fn degenerate_process_options_are_refused_before_connecting() {
             "--telemetry-every must be at least 1",
         ),
         (
+            &["ctl", "start", "--timeout-ms", "0"],
+            "--timeout-ms must be > 0",
+        ),
+        (
             &["firmware", "--lockstep-timeout-ms", "0"],
             "--lockstep-timeout-ms must be > 0",
         ),

@@ -78,6 +78,12 @@ fn operator_code(a: Action) -> Option<OperatorCode> {
 /// Runs `sixbar ctl`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let ipc = IpcConfig::from_args(&args.instance, args.prefix.as_deref())?;
+    if args.timeout_ms == 0 && args.action != Action::Cleanup {
+        bail!(
+            "--timeout-ms must be > 0: a command waits for the firmware's answer (and is dropped \
+             when ctl exits before the firmware took it), status for the frames it shows"
+        );
+    }
     let timeout = Duration::from_millis(args.timeout_ms);
     match operator_code(args.action) {
         Some(code) => send(&args, &ipc, code, timeout),
