@@ -711,6 +711,8 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
         "the plant model (--robot, --dt, --string-law, --preload-pose, --rest-face)";
     let plant = args.model.plant_config(period_us).context(MODEL)?;
     sixbar_plant::Plant::new(robot.clone(), plant).map_err(|e| anyhow::anyhow!("{MODEL}: {e}"))?;
+    // what the plant-model options describe, for the check against the plant's
+    let model_digest = options::model_digest(robot.params(), &plant);
     let config = ControllerConfig {
         sensor_timeout_us: args.sensor_timeout_ms.saturating_mul(1000),
         ..controller_config(stroke, period_us, gait.max_rate_m_per_s)
@@ -725,7 +727,10 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
                 &args,
                 &gait.name,
                 new_controller(config, g)?,
-                header,
+                Described {
+                    header,
+                    model_digest,
+                },
                 limit,
                 &stop,
                 &mut |_| {},
@@ -759,7 +764,10 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
                 &args,
                 &gait.name,
                 new_controller(config, g)?,
-                header,
+                Described {
+                    header,
+                    model_digest,
+                },
                 limit,
                 &stop,
                 &mut |g: &RollingGait<'_>| log.observe(g),
@@ -809,14 +817,21 @@ pub fn run(args: Args) -> anyhow::Result<RunEnd> {
     })
 }
 
+/// What a firmware's options say of the plant it drives: its log header, and the digest of the
+/// plant-model options that the plant's own is checked against ([`options::model_digest`]).
+struct Described {
+    header: Header,
+    model_digest: u32,
+}
+
 /// Connects and runs the loop with controller `ctrl` (of the gait called `gait_name`); with
-/// `--record`, records it to a log that starts with `header` and is closed on every way out.
-/// `None` when a signal came before the plant did.
+/// `--record`, records it to a log that starts with `described.header` and is closed on every
+/// way out. `None` when a signal came before the plant did.
 fn serve<G: Gait>(
     args: &Args,
     gait_name: &str,
     ctrl: Controller<G>,
-    header: Header,
+    described: Described,
     limit: Limit,
     stop: &AtomicBool,
     inspect: &mut dyn FnMut(&G),
@@ -825,7 +840,7 @@ fn serve<G: Gait>(
     let capture = match &args.record {
         None => None,
         Some(path) => Some(
-            RunCapture::start(path, &header)
+            RunCapture::start(path, &described.header)
                 .with_context(|| format!("starting the recorder at {}", path.display()))?,
         ),
     };
@@ -842,14 +857,9 @@ fn serve<G: Gait>(
             telemetry_kept: 0,
         }),
     };
-    // what this firmware's plant-model options describe (its log header, the rolling table)
-    let own_model = options::model_digest(
-        args.model.load_robot()?.params(),
-        &args.model.plant_config(u64::from(args.period_us))?,
-    );
     let mut fw = Firmware {
         args,
-        own_model,
+        own_model: described.model_digest,
         last_state: ctrl.state(),
         ctrl,
         inspect,
@@ -923,7 +933,17 @@ fn run_connected<G: Gait>(
     };
     let mut bank = ports.bank(options)?;
 
-    let first = match bank.connect(Duration::from_millis(args.connect_timeout_ms), stop) {
+    // the bank checks period, stroke and pacing; then the plant's model against this
+    // firmware's plant-model options, which the recording's header and the rolling gait's
+    // table describe
+    let connected = bank
+        .connect(Duration::from_millis(args.connect_timeout_ms), stop)
+        .and_then(|f| {
+            fw.check_model(&bank)
+                .map(|()| f)
+                .map_err(IpcError::Mismatch)
+        });
+    let first = match connected {
         Ok(f) => f,
         Err(IpcError::Terminated) => return Ok(None),
         Err(IpcError::Timeout(t)) => bail!("no plant on instance {:?} within {t:?}", args.instance),
@@ -933,14 +953,6 @@ fn run_connected<G: Gait>(
         ),
         Err(e) => return Err(e.into()),
     };
-    // the plant's model against this firmware's plant-model options, which the recording's
-    // header and the rolling gait's table describe
-    if let Err(m) = fw.check_model(&bank) {
-        bail!(
-            "the plant on instance {:?} does not fit this firmware (no command sent): {m}",
-            args.instance
-        );
-    }
     fw.log(
         if args.clock == Clock::Lockstep {
             first.time_us

@@ -33,12 +33,7 @@ fn export_writes_one_table_per_frame_kind() {
     let dir = tempfile::tempdir().unwrap();
     let log = synthetic_log(dir.path());
     let csv = dir.path().join("csv");
-    let out = sixbar(&[
-        "export",
-        log.to_str().unwrap(),
-        "--csv",
-        csv.to_str().unwrap(),
-    ]);
+    let out = export(&log, &csv);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
     assert!(
@@ -170,6 +165,16 @@ fn an_end_frame_that_disagrees_with_the_records_is_a_warning_and_exit_status_4()
     }
 }
 
+/// `sixbar export LOG --csv DIR`.
+fn export(log: &Path, csv: &Path) -> Output {
+    sixbar(&[
+        "export",
+        log.to_str().unwrap(),
+        "--csv",
+        csv.to_str().unwrap(),
+    ])
+}
+
 #[test]
 fn records_the_recorder_lost_make_a_log_incomplete() {
     // a clean log whose recorder lost 7 records in the middle: it says where, and the readers
@@ -185,13 +190,7 @@ fn records_the_recorder_lost_make_a_log_incomplete() {
     }
     let log = dir.path().join("lossy.log");
     std::fs::write(&log, w.finish().unwrap().0).unwrap();
-    let csv = dir.path().join("csv");
-    let out = sixbar(&[
-        "export",
-        log.to_str().unwrap(),
-        "--csv",
-        csv.to_str().unwrap(),
-    ]);
+    let out = export(&log, &dir.path().join("csv"));
     assert_eq!(out.status.code(), Some(4), "{}", text(&out.stderr));
     let err = text(&out.stderr);
     assert!(err.contains("7 records were lost by the recorder"), "{err}");
@@ -205,12 +204,7 @@ fn a_truncated_log_is_read_up_to_the_damage_with_a_warning_and_exit_status_4() {
     let cut = dir.path().join("cut.log");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3 + 7]).unwrap();
     let csv = dir.path().join("csv");
-    let out = sixbar(&[
-        "export",
-        cut.to_str().unwrap(),
-        "--csv",
-        csv.to_str().unwrap(),
-    ]);
+    let out = export(&cut, &csv);
     assert_eq!(out.status.code(), Some(4), "{}", text(&out.stderr));
     let err = text(&out.stderr);
     assert!(

@@ -122,7 +122,7 @@ fn send(args: &Args, ipc: &IpcConfig, code: OperatorCode, timeout: Duration) -> 
     }
     // the publisher, and with it the frame, lives until the answer: a frame the firmware has
     // not read yet goes away with it
-    let answer = wait_for_answer(&acks, &commands, &sent, timeout)?;
+    let answer = wait_for_answer(&acks, &commands, &sent, code, timeout)?;
     drop(tx);
     report(args, code, timeout, &answer)
 }
@@ -145,15 +145,16 @@ enum Answer {
     Unconfirmed { acknowledging: bool },
 }
 
-/// Waits up to `timeout` for the answer to `sent`: its acknowledgement, or, while nothing on
-/// the instance publishes acknowledgements, what the command frames after it show.
+/// Waits up to `timeout` for the answer to `sent` (carrying `code`): its acknowledgement, or,
+/// while nothing on the instance publishes acknowledgements, what the command frames after it
+/// show.
 fn wait_for_answer(
     acks: &Rx<OperatorAckFrame>,
     commands: &Rx<ActuatorCommandFrame>,
     sent: &OperatorFrame,
+    code: OperatorCode,
     timeout: Duration,
 ) -> anyhow::Result<Answer> {
-    let code = sent.command().expect("ctl sends known commands");
     let deadline = Instant::now() + timeout;
     let mut frames = FrameWatch::default();
     loop {
